@@ -9,7 +9,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from importlib.metadata import PackageNotFoundError, version  # noqa: E402
 
-from harness.hookspecs import hookimpl  # noqa: E402
+from poleharness.hookspecs import hookimpl  # noqa: E402
 
 try:
     __version__ = version("poleharness")

@@ -1,5 +1,5 @@
-"""`python -m harness` runs the command-line interface."""
+"""`python -m poleharness` runs the command-line interface."""
 
-from harness.cli import main
+from poleharness.cli import main
 
 raise SystemExit(main())

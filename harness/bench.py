@@ -17,13 +17,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.errors import HarnessError
-from harness.registry import Registry
-from harness.results import atomic_write, csv_text, read, run_stem, write_run
-from harness.suite import Job
-from harness.run import execute, setup, spec_id
-from harness.run import identity as run_identity
-from harness.train import TrainSpec, identity, prepare, run_id, train
+from poleharness.errors import HarnessError
+from poleharness.registry import Registry
+from poleharness.results import atomic_write, csv_text, read, run_stem, write_run
+from poleharness.suite import Job
+from poleharness.run import execute, setup, spec_id
+from poleharness.run import identity as run_identity
+from poleharness.train import TrainSpec, identity, prepare, run_id, train
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
                   "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")

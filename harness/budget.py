@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
-from harness.errors import HarnessError
+from poleharness.errors import HarnessError
 
 #: Flops of one scalar operation, by kind (see the module table).
 FLOPS = {"add": 1, "mul": 1, "div": 1, "compare": 1, "elementary": 1}

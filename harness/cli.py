@@ -19,18 +19,18 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-import harness
-from harness.budget import Budget
-from harness.errors import HarnessError, close_matches
-from harness.params import parse_assignments
-from harness.registry import KINDS, STRICT_ENV, Registry
-from harness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
-from harness.nn.derivatives import check
-from harness.run import RunSpec, execute, setup, trajectory
-from harness.bench import bench
-from harness.suite import discover, load
-from harness.train import TrainSpec, prepare, train
-from harness.stats import bootstrap_median_ci, median, trials_or_inf
+import poleharness
+from poleharness.budget import Budget
+from poleharness.errors import HarnessError, close_matches
+from poleharness.params import parse_assignments
+from poleharness.registry import KINDS, STRICT_ENV, Registry
+from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
+from poleharness.nn.derivatives import check
+from poleharness.run import RunSpec, execute, setup, trajectory
+from poleharness.bench import bench
+from poleharness.suite import discover, load
+from poleharness.train import TrainSpec, prepare, train
+from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
 
 app = typer.Typer(
     name="poleharness",
@@ -51,7 +51,7 @@ PLANT_PARAM_HELP = "Plant parameter NAME=VALUE (repeatable), e.g. mu_r=0 or fric
 
 def _version(value: bool) -> None:
     if value:
-        _say(out_console, f"poleharness {harness.__version__}")
+        _say(out_console, f"poleharness {poleharness.__version__}")
         raise typer.Exit(0)
 
 
@@ -253,7 +253,7 @@ def _summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
         "schema": "poleharness/summary",
         "schema_version": 1,
         "command": first["command"],
-        "poleharness_version": harness.__version__,
+        "poleharness_version": poleharness.__version__,
         "plant": first["plant"]["name"],
         "learner": first["learner"]["name"],
         "seeds": [d["seed"] for d in documents],
@@ -375,7 +375,7 @@ def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dic
     low, high = bootstrap_median_ci(errors, seed=documents[0]["seed"])
     return {
         "schema": "poleharness/train-summary", "schema_version": 1, "command": documents[0]["command"],
-        "poleharness_version": harness.__version__, "task": documents[0]["task"]["name"],
+        "poleharness_version": poleharness.__version__, "task": documents[0]["task"]["name"],
         "optimizer": documents[0]["optimizer"]["name"], "seeds": [d["seed"] for d in documents],
         "runs": [{"seed": d["seed"], "run_id": d["run_id"], "file": f[0].name, "final_error": d["metrics"]["final_error"],
                   "flops": d["metrics"]["flops"]} for d, f in zip(documents, files)],
@@ -423,7 +423,7 @@ def report_command(
 ) -> None:
     """Draw training error against flops (log axes, one panel per task and network variant, as
     figures 3.9-3.22) and flops against CPU seconds (figure 3.6)."""
-    from harness.report import report
+    from poleharness.report import report
 
     ensure_out_dir(out)
     written = report(results_dir, out)

@@ -20,7 +20,7 @@ from typing import ClassVar
 import numpy as np
 from numba import njit
 
-from harness.errors import HarnessError
+from poleharness.errors import HarnessError
 
 #: Appendix D's units per state variable, and their factor to SI units.
 TABLE_UNITS = (("theta_deg", math.pi / 180), ("theta_dot_deg", math.pi / 180), ("x_m", 1.0), ("x_dot_m", 1.0))

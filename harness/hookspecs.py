@@ -17,12 +17,12 @@ hookimpl = pluggy.HookimplMarker(PROJECT)
 
 @hookspec
 def register_plants(register: Callable[[object], None]) -> None:
-    """Register plant classes (subclasses of `harness.plant.Plant`)."""
+    """Register plant classes (subclasses of `poleharness.plant.Plant`)."""
 
 
 @hookspec
 def register_learners(register: Callable[[object], None]) -> None:
-    """Register learner classes (subclasses of `harness.learner.OnlineLearner`)."""
+    """Register learner classes (subclasses of `poleharness.learner.OnlineLearner`)."""
 
 
 @hookspec
@@ -37,4 +37,4 @@ def register_tasks(register: Callable[[object], None]) -> None:
 
 @hookspec
 def register_decoders(register: Callable[[object], None]) -> None:
-    """Register state-space decoders (instances of `harness.decoder.Decoder`) for the boxes learners."""
+    """Register state-space decoders (instances of `poleharness.decoder.Decoder`) for the boxes learners."""

@@ -6,7 +6,7 @@ An *online* learner (boxes, Q-learning, actor-critic, forward model, or a fixed 
 sees every sample: `start_trial(state)`, then per step `act(state) -> u` and
 `learn(reward, next_state, failed)`. The reinforcement is 0 while the plant is in bounds and -1
 at a collapse (Barto et al. 1983). Each learner charges the run's flop counter for its own
-arithmetic, using the counts of `harness.budget`.
+arithmetic, using the counts of `poleharness.budget`.
 
 A learner may offer a `TrialKernel`: a compiled loop that runs a whole trial on a simulated plant
 with the same arithmetic as `act`/`learn`. The harness uses it when present.
@@ -21,13 +21,13 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from harness.budget import FlopCounter
-from harness.params import Param, resolve
-from harness.plant import Plant, SimulatedPlant
-from harness.regulator import Regulator
+from poleharness.budget import FlopCounter
+from poleharness.params import Param, resolve
+from poleharness.plant import Plant, SimulatedPlant
+from poleharness.regulator import Regulator
 
 if TYPE_CHECKING:
-    from harness.registry import Registry
+    from poleharness.registry import Registry
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class OnlineLearner(Learner):
         return None
 
 
-#: The regulator parameters every policy-search learner has (harness.regulator).
+#: The regulator parameters every policy-search learner has (poleharness.regulator).
 REGULATOR_PARAMS = (
     Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1) or mlp",
           kind=str, choices=("linear", "mlp")),

@@ -26,8 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from harness.budget import FlopCounter, axpy, dot
-from harness.nn.objective import Objective
+from poleharness.budget import FlopCounter, axpy, dot
+from poleharness.nn.objective import Objective
 
 # --- lnsrch --------------------------------------------------------------------------------
 #: Scalar flops per lnsrch trial: lam < lam_min (1), finiteness test (1), the Armijo test

@@ -5,7 +5,7 @@ evaluation at w0 and after every iteration. `minimize` drives it: it records the
 (cumulative flops, objective, training error) at every yield and stops when the objective's flop
 budget would be exceeded (the evaluation that would exceed it is refused, so the budget holds),
 after `max_iterations`, when the generator ends (converged), or when f stops being finite.
-Optimizers charge their own vector arithmetic with `harness.budget`'s counts.
+Optimizers charge their own vector arithmetic with `poleharness.budget`'s counts.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from harness.budget import FlopBudgetExhausted, FlopCounter, dot
-from harness.nn.objective import Objective
-from harness.params import Param, resolve
+from poleharness.budget import FlopBudgetExhausted, FlopCounter, dot
+from poleharness.nn.objective import Objective
+from poleharness.params import Param, resolve
 
 
 @dataclass

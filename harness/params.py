@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
-from harness.errors import HarnessError, unknown_name
+from poleharness.errors import HarnessError, unknown_name
 
 _KIND_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
 

@@ -16,8 +16,8 @@ from typing import Any, ClassVar, Protocol
 import numpy as np
 from numba import njit
 
-from harness.errors import unknown_name
-from harness.params import Param, resolve
+from poleharness.errors import unknown_name
+from poleharness.params import Param, resolve
 
 
 @dataclass(frozen=True)

@@ -18,10 +18,10 @@ from typing import Any
 
 import pluggy
 
-from harness import hookspecs
-from harness.decoder import Decoder
-from harness.errors import HarnessError, unknown_name
-from harness.params import Param
+from poleharness import hookspecs
+from poleharness.decoder import Decoder
+from poleharness.errors import HarnessError, unknown_name
+from poleharness.params import Param
 
 KINDS = ("plants", "learners", "optimizers", "tasks", "decoders")
 STRICT_ENV = "POLEHARNESS_STRICT_PLUGINS"
@@ -62,10 +62,10 @@ def _malformed(kind: str, obj: Any) -> str | None:
     if not isinstance(getattr(obj, "description", None), str):
         return f"{name!r} has no 'description' string"
     if kind == "decoders":
-        return None if isinstance(obj, Decoder) else f"{name!r} is not a harness.decoder.Decoder"
+        return None if isinstance(obj, Decoder) else f"{name!r} is not a poleharness.decoder.Decoder"
     params = getattr(obj, "parameters", None)
     if not isinstance(params, tuple) or not all(isinstance(p, Param) for p in params):
-        return f"{name!r} has no 'parameters' tuple of harness.params.Param"
+        return f"{name!r} has no 'parameters' tuple of poleharness.params.Param"
     if not callable(obj):
         return f"{name!r} is not callable"
     return None

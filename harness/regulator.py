@@ -2,7 +2,7 @@
 
 `linear`: u = k.s + b, four gains and a bias, five parameters (figure 6.1; the `linear`
 learner's regulator too). `mlp`: one hidden layer of tanh nodes and a linear output, the
-harness.nn weight layout (biases as weights), `hidden` settable. A trial holds the parameters
+poleharness.nn weight layout (biases as weights), `hidden` settable. A trial holds the parameters
 fixed (section 6.3.5) and runs compiled on a simulated plant's `step_one` until a collapse (the
 state leaves the bounds, or a NaN/infinite force makes it NaN) or `max_steps`.
 """
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-from harness.budget import dot
-from harness.nn.network import Network
-from harness.plant import SimulatedPlant, outside
+from poleharness.budget import dot
+from poleharness.nn.network import Network
+from poleharness.plant import SimulatedPlant, outside
 
 
 @njit(cache=True)

@@ -19,9 +19,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from harness.errors import HarnessError  # noqa: E402
-from harness.results import atomic_write, read  # noqa: E402
-from harness.stats import bootstrap_median_ci, median, trace, trials_or_inf  # noqa: E402
+from poleharness.errors import HarnessError  # noqa: E402
+from poleharness.results import atomic_write, read  # noqa: E402
+from poleharness.stats import bootstrap_median_ci, median, trace, trials_or_inf  # noqa: E402
 
 
 def load_results(results_dir: Path) -> tuple[list[dict], list[dict]]:

@@ -21,7 +21,7 @@ from typing import Any
 
 import jsonschema
 
-from harness.errors import HarnessError
+from poleharness.errors import HarnessError
 
 SCHEMA_FILES = {
     "poleharness/run": "run-v1.json",
@@ -36,7 +36,7 @@ CURVE_CSV_HEADER = ("iteration", "flops", "objective", "training_error")
 @cache
 def schema(kind: str) -> dict[str, Any]:
     """The JSON Schema of a document kind, as shipped in the package."""
-    return json.loads(files("harness").joinpath("schemas", SCHEMA_FILES[kind]).read_text())
+    return json.loads(files("poleharness").joinpath("schemas", SCHEMA_FILES[kind]).read_text())
 
 
 def validate(document: Mapping[str, Any]) -> None:

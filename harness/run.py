@@ -20,13 +20,13 @@ from typing import Any
 
 import numpy as np
 
-import harness
-from harness.budget import Budget, FlopBudgetExhausted, FlopCounter
-from harness.errors import HarnessError
-from harness.learner import OnlineLearner, PolicySearchLearner
-from harness.plant import Plant, SimulatedPlant
-from harness.decoder import Decoder
-from harness.registry import PluginInfo, Registry
+import poleharness
+from poleharness.budget import Budget, FlopBudgetExhausted, FlopCounter
+from poleharness.errors import HarnessError
+from poleharness.learner import OnlineLearner, PolicySearchLearner
+from poleharness.plant import Plant, SimulatedPlant
+from poleharness.decoder import Decoder
+from poleharness.registry import PluginInfo, Registry
 
 #: The provider recorded for what a task file defines (its decoders).
 TASK_FILE = PluginInfo(name="task-file", distribution="task-file", version="-", module="-")
@@ -46,7 +46,7 @@ class RunSpec:
     start: str | None = None
     plant_params: Mapping[str, Any] = field(default_factory=dict)
     learner_params: Mapping[str, Any] = field(default_factory=dict)
-    #: Decoders a task file defines, name -> edges in appendix D's units (see harness.decoder).
+    #: Decoders a task file defines, name -> edges in appendix D's units (see poleharness.decoder).
     decoders: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     #: Stop at the first successful trial (False: use every trial, e.g. to sample policies).
     stop_on_success: bool = True
@@ -200,7 +200,7 @@ def execute(
     command: list[str],
     on_trial: Callable[[Trial, int | None], None] | None = None,
 ) -> dict[str, Any]:
-    """Run `spec` and return its result document (see `harness.results` for the schema).
+    """Run `spec` and return its result document (see `poleharness.results` for the schema).
 
     `on_trial(trial, trials_to_success)` is called after every trial (for progress displays).
     """
@@ -259,7 +259,7 @@ def execute(
         "run_id": spec_id(defining),
         "started_at": started_at,
         "command": list(command),
-        "poleharness_version": harness.__version__,
+        "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         **defining,
         "stop_reason": stop_reason,

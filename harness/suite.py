@@ -58,10 +58,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from harness.budget import Budget
-from harness.errors import HarnessError
-from harness.run import RunSpec
-from harness.train import TrainSpec
+from poleharness.budget import Budget
+from poleharness.errors import HarnessError
+from poleharness.run import RunSpec
+from poleharness.train import TrainSpec
 
 SUITE_KEYS = {"kind", "description", "tasks", "optimizers", "seeds", "max_flops", "network",
               "task_params", "max_flops_by_task"}

@@ -14,12 +14,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from harness.budget import FlopCounter
-from harness.errors import HarnessError
-from harness.nn.losses import OUTPUT_OF
-from harness.nn.network import Network
-from harness.nn.objective import Objective
-from harness.params import Param, resolve
+from poleharness.budget import FlopCounter
+from poleharness.errors import HarnessError
+from poleharness.nn.losses import OUTPUT_OF
+from poleharness.nn.network import Network
+from poleharness.nn.objective import Objective
+from poleharness.params import Param, resolve
 
 
 class TrainingTask:

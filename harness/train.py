@@ -16,11 +16,11 @@ from typing import Any
 
 import numpy as np
 
-import harness
-from harness.budget import FlopCounter
-from harness.errors import HarnessError
-from harness.registry import Registry
-from harness.run import spec_id
+import poleharness
+from poleharness.budget import FlopCounter
+from poleharness.errors import HarnessError
+from poleharness.registry import Registry
+from poleharness.run import spec_id
 
 
 @dataclass(frozen=True)
@@ -89,7 +89,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
         "run_id": run_id(defining),
         "started_at": started_at,
         "command": list(command),
-        "poleharness_version": harness.__version__,
+        "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         **defining,
         "stop_reason": result.stop_reason,

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import pytest
 from hypothesis import settings
 
-from harness.cli import main
-from harness.registry import Registry
+from poleharness.cli import main
+from poleharness.registry import Registry
 
 # numba compiles on first call, so a first example can take far longer than later ones.
 settings.register_profile("poleharness", deadline=None)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.budget import FlopCounter
-from harness.nn.network import Network
-from harness.nn.objective import Objective
+from poleharness.budget import FlopCounter
+from poleharness.nn.network import Network
+from poleharness.nn.objective import Objective
 
 SIN_X = np.arange(-3, 3.0001, 0.2)[:, None]
 XOR_X = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0]])

@@ -11,15 +11,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from harness.budget import Budget, FlopCounter
-from harness.decoder import Decoder
-from harness.errors import HarnessError
-from harness.registry import Entry, Registry
-from harness.results import validate
-from harness.run import RunSpec, execute
-from plugins.learners import ase_ace
-from plugins.learners.ase_ace import AseAce
-from plugins.plants.barto import Barto
+from poleharness.budget import Budget, FlopCounter
+from poleharness.decoder import Decoder
+from poleharness.errors import HarnessError
+from poleharness.registry import Entry, Registry
+from poleharness.results import validate
+from poleharness.run import RunSpec, execute
+from poleharness.plugins.learners import ase_ace
+from poleharness.plugins.learners.ase_ace import AseAce
+from poleharness.plugins.plants.barto import Barto
 
 CMD = ["poleharness", "test"]
 #: A bounded decoder narrower than the plant's bounds: |theta| < 6 deg, |x| < 1 m.

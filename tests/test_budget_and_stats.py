@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from harness.budget import Budget, FlopBudgetExhausted, FlopCounter, axpy, dot, matvec
-from harness.errors import HarnessError
-from harness.stats import bootstrap_median_ci, median, trials_or_inf
+from poleharness.budget import Budget, FlopBudgetExhausted, FlopCounter, axpy, dot, matvec
+from poleharness.errors import HarnessError
+from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
 
 
 def test_convention_counts():

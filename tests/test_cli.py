@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from harness.results import RUN_CSV_HEADER, read
+from poleharness.results import RUN_CSV_HEADER, read
 
 
 def test_main_job_balances_100000_steps_and_writes_valid_json_and_csv(cli, tmp_path):
@@ -142,9 +142,9 @@ def test_unwritable_out_is_rejected(cli, tmp_path):
 
 
 def test_python_m_harness_and_no_traceback_in_a_real_process(tmp_path):
-    ok = subprocess.run([sys.executable, "-m", "harness", "--version"], capture_output=True, text=True)
+    ok = subprocess.run([sys.executable, "-m", "poleharness", "--version"], capture_output=True, text=True)
     assert ok.returncode == 0 and ok.stdout.startswith("poleharness ")
-    bad = subprocess.run([sys.executable, "-m", "harness", "run", "--learner", "nope", "--plant", "barto",
+    bad = subprocess.run([sys.executable, "-m", "poleharness", "run", "--learner", "nope", "--plant", "barto",
                           "--out", str(tmp_path)], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.startswith("error: unknown learner 'nope'") and "Traceback" not in bad.stderr
 

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from harness.decoder import Decoder
-from harness.errors import HarnessError
-from plugins.decoders.boxes import BARTO162, RIG162, RIG750, RIG864, RIG1296
+from poleharness.decoder import Decoder
+from poleharness.errors import HarnessError
+from poleharness.plugins.decoders.boxes import BARTO162, RIG162, RIG750, RIG864, RIG1296
 
 ALL = (BARTO162, RIG162, RIG1296, RIG864, RIG750)
 states = st.tuples(st.floats(-1.0, 1.0), st.floats(-5, 5), st.floats(-3, 3), st.floats(-3, 3))
@@ -104,9 +104,9 @@ theta_dot_deg = [-50, 50]
 x_m = [0]
 x_dot_m = [0]
 """)
-    from harness.registry import Registry
-    from harness.run import setup
-    from harness.suite import load
+    from poleharness.registry import Registry
+    from poleharness.run import setup
+    from poleharness.suite import load
 
     (job,) = load(suite)
     registry = Registry.load(strict=True)

@@ -17,7 +17,7 @@ import math
 import gymnasium
 import numpy as np
 
-from plugins.plants.barto import Barto
+from poleharness.plugins.plants.barto import Barto
 
 TOL = 1e-12
 FORCE = 10.0

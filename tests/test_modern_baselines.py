@@ -11,13 +11,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
-from harness.budget import Budget, FlopCounter
-from harness.registry import Entry
-from harness.run import RunSpec, execute
-from plugins.learners.bayesopt import HYPER_START, BayesOpt, GaussianProcess
-from plugins.learners.cma_es import CmaEs, ask_flops, tell_flops
-from plugins.learners.simplex import initial_simplex
-from plugins.plants.barto import Barto
+from poleharness.budget import Budget, FlopCounter
+from poleharness.registry import Entry
+from poleharness.run import RunSpec, execute
+from poleharness.plugins.learners.bayesopt import HYPER_START, BayesOpt, GaussianProcess
+from poleharness.plugins.learners.cma_es import CmaEs, ask_flops, tell_flops
+from poleharness.plugins.learners.simplex import initial_simplex
+from poleharness.plugins.plants.barto import Barto
 
 CMD = ["poleharness", "test"]
 CLASSES = (CmaEs, BayesOpt)

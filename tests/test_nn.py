@@ -7,12 +7,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.budget import FlopBudgetExhausted, FlopCounter
-from harness.errors import HarnessError
-from harness.nn import backprop
-from harness.nn.derivatives import error_bars, gradient_fd, hessian, hessian_fd, input_derivatives, jacobian
-from harness.nn.network import ACTIVATION_FLOPS, Network
-from harness.nn.objective import Objective
+from poleharness.budget import FlopBudgetExhausted, FlopCounter
+from poleharness.errors import HarnessError
+from poleharness.nn import backprop
+from poleharness.nn.derivatives import error_bars, gradient_fd, hessian, hessian_fd, input_derivatives, jacobian
+from poleharness.nn.network import ACTIVATION_FLOPS, Network
+from poleharness.nn.objective import Objective
 
 
 @st.composite
@@ -132,7 +132,7 @@ def test_budget_refuses_an_evaluation_it_cannot_pay_for():
 
 
 def test_error_bars_widen_where_there_are_no_data():
-    from plugins.tasks.errorbars import ErrorBars
+    from poleharness.plugins.tasks.errorbars import ErrorBars
     import scipy.optimize
 
     task = ErrorBars()

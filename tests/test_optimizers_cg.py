@@ -10,12 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.budget import axpy, dot
-from harness.errors import HarnessError
-from harness.registry import Registry
-from plugins.optimizers.hscgrbp import HestenesStiefelRBackprop
-from plugins.optimizers.scg import ScaledConjugateGradient
-from plugins.optimizers.scgrbp import ScaledConjugateGradientRBackprop
+from poleharness.budget import axpy, dot
+from poleharness.errors import HarnessError
+from poleharness.registry import Registry
+from poleharness.plugins.optimizers.hscgrbp import HestenesStiefelRBackprop
+from poleharness.plugins.optimizers.scg import ScaledConjugateGradient
+from poleharness.plugins.optimizers.scgrbp import ScaledConjugateGradientRBackprop
 from optimizer_problems import PROBLEMS, Quadratic, problem
 
 OPTIMIZERS = (HestenesStiefelRBackprop, ScaledConjugateGradient, ScaledConjugateGradientRBackprop)

@@ -10,15 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from harness.budget import FlopCounter, dot
-from harness.errors import HarnessError
-from harness.nn.objective import Objective
-from harness.optimizer import Optimizer
-from harness.registry import Registry
-from plugins.optimizers import deltabardelta, qp, rprop
-from plugins.optimizers.deltabardelta import DeltaBarDelta
-from plugins.optimizers.qp import Quickprop
-from plugins.optimizers.rprop import RProp
+from poleharness.budget import FlopCounter, dot
+from poleharness.errors import HarnessError
+from poleharness.nn.objective import Objective
+from poleharness.optimizer import Optimizer
+from poleharness.registry import Registry
+from poleharness.plugins.optimizers import deltabardelta, qp, rprop
+from poleharness.plugins.optimizers.deltabardelta import DeltaBarDelta
+from poleharness.plugins.optimizers.qp import Quickprop
+from poleharness.plugins.optimizers.rprop import RProp
 from optimizer_problems import PROBLEMS
 from optimizer_problems import problem as problem_
 

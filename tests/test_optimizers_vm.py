@@ -1,4 +1,4 @@
-"""The line searches (harness.linesearch: lnsrch, linmin) and the variable metric optimizers
+"""The line searches (poleharness.linesearch: lnsrch, linmin) and the variable metric optimizers
 bfgslnsrch, bfgslinmin, dfplnsrch, dfplinmin (section 3.7.3)."""
 
 from __future__ import annotations
@@ -12,18 +12,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness import linesearch
-from harness.budget import FlopCounter, axpy, dot, matvec
-from harness.errors import HarnessError
-from harness.linesearch import bracket, brent, linmin, lnsrch
-from harness.nn.objective import Objective
-from harness.registry import Registry
-from plugins.optimizers.bfgslinmin import BfgsLinmin
-from plugins.optimizers.bfgslnsrch import BfgsLnsrch
-from plugins.optimizers.dfplinmin import DfpLinmin
-from plugins.optimizers.dfplnsrch import DfpLnsrch
-from plugins.optimizers.gdmom import Momentum
-from plugins.optimizers.variable_metric import bfgs_update, bfgs_update_flops, dfp_update, dfp_update_flops
+from poleharness import linesearch
+from poleharness.budget import FlopCounter, axpy, dot, matvec
+from poleharness.errors import HarnessError
+from poleharness.linesearch import bracket, brent, linmin, lnsrch
+from poleharness.nn.objective import Objective
+from poleharness.registry import Registry
+from poleharness.plugins.optimizers.bfgslinmin import BfgsLinmin
+from poleharness.plugins.optimizers.bfgslnsrch import BfgsLnsrch
+from poleharness.plugins.optimizers.dfplinmin import DfpLinmin
+from poleharness.plugins.optimizers.dfplnsrch import DfpLnsrch
+from poleharness.plugins.optimizers.gdmom import Momentum
+from poleharness.plugins.optimizers.variable_metric import bfgs_update, bfgs_update_flops, dfp_update, dfp_update_flops
 from optimizer_problems import PROBLEMS, Quadratic, problem
 
 OPTIMIZERS = {"bfgslnsrch": BfgsLnsrch, "bfgslinmin": BfgsLinmin, "dfplnsrch": DfpLnsrch, "dfplinmin": DfpLinmin}

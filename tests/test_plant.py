@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.errors import HarnessError
-from plugins.plants.barto import Barto, Geva, accelerations
+from poleharness.errors import HarnessError
+from poleharness.plugins.plants.barto import Barto, Geva, accelerations
 
 finite = st.floats(-3.0, 3.0, allow_nan=False)
 states = st.tuples(finite, st.floats(-20, 20), st.floats(-3, 3), st.floats(-20, 20))

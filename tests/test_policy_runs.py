@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from harness.budget import Budget
-from harness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from harness.params import Param
-from harness.registry import Entry
-from harness.regulator import Regulator
-from harness.results import validate
-from harness.run import RunSpec, execute
-from plugins.plants.barto import Barto
+from poleharness.budget import Budget
+from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
+from poleharness.params import Param
+from poleharness.registry import Entry
+from poleharness.regulator import Regulator
+from poleharness.results import validate
+from poleharness.run import RunSpec, execute
+from poleharness.plugins.plants.barto import Barto
 
 
 class Fixed(PolicySearchLearner):

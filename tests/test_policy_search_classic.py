@@ -14,14 +14,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.budget import Budget, FlopCounter
-from harness.registry import Entry, Registry
-from harness.run import RunSpec, execute
-from plugins.learners.powell import Powell
-from plugins.learners.random_search import RandomSearch
-from plugins.learners.simplex import Simplex, initial_simplex
-from plugins.learners.simplex_sa import SimplexSA
-from plugins.plants.barto import Barto
+from poleharness.budget import Budget, FlopCounter
+from poleharness.registry import Entry, Registry
+from poleharness.run import RunSpec, execute
+from poleharness.plugins.learners.powell import Powell
+from poleharness.plugins.learners.random_search import RandomSearch
+from poleharness.plugins.learners.simplex import Simplex, initial_simplex
+from poleharness.plugins.learners.simplex_sa import SimplexSA
+from poleharness.plugins.plants.barto import Barto
 
 LEARNERS = {cls.name: cls for cls in (RandomSearch, Powell, Simplex, SimplexSA)}
 

@@ -11,16 +11,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.budget import Budget, FlopCounter
-from harness.errors import HarnessError
-from harness.nn.derivatives import error_bars, gradient_fd, hessian_fd, relative_error
-from harness.registry import Entry, Registry
-from harness.results import validate
-from harness.run import RunSpec, execute
-from plugins.learners.predictor import Predictor
-from plugins.learners.predictor_eb import PredictorEb
-from plugins.learners.simplex import initial_simplex
-from plugins.plants.barto import Barto
+from poleharness.budget import Budget, FlopCounter
+from poleharness.errors import HarnessError
+from poleharness.nn.derivatives import error_bars, gradient_fd, hessian_fd, relative_error
+from poleharness.registry import Entry, Registry
+from poleharness.results import validate
+from poleharness.run import RunSpec, execute
+from poleharness.plugins.learners.predictor import Predictor
+from poleharness.plugins.learners.predictor_eb import PredictorEb
+from poleharness.plugins.learners.simplex import initial_simplex
+from poleharness.plugins.plants.barto import Barto
 
 CMD = ["poleharness", "test"]
 #: Cheaper searches for predictor-eb in the property tests (each evaluation solves for 11 error bars).

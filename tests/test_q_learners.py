@@ -10,13 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness.budget import Budget
-from harness.errors import HarnessError
-from harness.registry import Entry
-from harness.run import RunSpec, execute, setup, stepwise
-from plugins.learners.q_boxes import TINY, QBoxes, q_boxes_update
-from plugins.learners.random_boxes import RandomBoxes
-from plugins.learners.watkins_q import WatkinsQ, watkins_update
+from poleharness.budget import Budget
+from poleharness.errors import HarnessError
+from poleharness.registry import Entry
+from poleharness.run import RunSpec, execute, setup, stepwise
+from poleharness.plugins.learners.q_boxes import TINY, QBoxes, q_boxes_update
+from poleharness.plugins.learners.random_boxes import RandomBoxes
+from poleharness.plugins.learners.watkins_q import WatkinsQ, watkins_update
 
 CMD = ["poleharness", "test"]
 CLASSES = {cls.name: cls for cls in (QBoxes, WatkinsQ, RandomBoxes)}

@@ -8,13 +8,13 @@ import sys
 
 import pytest
 
-from harness.errors import HarnessError
-from harness.registry import Registry
+from poleharness.errors import HarnessError
+from poleharness.registry import Registry
 from plugin_factory import install_fake_plugin
 
 TOY = """
-from harness import hookimpl
-from plugins.plants.barto import Barto
+from poleharness import hookimpl
+from poleharness.plugins.plants.barto import Barto
 
 class Toy(Barto):
     name = "toy"
@@ -26,7 +26,7 @@ def register_plants(register):
 """
 
 MALFORMED = """
-from harness import hookimpl
+from poleharness import hookimpl
 
 class NoName:
     description = "no name"
@@ -37,7 +37,7 @@ def register_learners(register):
 """
 
 CRASHES = """
-from harness import hookimpl
+from poleharness import hookimpl
 
 @hookimpl
 def register_plants(register):
@@ -45,8 +45,8 @@ def register_plants(register):
 """
 
 DUPLICATE = """
-from harness import hookimpl
-from plugins.plants.barto import Barto
+from poleharness import hookimpl
+from poleharness.plugins.plants.barto import Barto
 
 class Impostor(Barto):
     description = "claims the name barto"
@@ -68,11 +68,11 @@ def test_builtins_register_through_entry_points(registry):
     assert {"barto", "geva"} <= set(registry.names("plants"))
     entry = registry.entry("plants", "barto")
     assert (entry.plugin.name, entry.plugin.distribution) == ("barto", "poleharness")
-    assert registry.entry("learners", "linear").plugin.module == "plugins.learners.linear"
+    assert registry.entry("learners", "linear").plugin.module == "poleharness.plugins.learners.linear"
 
 
 def test_core_imports_no_plugin_module():
-    code = "import sys, harness.cli, harness.run; print([m for m in sys.modules if m.startswith('plugins')])"
+    code = "import sys, poleharness.cli, poleharness.run; print([m for m in sys.modules if m.startswith('poleharness.plugins')])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -121,7 +121,7 @@ def test_unknown_name_lists_close_matches(registry):
 
 def _harness(*args: str, env_extra: dict[str, str]) -> subprocess.CompletedProcess:
     env = {**os.environ, **env_extra}
-    return subprocess.run([sys.executable, "-m", "harness", *args], capture_output=True, text=True, env=env)
+    return subprocess.run([sys.executable, "-m", "poleharness", *args], capture_output=True, text=True, env=env)
 
 
 def test_broken_installed_plugin_does_not_stop_list_and_strict_makes_it_an_error(site):

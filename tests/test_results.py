@@ -7,10 +7,10 @@ import json
 
 import pytest
 
-from harness.budget import Budget
-from harness.errors import HarnessError
-from harness.results import atomic_write, read, schema, validate, write_run
-from harness.run import RunSpec, execute
+from poleharness.budget import Budget
+from poleharness.errors import HarnessError
+from poleharness.results import atomic_write, read, schema, validate, write_run
+from poleharness.run import RunSpec, execute
 
 
 @pytest.fixture(scope="module")

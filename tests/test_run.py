@@ -9,13 +9,13 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from harness.budget import Budget
-from harness.registry import Entry
-from harness.run import RunSpec, execute, setup, stepwise, trajectory
-from harness.results import validate
-from harness.regulator import linear_trial, linear_trials
-from plugins.learners.linear import Linear
-from plugins.plants.barto import Barto
+from poleharness.budget import Budget
+from poleharness.registry import Entry
+from poleharness.run import RunSpec, execute, setup, stepwise, trajectory
+from poleharness.results import validate
+from poleharness.regulator import linear_trial, linear_trials
+from poleharness.plugins.learners.linear import Linear
+from poleharness.plugins.plants.barto import Barto
 
 CMD = ["poleharness", "test"]
 

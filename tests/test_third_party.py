@@ -42,7 +42,7 @@ def _run(cmd: list[str | Path], cwd: Path, check: bool = True) -> subprocess.Com
 
 
 def _plants(python: str | Path, cwd: Path) -> dict[str, dict]:
-    listed = json.loads(_run([python, "-m", "harness", "list", "plants", "--json"], cwd).stdout)
+    listed = json.loads(_run([python, "-m", "poleharness", "list", "plants", "--json"], cwd).stdout)
     return {entry["name"]: entry for entry in listed}
 
 
@@ -82,7 +82,7 @@ def test_third_party_plant_is_listed(ice_venv: tuple[Path, Path]) -> None:
 def test_third_party_plant_runs(ice_venv: tuple[Path, Path]) -> None:
     python, work = ice_venv
     out = work / "out"
-    cmd = [python, "-m", "harness", "run", "--plant", "ice", "--learner", "linear", "--max-steps", "500"]
+    cmd = [python, "-m", "poleharness", "run", "--plant", "ice", "--learner", "linear", "--max-steps", "500"]
     done = _run(cmd + ["--out", out, "--json"], work)
     result = json.loads(done.stdout)
     assert result["plant"]["name"] == "ice"

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from harness.results import read
-from harness.train import TrainSpec, prepare, train
+from poleharness.results import read
+from poleharness.train import TrainSpec, prepare, train
 
 TASKS = ["sin", "abs", "xor", "10encoder", "simpole", "classify", "munro", "errorbars"]
 
@@ -168,8 +168,8 @@ def test_malformed_task_files(cli, tmp_path, text, message):
 def test_shipped_task_files_expand(registry):
     from pathlib import Path
 
-    from harness.bench import plan
-    from harness.suite import discover, load
+    from poleharness.bench import plan
+    from poleharness.suite import discover, load
 
     files = discover(Path(__file__).parent.parent / "tasks" / "training")
     jobs = [job for path in files for job in load(path, 1)]
@@ -186,8 +186,8 @@ def test_shipped_task_files_expand(registry):
 def test_shipped_control_task_files_expand(registry):
     from pathlib import Path
 
-    from harness.bench import plan
-    from harness.suite import discover, load
+    from poleharness.bench import plan
+    from poleharness.suite import discover, load
 
     files = discover(Path(__file__).parent.parent / "tasks" / "control")
     jobs = [job for path in files for job in load(path)]

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.nn.network import DERIVATIVE_FLOPS, Forward, Network, matmul
+from poleharness.nn.network import DERIVATIVE_FLOPS, Forward, Network, matmul
 
 
 @dataclass(frozen=True)

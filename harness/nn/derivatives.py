@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.budget import FlopCounter, dot, matvec
-from harness.nn.network import DERIVATIVE_FLOPS, Network, matmul
-from harness.nn.objective import Objective
+from poleharness.budget import FlopCounter, dot, matvec
+from poleharness.nn.network import DERIVATIVE_FLOPS, Network, matmul
+from poleharness.nn.objective import Objective
 
 #: Central-difference step of the finite-difference checks (netlab uses 1e-6 too).
 FD_STEP = 1e-6

@@ -5,7 +5,7 @@ respect to the output activations a2, and that derivative's R-operator (appendix
 - `logprob`: e = -sum_p log p(t_p = c_p), eqs 3.7-3.9, on softmax outputs, targets one-hot;
   d e / d a2 = o - t (eq 3.9 negated).
 The misfit of eq 3.6 is `sse` scaled by beta plus the weight term alpha, applied by
-`harness.nn.objective.Objective`.
+`poleharness.nn.objective.Objective`.
 """
 
 from __future__ import annotations

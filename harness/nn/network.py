@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.errors import HarnessError
+from poleharness.errors import HarnessError
 
 ACTIVATIONS = ("tanh", "logsig")
 OUTPUTS = ("linear", "softmax")

@@ -17,10 +17,10 @@ from typing import Any
 
 import numpy as np
 
-from harness.budget import FlopCounter, axpy, dot
-from harness.errors import HarnessError
-from harness.nn import backprop, losses
-from harness.nn.network import Network
+from poleharness.budget import FlopCounter, axpy, dot
+from poleharness.errors import HarnessError
+from poleharness.nn import backprop, losses
+from poleharness.nn.network import Network
 
 
 @dataclass

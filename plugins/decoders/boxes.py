@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import math
 
-from harness import hookimpl
-from harness.decoder import Decoder
+from poleharness import hookimpl
+from poleharness.decoder import Decoder
 
 _THETA = [-6, -1, 0, 1, 6]
 _FINE = {"theta_deg": [-6, -2, 0, 2, 6], "theta_dot_deg": [-68, -23, 0, 23, 68]}

@@ -49,7 +49,7 @@ Exploration noise is a stream of N(0, 1) draws taken from the run's generator in
 `NOISE_BLOCK`, one per step, consumed identically by `act` and the compiled trial kernel, so a
 run is a pure function of its seed.
 
-Flops per step, with n = n_boxes and E_j the edges of state variable j (harness.budget table):
+Flops per step, with n = n_boxes and E_j the edges of state variable j (poleharness.budget table):
 decoding, at most 2 bound comparisons and one per edge for each variable, sum_j (2 + E_j);
 eqs 2.11-2.12, sigma z, + w_b, the threshold: 3; the force y * 10 N: 1; the trace increments
 (1 - delta) y + e_b and x_bar_b + (1 - lambda): 3 (the 1 - delta and 1 - lambda are constants
@@ -68,12 +68,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness import hookimpl
-from harness.decoder import Decoder, find_box
-from harness.learner import TrialKernel
-from harness.params import Param
-from harness.plant import SimulatedPlant, outside
-from plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
+from poleharness import hookimpl
+from poleharness.decoder import Decoder, find_box
+from poleharness.learner import TrialKernel
+from poleharness.params import Param
+from poleharness.plant import SimulatedPlant, outside
+from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 
 #: N(0, 1) exploration draws taken from the run's generator at a time.
 NOISE_BLOCK = 16384

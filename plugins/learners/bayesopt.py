@@ -10,7 +10,7 @@ it, the model's own uncertainty drives exploration (Jones, Schonlau and Welch 19
 Larochelle and Adams 2012).
 
 - Initial points: the first n + 1 proposals are the simplex's initial points (section 6.3.3,
-  `plugins.learners.simplex.initial_simplex`), as for the predictor network.
+  `poleharness.plugins.learners.simplex.initial_simplex`), as for the predictor network.
 - Surrogate: a zero-mean GP on the fitted log durations, normalised to zero mean and unit
   standard deviation (a standard deviation of 0 taken as 1), with the Matérn-5/2 kernel
   k(r) = s_f^2 (1 + u + u^2/3) exp(-u), u = sqrt(5) r / l, r the Euclidean distance in parameter
@@ -32,7 +32,7 @@ Larochelle and Adams 2012).
   L-BFGS-B run limited to `max_evals` evaluations (scipy checks the limit between iterations, so
   a last line search may add a few), on m <= max_points points.
 
-Flops (harness.budget's counts; m points fitted in n dimensions), charged before the work:
+Flops (poleharness.budget's counts; m points fitted in n dimensions), charged before the work:
 - each tell: the log, 1, and the insertion into the best set, ceil(log2(max_points // 2 + 1))
   comparisons; each fit: normalising the targets, 4m, and the distance matrix, 3n m^2;
 - one log marginal likelihood with its gradient, (7/3) m^3 + 24 m^2 + 6m: the Cholesky factor
@@ -55,11 +55,11 @@ from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import minimize
 from scipy.special import ndtr
 
-from harness import hookimpl
-from harness.budget import FlopCounter
-from harness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from harness.params import Param
-from plugins.learners.simplex import initial_simplex
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter
+from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
+from poleharness.params import Param
+from poleharness.plugins.learners.simplex import initial_simplex
 
 
 SQRT5 = math.sqrt(5.0)

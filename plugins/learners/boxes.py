@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.decoder import Decoder
-from harness.errors import HarnessError
-from harness.learner import OnlineLearner
-from harness.params import Param
+from poleharness.decoder import Decoder
+from poleharness.errors import HarnessError
+from poleharness.learner import OnlineLearner
+from poleharness.params import Param
 
 #: Parameters every boxes learner has.
 BOXES_PARAMS = (

@@ -34,7 +34,7 @@ regulator, beyond the default 5000). `ftarget` (-inf; f > 0 always), `maxfevals`
 
 Flops: pycma's internals are not instrumented; the learner charges an analytic estimate of a
 generation of the standard algorithm (Hansen 2016) with n parameters, population lambda and
-mu = lambda // 2 parents, using the counts of harness.budget:
+mu = lambda // 2 parents, using the counts of poleharness.budget:
 - asking a population, lambda (2n^2 + 3n): n normal draws (1 each), D z (n), B (D z) (n(2n - 1))
   and m + sigma y (2n) per member;
 - telling a population, 9n^3 + (2 lambda + 7) n^2 + (2 mu + 9) n + lambda ceil(log2 lambda) + 4:
@@ -57,9 +57,9 @@ import math
 import cma
 import numpy as np
 
-from harness import hookimpl
-from harness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
+from poleharness.params import Param
 
 
 def ask_flops(n: int, popsize: int) -> int:

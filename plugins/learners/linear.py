@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import dot
-from harness.learner import OnlineLearner, TrialKernel
-from harness.params import Param
-from harness.plant import SimulatedPlant
-from harness.regulator import linear_force, linear_trial
+from poleharness import hookimpl
+from poleharness.budget import dot
+from poleharness.learner import OnlineLearner, TrialKernel
+from poleharness.params import Param
+from poleharness.plant import SimulatedPlant
+from poleharness.regulator import linear_force, linear_trial
 
 
 class Linear(OnlineLearner):

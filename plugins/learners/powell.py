@@ -11,7 +11,7 @@ minimisation along the iteration's net displacement p - p_start follows, and tha
 minimisation that does not move leaves the directions as they are (NR's would insert a zero
 direction and lose a dimension for good).
 
-Line minimisation without gradients (section 3.6.2): `harness.linesearch.linmin`, golden-section
+Line minimisation without gradients (section 3.6.2): `poleharness.linesearch.linmin`, golden-section
 bracketing from steps 0 and 1 with parabolic extrapolation (NR's mnbrak) and then Brent's method
 to a fractional tolerance `line_tol` (2e-4, NR linmin's), each stage at most `line_iterations`
 iterations; it returns the lowest point evaluated, the start included, so f never rises.
@@ -28,7 +28,7 @@ iteration. A trial point with a non-finite coordinate (a far bracket step overfl
 proposed: its f counts as +inf, without a trial (so the search stays finite even when pulled to the
 edge of the floating-point range; `sigma0` is at most 1e300 for the same reason).
 
-Flops, besides the trials and linmin's own count (`harness.linesearch`): the start's draw
+Flops, besides the trials and linmin's own count (`poleharness.linesearch`): the start's draw
 (2 per parameter), 1 per coordinate for the finiteness test of every trial point, 2 per line
 minimisation for the largest-decrease bookkeeping, 8 for the convergence test, 3n + 1 for the
 extrapolated point and its test, 13 for NR's test of the new direction, 2n for the new direction.
@@ -40,11 +40,11 @@ from collections.abc import Callable, Generator
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import FlopCounter
-from harness.learner import REGULATOR_PARAMS, GeneratorSearch
-from harness.linesearch import LinminResult, linmin
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter
+from poleharness.learner import REGULATOR_PARAMS, GeneratorSearch
+from poleharness.linesearch import LinminResult, linmin
+from poleharness.params import Param
 
 #: NR powell's guard of the convergence test against a zero objective.
 TINY = 1e-25

@@ -14,7 +14,7 @@ next policy is the one with the greatest predicted quality. Per trial (the algor
    search optimizer (`search_optimizer`, default `qp`, quickprop as in 6.3.5) maximises
    q~ = q - (gamma/2) sum p^2 (eq 6.5, gradient eq 6.6, gamma = 5e-4), i.e. minimises -q~ through
    `RegularisedQuality`; q and dq/dp come from the predictor's forward pass and
-   `harness.nn.derivatives.input_derivatives`.
+   `poleharness.nn.derivatives.input_derivatives`.
 2. The harness runs the trial with the policy held fixed.
 3. Tell: the policy and its log duration join the history (representation 2 of 6.3.5: the log of
    the duration in steps, >= 0), which is capped at the predictor's weight count (36) by dropping
@@ -56,28 +56,28 @@ from typing import Any
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import FlopCounter, axpy, dot
-from harness.errors import HarnessError
-from harness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from harness.nn.derivatives import input_derivatives
-from harness.nn.network import Network
-from harness.nn.objective import Objective
-from harness.optimizer import Optimizer
-from harness.params import Param
-from plugins.learners.simplex import initial_simplex
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter, axpy, dot
+from poleharness.errors import HarnessError
+from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
+from poleharness.nn.derivatives import input_derivatives
+from poleharness.nn.network import Network
+from poleharness.nn.objective import Objective
+from poleharness.optimizer import Optimizer
+from poleharness.params import Param
+from poleharness.plugins.learners.simplex import initial_simplex
 
 
 class PredictedQuality:
     """The objective an optimizer minimises in the search: minus the predicted quality of the
-    policy p, with the interface of `harness.nn.objective.Objective` (f, grad, f_and_grad, hvp,
+    policy p, with the interface of `poleharness.nn.objective.Objective` (f, grad, f_and_grad, hvp,
     n_weights, flops, training_error, evaluations); the optimizer's "weights" are the policy.
 
     q(p) is the predictor's output for weights `w` (a forward pass, charged); dq/dp is
     `input_derivatives` (which charges its own forward pass). Subclasses turn q into the
     penalised quality in `_penalised`. `hvp` is the central difference of the gradient along v,
     (g(p + e v) - g(p - e v)) / 2e with e = fd_step (1 + |p|) / |v| (R-backprop through the
-    input would need second input derivatives harness.nn does not offer; only optimizers that
+    input would need second input derivatives poleharness.nn does not offer; only optimizers that
     use Hv, such as scg, call it). `best` is the lowest finite value evaluated and its point;
     `training_error(p)` is the value at p (uncharged when p was evaluated, as every optimizer's
     yielded points are).

@@ -13,7 +13,7 @@ q' <= 0, below any start the search comes from.)
 
 The Hessian. Eq 3.2 takes H at the misfit minimum, where it is positive definite. The predictor
 is retrained on a flop budget from its previous weights, so it is never exactly at a minimum, and
-there the full Hessian (`harness.nn.derivatives.hessian`) is indefinite: measured over runs on
+there the full Hessian (`poleharness.nn.derivatives.hessian`) is indefinite: measured over runs on
 `barto`, it was positive definite after 0-11% of the retrainings (weight decay 1e-4 to 0.1), and
 `derivatives.error_bars` then gives negative variances. So H is the outer-product (Gauss-Newton)
 form H = J^T J + alpha I (J = d q / d w at the training policies, `derivatives.jacobian`; alpha the
@@ -53,12 +53,12 @@ import dataclasses
 import numpy as np
 from scipy.linalg import solve_triangular
 
-from harness import hookimpl
-from harness.budget import FlopCounter, dot
-from harness.nn.derivatives import jacobian
-from harness.nn.network import Network, matmul
-from harness.params import Param
-from plugins.learners.predictor import PARAMETERS, PredictedQuality, Predictor
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter, dot
+from poleharness.nn.derivatives import jacobian
+from poleharness.nn.network import Network, matmul
+from poleharness.params import Param
+from poleharness.plugins.learners.predictor import PARAMETERS, PredictedQuality, Predictor
 
 
 class ErrorBarQuality(PredictedQuality):

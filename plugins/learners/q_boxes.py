@@ -51,13 +51,13 @@ from typing import Any, ClassVar
 import numpy as np
 from numba import njit
 
-from harness import hookimpl
-from harness.budget import axpy
-from harness.decoder import Decoder, find_box
-from harness.learner import TrialKernel
-from harness.params import Param
-from harness.plant import SimulatedPlant, outside
-from plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
+from poleharness import hookimpl
+from poleharness.budget import axpy
+from poleharness.decoder import Decoder, find_box
+from poleharness.learner import TrialKernel
+from poleharness.params import Param
+from poleharness.plant import SimulatedPlant, outside
+from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 
 
 #: Traces decayed below the smallest normal double are flushed to 0: lambda times the smallest

@@ -16,12 +16,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness import hookimpl
-from harness.decoder import find_box
-from harness.learner import TrialKernel
-from harness.plant import SimulatedPlant, outside
-from plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
-from plugins.learners.q_boxes import decode_flops
+from poleharness import hookimpl
+from poleharness.decoder import find_box
+from poleharness.learner import TrialKernel
+from poleharness.plant import SimulatedPlant, outside
+from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
+from poleharness.plugins.learners.q_boxes import decode_flops
 
 
 @njit(cache=True)

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
-from harness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
+from poleharness.params import Param
 
 
 class RandomSearch(PolicySearchLearner):

@@ -22,7 +22,7 @@ overflowing) is never proposed: its f counts as +inf without a trial.
 
 The moves take an optional thermal fluctuation of the values (zero here) so that `simplex-sa`
 (section 6.3.4, NR's amebsa) shares them. The search is a generator driven by the core's
-`harness.learner.GeneratorSearch` (as `powell` is); `initial_simplex` serves the learners that
+`poleharness.learner.GeneratorSearch` (as `powell` is); `initial_simplex` serves the learners that
 start from the simplex's points (predictor, bayesopt).
 
 Flops, besides the trials: per iteration the ranking of the n + 1 values (3 comparisons each)
@@ -41,9 +41,9 @@ from typing import Any
 
 import numpy as np
 
-from harness import hookimpl
-from harness.learner import REGULATOR_PARAMS, GeneratorSearch
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.learner import REGULATOR_PARAMS, GeneratorSearch
+from poleharness.params import Param
 
 #: amoeba's guard of the relative spread against two zero values.
 TINY = 1e-10

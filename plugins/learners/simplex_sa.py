@@ -30,9 +30,9 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from harness import hookimpl
-from harness.params import Param
-from plugins.learners.simplex import Simplex
+from poleharness import hookimpl
+from poleharness.params import Param
+from poleharness.plugins.learners.simplex import Simplex
 
 
 class SimplexSA(Simplex):

@@ -33,11 +33,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness import hookimpl
-from harness.decoder import Decoder
-from harness.params import Param
-from plugins.learners.boxes import BOXES_PARAMS
-from plugins.learners.q_boxes import TwoActionBoxes, decode_flops, larger, value
+from poleharness import hookimpl
+from poleharness.decoder import Decoder
+from poleharness.params import Param
+from poleharness.plugins.learners.boxes import BOXES_PARAMS
+from poleharness.plugins.learners.q_boxes import TwoActionBoxes, decode_flops, larger, value
 
 
 @njit(cache=True)

@@ -24,11 +24,11 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import FlopCounter
-from harness.nn.objective import Objective
-from harness.optimizer import Optimizer, default_step
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter
+from poleharness.nn.objective import Objective
+from poleharness.optimizer import Optimizer, default_step
+from poleharness.params import Param
 
 
 def update_flops(n: int) -> int:

@@ -1,12 +1,12 @@
 """Optimizer `dfplinmin`: DFP with linmin (section 3.7.3; Press et al. 1992).
 
-The algorithm, its parameters and its flop counts are `plugins.optimizers.variable_metric`'s.
+The algorithm, its parameters and its flop counts are `poleharness.plugins.optimizers.variable_metric`'s.
 """
 
 from __future__ import annotations
 
-from harness import hookimpl
-from plugins.optimizers.variable_metric import PARAMETERS, VariableMetric
+from poleharness import hookimpl
+from poleharness.plugins.optimizers.variable_metric import PARAMETERS, VariableMetric
 
 
 class DfpLinmin(VariableMetric):

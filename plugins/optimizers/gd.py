@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from harness import hookimpl
-from harness.budget import axpy
-from harness.optimizer import Optimizer, default_step
+from poleharness import hookimpl
+from poleharness.budget import axpy
+from poleharness.optimizer import Optimizer, default_step
 
 
 class GradientDescent(Optimizer):

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import axpy
-from harness.optimizer import Optimizer, default_step
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.budget import axpy
+from poleharness.optimizer import Optimizer, default_step
+from poleharness.params import Param
 
 ALPHA = (Param("alpha", 0.9, "momentum term alpha (section 3.6.3)", low=0.0, high=1.0, high_open=True),)
 

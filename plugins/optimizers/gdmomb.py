@@ -3,8 +3,8 @@ dw(i) = -(1 - alpha) eta g(i) + alpha dw(i-1) (eq 3.63); eta from eq 3.17, alpha
 
 from __future__ import annotations
 
-from harness import hookimpl
-from plugins.optimizers.gdmom import Momentum
+from poleharness import hookimpl
+from poleharness.plugins.optimizers.gdmom import Momentum
 
 
 class MomentumB(Momentum):

@@ -23,10 +23,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import FlopCounter, axpy, dot
-from harness.optimizer import Optimizer, default_step
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter, axpy, dot
+from poleharness.optimizer import Optimizer, default_step
+from poleharness.params import Param
 
 RESTART = Param(
     "restart", None, "restart the directions with v = -g after this many iterations (default: the number of weights)",

@@ -38,11 +38,11 @@ import math
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import FlopCounter, axpy, dot
-from harness.nn.objective import Objective
-from harness.optimizer import Optimizer
-from harness.params import Param
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter, axpy, dot
+from poleharness.nn.objective import Objective
+from poleharness.optimizer import Optimizer
+from poleharness.params import Param
 
 #: The parameters scg and scgrbp share.
 SCALING = (

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
-from harness.nn.objective import Objective
-from plugins.optimizers.scg import SCALING, ScaledConjugateGradient
+from poleharness import hookimpl
+from poleharness.nn.objective import Objective
+from poleharness.plugins.optimizers.scg import SCALING, ScaledConjugateGradient
 
 
 class ScaledConjugateGradientRBackprop(ScaledConjugateGradient):

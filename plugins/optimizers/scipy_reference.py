@@ -16,9 +16,9 @@ from typing import ClassVar
 import numpy as np
 import scipy.optimize
 
-from harness import hookimpl
-from harness.budget import FlopBudgetExhausted
-from harness.optimizer import OptimizeResult, Optimizer
+from poleharness import hookimpl
+from poleharness.budget import FlopBudgetExhausted
+from poleharness.optimizer import OptimizeResult, Optimizer
 
 _OPTIONS = {
     "BFGS": {"gtol": 0.0, "maxiter": 10**9},

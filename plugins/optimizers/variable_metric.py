@@ -1,7 +1,7 @@
 """Variable metric optimizers (section 3.7.3): DFP and BFGS, each with lnsrch or linmin.
 
 One class, `VariableMetric`, parametrised by the inverse-Hessian update (`update`: "dfp" or
-"bfgs") and the line search (`line_search`: "lnsrch" or "linmin", from `harness.linesearch`);
+"bfgs") and the line search (`line_search`: "lnsrch" or "linmin", from `poleharness.linesearch`);
 the modules `bfgslnsrch`, `bfgslinmin`, `dfplnsrch` and `dfplinmin` each register a subclass.
 
 Each iteration searches along p = -B g from w (B the estimate of the inverse Hessian, g the
@@ -28,7 +28,7 @@ takes the gradient at its point (one more `grad`, charged). When a line search f
 point, B is reset to the identity; when that happens with B already the identity (a
 steepest-descent direction), the optimizer has converged and stops.
 
-Flops per iteration, besides the line search's own (see `harness.linesearch`): p = -B g,
+Flops per iteration, besides the line search's own (see `poleharness.linesearch`): p = -B g,
 matvec(n, n) + n; s and d, 2n; B d, matvec(n, n); s^T d, d^T B d, |s|^2 and |d|^2, 4 dot(n); the
 skip test, 4; unless skipped, the update, `dfp_update_flops(n)` or `bfgs_update_flops(n)` (the
 multiplies and adds of its outer products). At the start: one f_and_grad; for lnsrch, stpmax
@@ -44,11 +44,11 @@ from typing import ClassVar
 
 import numpy as np
 
-from harness.budget import FlopCounter, dot, matvec
-from harness.linesearch import linmin, lnsrch
-from harness.nn.objective import Objective
-from harness.optimizer import Optimizer, default_step
-from harness.params import Param
+from poleharness.budget import FlopCounter, dot, matvec
+from poleharness.linesearch import linmin, lnsrch
+from poleharness.nn.objective import Objective
+from poleharness.optimizer import Optimizer, default_step
+from poleharness.params import Param
 
 
 def dfp_update_flops(n: int) -> int:

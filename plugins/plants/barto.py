@@ -29,9 +29,9 @@ from types import MappingProxyType
 import numpy as np
 from numba import njit, prange
 
-from harness import hookimpl
-from harness.params import Param
-from harness.plant import SimulatedPlant, Start
+from poleharness import hookimpl
+from poleharness.params import Param
+from poleharness.plant import SimulatedPlant, Start
 
 THESIS, FLORIAN = 0.0, 1.0
 _FRICTION = {"thesis": THESIS, "florian": FLORIAN}

@@ -11,9 +11,9 @@ import math
 
 import numpy as np
 
-from harness import hookimpl
-from harness.params import Param
-from harness.task import TrainingTask
+from poleharness import hookimpl
+from poleharness.params import Param
+from poleharness.task import TrainingTask
 
 MEANS = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0]])
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness import hookimpl
-from harness.task import TrainingTask
+from poleharness import hookimpl
+from poleharness.task import TrainingTask
 
 
 class Encoder(TrainingTask):

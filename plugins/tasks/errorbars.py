@@ -15,13 +15,13 @@ from typing import Any
 
 import numpy as np
 
-from harness import hookimpl
-from harness.budget import FlopCounter
-from harness.nn.derivatives import error_bars
-from harness.nn.network import Network
-from harness.nn.objective import Objective
-from harness.params import Param
-from harness.task import TrainingTask
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter
+from poleharness.nn.derivatives import error_bars
+from poleharness.nn.network import Network
+from poleharness.nn.objective import Objective
+from poleharness.params import Param
+from poleharness.task import TrainingTask
 
 
 class ErrorBars(TrainingTask):

@@ -19,15 +19,15 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from harness import hookimpl
-from harness.budget import FlopCounter, axpy
-from harness.nn import backprop, losses
-from harness.nn.derivatives import FD_STEP
-from harness.nn.network import DERIVATIVE_FLOPS, Forward, Network, matmul
-from harness.nn.objective import Objective
-from harness.params import Param
-from harness.task import TrainingTask
-from plugins.tasks.functions import grid
+from poleharness import hookimpl
+from poleharness.budget import FlopCounter, axpy
+from poleharness.nn import backprop, losses
+from poleharness.nn.derivatives import FD_STEP
+from poleharness.nn.network import DERIVATIVE_FLOPS, Forward, Network, matmul
+from poleharness.nn.objective import Objective
+from poleharness.params import Param
+from poleharness.task import TrainingTask
+from poleharness.plugins.tasks.functions import grid
 
 
 @dataclass(frozen=True)

@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 
-from harness import hookimpl
-from harness.params import Param
-from harness.task import TrainingTask
-from plugins.plants.barto import Barto
+from poleharness import hookimpl
+from poleharness.params import Param
+from poleharness.task import TrainingTask
+from poleharness.plugins.plants.barto import Barto
 
 
 class SimPole(TrainingTask):

@@ -29,13 +29,13 @@ import time
 import numpy as np
 import pytest
 
-from harness.budget import FlopCounter
-from harness.decoder import find_box
-from harness.plant import outside
-from harness.registry import Registry
-from plugins.learners import ase_ace
-from plugins.learners.ase_ace import TINY, AseAce, act_step, learn_step
-from plugins.plants.barto import Barto
+from poleharness.budget import FlopCounter
+from poleharness.decoder import find_box
+from poleharness.plant import outside
+from poleharness.registry import Registry
+from poleharness.plugins.learners import ase_ace
+from poleharness.plugins.learners.ase_ace import TINY, AseAce, act_step, learn_step
+from poleharness.plugins.plants.barto import Barto
 
 SEED = 2024
 KERNEL_STEPS = 200_000  # learning steps per timed call, compiled
@@ -74,7 +74,7 @@ def py_step(s, u, p):
 
 
 def py_outside(s, bounds):
-    """`harness.plant.outside` in plain Python."""
+    """`poleharness.plant.outside` in plain Python."""
     for j in range(len(s)):
         if not (bounds[j][0] < s[j] < bounds[j][1]):
             return True
@@ -82,7 +82,7 @@ def py_outside(s, bounds):
 
 
 def py_box(s, edges, offsets, strides, low, high):
-    """`harness.decoder.find_box` in plain Python."""
+    """`poleharness.decoder.find_box` in plain Python."""
     box = 0
     for j in range(len(offsets) - 1):
         v = s[j]

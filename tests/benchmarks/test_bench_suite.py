@@ -8,9 +8,9 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from harness.bench import bench
-from harness.registry import Registry
-from harness.suite import discover, load
+from poleharness.bench import bench
+from poleharness.registry import Registry
+from poleharness.suite import discover, load
 
 SUITES = Path(__file__).parent.parent.parent / "tasks" / "training"
 

@@ -37,8 +37,8 @@ import numpy as np
 import pytest
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
-from harness.regulator import linear_trial, linear_trials
-from plugins.plants.barto import Barto
+from poleharness.regulator import linear_trial, linear_trials
+from poleharness.plugins.plants.barto import Barto
 
 SEED = 12345
 FORCE = 10.0

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from harness import hookimpl
-from plugins.plants.barto import Barto
+from poleharness import hookimpl
+from poleharness.plugins.plants.barto import Barto
 
 _FRICTIONLESS = ("mu_p", "mu_r")
 
