@@ -7,6 +7,12 @@ import os
 # up to 100-fold on a loaded machine. One thread unless the user says otherwise (before numpy).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# numba's and matplotlib's caches go to the per-user cache folder, never into the installation
+# (before either is imported: both read their folder from the environment).
+from poleharness import cache  # noqa: E402
+
+cache.configure()
+
 from importlib.metadata import PackageNotFoundError, version  # noqa: E402
 
 from poleharness.hookspecs import hookimpl  # noqa: E402
