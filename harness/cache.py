@@ -24,7 +24,8 @@ def user_cache_dir(environ: MutableMapping[str, str]) -> Path:
     if environ.get(CACHE_ENV):
         return Path(environ[CACHE_ENV]).expanduser()
     xdg = environ.get("XDG_CACHE_HOME", "")
-    base = Path(xdg) if os.path.isabs(xdg) else Path(os.path.expanduser("~")) / ".cache"
+    home = environ.get("HOME") or os.path.expanduser("~")  # no HOME: the password database's
+    base = Path(xdg) if os.path.isabs(xdg) else Path(home) / ".cache"
     return base / "poleharness"
 
 
