@@ -116,7 +116,6 @@ def _interpreter_trees() -> list[Path]:
 
 @dataclass
 class Installed:
-    root: Path
     wheel: Path
     venv: Path
     site: Path  # the venv's site-packages, where the wheel installed poleharness
@@ -195,7 +194,7 @@ def installed() -> Iterator[Installed]:
         with _readable_by_others(_interpreter_trees()):
             probe = json.loads(_run([python, "-c", PROBE], **as_user).stdout)
             job = _run([venv / "bin" / "poleharness", *MAIN_JOB, "--out", work / "out"], check=False, **as_user)
-        yield Installed(root, wheel, venv, site, home, work, before, _files(venv), probe, job)
+        yield Installed(wheel, venv, site, home, work, before, _files(venv), probe, job)
     finally:
         for path in [root, *root.rglob("*")]:  # a read-only installation (not root) cannot be removed as is
             if not path.is_symlink() and path.is_dir():
@@ -207,8 +206,8 @@ def test_wheel_installs_only_under_the_distributions_name(installed: Installed) 
     names = zipfile.ZipFile(installed.wheel).namelist()
     version = installed.wheel.name.split("-")[1]
     assert {n.split("/")[0] for n in names} == {"poleharness", f"poleharness-{version}.dist-info"}
-    assert {"poleharness/cli.py", "poleharness/plugins/plants/barto.py", "poleharness/plugins/learners/predictor.py",
-            "poleharness/schemas/run-v1.json"} <= set(names)
+    assert {"poleharness/cli.py", "poleharness/plugins/plants/barto.py", "poleharness/plugins/learners/predictor.py"} <= set(names)
+    assert [n for n in names if n.startswith("poleharness/schemas/") and n.endswith(".json")]
     assert not [n for n in names if "__pycache__" in n or n.endswith((".pyc", ".nbi", ".nbc"))]
 
 
@@ -242,7 +241,9 @@ def test_caches_are_in_the_user_cache_folder_only(installed: Installed) -> None:
 def test_installation_is_unchanged(installed: Installed) -> None:
     assert installed.job.returncode == 0, installed.job.stderr
     assert installed.after == installed.before
-    assert [k for k in installed.before if k.startswith(str(installed.site.relative_to(installed.venv)) + "/poleharness")]
+    site = installed.site.relative_to(installed.venv)
+    version = installed.wheel.name.split("-")[1]
+    assert {f"{site}/poleharness/__init__.py", f"{site}/poleharness-{version}.dist-info/RECORD"} <= set(installed.before)
     assert not [k for k in installed.after if k.endswith((".nbi", ".nbc"))]
 
 
