@@ -20,6 +20,7 @@ reported as steps only.
 from __future__ import annotations
 
 import math
+import operator
 from dataclasses import asdict, dataclass
 
 from poleharness.errors import HarnessError
@@ -47,28 +48,73 @@ class FlopBudgetExhausted(Exception):
     """Raised by `FlopCounter.charge` instead of spending flops the budget does not have."""
 
 
+class BudgetViolation(Exception):
+    """The harness found a budget broken: a flop total that went down or past its limit (changed
+    other than by `charge`), or an optimizer that cannot be bounded (see `poleharness.optimizer`)."""
+
+
 class FlopCounter:
     """Cumulative flops spent, with an optional limit that is never exceeded.
 
-    `charge` refuses (raises `FlopBudgetExhausted`, charging nothing) when the work would take the
-    total past the limit, so work stops *before* the budget would be exceeded.
+    `charge` is the only way to advance the total (compiled kernels too: the harness charges
+    `steps * flops_per_step` for them): `spent` and `limit` are read-only properties over private
+    slots, so `counter.spent += n` raises AttributeError. `charge` refuses (raises
+    `FlopBudgetExhausted`, charging nothing) when the work would take the total past the limit,
+    so work stops *before* the budget would be exceeded.
     """
 
+    __slots__ = ("_limit", "_spent")
+
     def __init__(self, limit: float | None = None) -> None:
-        self.limit = limit
-        self.spent = 0
+        self._limit = limit
+        self._spent = 0
+
+    @property
+    def limit(self) -> float | None:
+        return self._limit
+
+    @property
+    def spent(self) -> int:
+        return self._spent
 
     def charge(self, flops: int) -> None:
-        """Record `flops` more, or raise if that would exceed the limit."""
-        if self.limit is not None and self.spent + flops > self.limit:
-            raise FlopBudgetExhausted(f"{flops} more flops would exceed the budget of {self.limit:g}")
-        self.spent += flops
+        """Record `flops` more (a non-negative whole number), or raise if that would exceed the limit."""
+        flops = operator.index(flops)
+        if flops < 0:
+            raise ValueError(f"a flop charge cannot be negative, got {flops}")
+        if self._limit is not None and self._spent + flops > self._limit:
+            raise FlopBudgetExhausted(f"{flops} more flops would exceed the budget of {self._limit:g}")
+        self._spent += flops
 
     def affordable(self, flops_each: int) -> int | float:
         """How many units of work costing `flops_each` the remaining budget pays for."""
-        if self.limit is None or flops_each <= 0:
+        if self._limit is None or flops_each <= 0:
             return math.inf
-        return int((self.limit - self.spent) // flops_each)
+        return int((self._limit - self._spent) // flops_each)
+
+
+class FlopAudit:
+    """The harness's own check of a counter, called after every step, trial or optimizer iteration:
+    the total never decreases and never exceeds the limit the counter had when the audit began.
+
+    `check()` returns the checked total, or raises `BudgetViolation` (which ends the run as an error
+    of the plugin that was working). Control runs call it after each step or trial, training runs
+    after each optimizer iteration (`poleharness.optimizer.Progress`).
+    """
+
+    __slots__ = ("counter", "limit", "spent")
+
+    def __init__(self, counter: FlopCounter) -> None:
+        self.counter, self.limit, self.spent = counter, counter.limit, counter.spent
+
+    def check(self) -> int:
+        spent = self.counter.spent
+        if isinstance(spent, bool) or not isinstance(spent, int) or spent < self.spent:
+            raise BudgetViolation(f"the flop total went from {self.spent} to {spent!r}: it was changed other than by charging")
+        if self.limit is not None and spent > self.limit:
+            raise BudgetViolation(f"the flop total {spent} exceeds the budget of {self.limit:g}: it was changed other than by charging")
+        self.spent = spent
+        return spent
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from poleharness.nn.derivatives import check
 from poleharness.run import RunSpec, execute, setup, trajectory
 from poleharness.bench import bench
 from poleharness.suite import discover, load
-from poleharness.train import TrainSpec, prepare, train
+from poleharness.train import PluginFailure, TrainSpec, error_line, prepare, train
 from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
 
 app = typer.Typer(
@@ -326,6 +326,8 @@ def train_command(
     connectivity: Optional[str] = typer.Option(None, "--connectivity", help="layered or full (direct input-output links); the task's default if omitted."),
     output: Optional[str] = typer.Option(None, "--output", help="linear or softmax; the task's loss decides, so only a check."),
     max_flops: Optional[float] = typer.Option(None, "--max-flops", help="Flop budget (1e6 by default; 1e8 for classify)."),
+    max_wall_s: Optional[float] = typer.Option(None, "--max-wall-s", help="Stop after this many seconds (checked after every iteration)."),
+    max_iterations: Optional[int] = typer.Option(None, "--max-iterations", help="Stop after this many iterations."),
     seed: int = typer.Option(0, "--seed", help="Seed of the first run's initial weights."),
     runs: int = typer.Option(1, "--runs", help="Train seeds SEED..SEED+RUNS-1 and aggregate them (summary.json)."),
     param: list[str] = typer.Option([], "--param", help="Optimizer parameter NAME=VALUE (repeatable)."),
@@ -333,16 +335,23 @@ def train_command(
     out: Path = typer.Option(Path("out"), "--out", help="Folder for the result files."),
     as_json: bool = typer.Option(False, "--json", help="Print the result document (or, with --runs > 1, the summary) as JSON."),
 ) -> None:
-    """Train a network on a task with one optimizer under a flop budget; write JSON and CSV."""
+    """Train a network on a task with one optimizer under a flop budget; write JSON and CSV.
+    A run whose optimizer or task raised is written with stop reason "error" (one line on stderr
+    names the plugin); the other seeds still run, and the command then exits 1."""
     if runs < 1:
         raise HarnessError(f"--runs must be positive, got {runs}")
     registry = _registry()
     specs = [
         TrainSpec(task, optimizer, seed + k, hidden, activation, connectivity, output, max_flops,
-                  parse_assignments(task_param, "--task-param"), parse_assignments(param, "--param"))
+                  parse_assignments(task_param, "--task-param"), parse_assignments(param, "--param"),
+                  max_wall_s, max_iterations)
         for k in range(runs)
     ]
-    prepare(specs[0], registry)  # every name, parameter and the budget checked before work
+    try:
+        prepare(specs[0], registry)  # every name, parameter and the budget checked before work
+    except PluginFailure as exc:  # the same for every seed: no run to record
+        _say(err_console, f"error: {exc}")
+        raise typer.Exit(1)
     ensure_out_dir(out)
     documents, files = [], []
     with _progress() as progress:
@@ -351,12 +360,23 @@ def train_command(
             document = train(spec, registry, _command())
             documents.append(document)
             files.append(write_run(document, out))
+            if "error" in document:
+                _say(err_console, f"error: seed {spec.seed}: {error_line(document['error'])}")
             progress.update(bar, advance=1, status=f"seed {spec.seed}: error {document['metrics']['final_error']:.3g}")
     summary = _train_summary(documents, files) if runs > 1 else None
-    if _write_summary_or_json(summary, documents, out, as_json):
-        return
-    table = Table(title=f"{optimizer} on {task} ({documents[0]['network']['n_in']}-{hidden}-{documents[0]['network']['n_out']}, "
-                        f"{activation}, {documents[0]['network']['connectivity']})")
+    failed = any(d["stop_reason"] == "error" for d in documents)
+    if not _write_summary_or_json(summary, documents, out, as_json):
+        _print_train_table(documents, files, summary)
+    if failed:
+        raise typer.Exit(1)
+
+
+def _print_train_table(documents: list[dict], files: list[tuple[Path, Path]], summary: Optional[dict]) -> None:
+    """One row per seed, then the median over seeds (with --runs) and where the files went."""
+    first = documents[0]
+    net = first["network"]
+    table = Table(title=f"{first['optimizer']['name']} on {first['task']['name']} ({net['n_in']}-{net['n_hidden']}-{net['n_out']}, "
+                        f"{net['activation']}, {net['connectivity']})")
     for column in ("seed", "final error", "objective", "iterations", "flops", "wall s", "stop"):
         table.add_column(column, justify="left" if column == "stop" else "right", no_wrap=True)
     for d in documents:
@@ -365,21 +385,27 @@ def train_command(
                       f"{m['flops']:.3g}", f"{m['wall_s']:.2f}", d["stop_reason"])
     out_console.print(table)
     if summary is not None:
-        low, high = summary["ci"]
-        _say(out_console, f"median final error {summary['median_final_error']:.4g} (95% bootstrap CI {low:.4g} to {high:.4g})")
-    _say(out_console, "results: " + (str(files[0][0]) if runs == 1 else f"{runs} runs and summary.json in {out}"))
+        errors = f"; {summary['errors']} of {len(documents)} runs ended in an error" if summary["errors"] else ""
+        if summary["median_final_error"] is None:
+            _say(out_console, "no median final error: every run ended in an error")
+        else:
+            low, high = summary["ci"]
+            _say(out_console, f"median final error {summary['median_final_error']:.4g} (95% bootstrap CI {low:.4g} to {high:.4g})" + errors)
+    _say(out_console, "results: " + (str(files[0][0]) if len(files) == 1 else f"{len(files)} runs and summary.json in {files[0][0].parent}"))
 
 
 def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
-    errors = np.array([d["metrics"]["final_error"] for d in documents])
-    low, high = bootstrap_median_ci(errors, seed=documents[0]["seed"])
+    """The median final error over the seeds whose run did not end in an error, and the error count."""
+    errors = np.array([d["metrics"]["final_error"] for d in documents if d["stop_reason"] != "error"])
+    median_error, (low, high) = (median(errors), bootstrap_median_ci(errors, seed=documents[0]["seed"])) if errors.size else (None, (None, None))
     return {
         "schema": "poleharness/train-summary", "schema_version": 1, "command": documents[0]["command"],
         "poleharness_version": poleharness.__version__, "task": documents[0]["task"]["name"],
         "optimizer": documents[0]["optimizer"]["name"], "seeds": [d["seed"] for d in documents],
         "runs": [{"seed": d["seed"], "run_id": d["run_id"], "file": f[0].name, "final_error": d["metrics"]["final_error"],
-                  "flops": d["metrics"]["flops"]} for d, f in zip(documents, files)],
-        "median_final_error": median(errors), "ci": [low, high], "confidence": 0.95,
+                  "flops": d["metrics"]["flops"], "stop_reason": d["stop_reason"]} for d, f in zip(documents, files)],
+        "errors": len(documents) - errors.size,
+        "median_final_error": median_error, "ci": [low, high], "confidence": 0.95,
     }
 
 

@@ -1,26 +1,44 @@
-"""A training run: task + network + optimizer + seed + flop budget -> a result document.
+"""A training run: task + network + optimizer + seed + budgets -> a result document.
 
 The objective minimised is the task's (eqs 3.4-3.5, its misfit or log-probability form); the
 reported `final_error` and the curve's `training_error` are the error as the thesis reports it
 (section 3.9.4); both are recorded. The initial weights are drawn from N(0, 0.04) with the run's
 seed; the data are the task's own (fixed by the task's parameters), so seeds vary only the start.
+
+Budgets: flops (always; the task's default unless given), and optionally iterations and wall
+seconds, recorded under `budget` only when set (so the run ids of runs without them do not
+change); `poleharness.optimizer.Progress` checks them after every iteration.
+
+Failures stay contained: an exception from the optimizer's code (its `iterate`, or a budget it
+broke: `BudgetViolation`) or from the task's `extras` ends the run with stop_reason "error" and an
+`error` object naming the entry, its plugin, distribution and version, and the exception; the
+document keeps what was recorded until then, and `train` returns it (raising nothing). A plugin
+that fails while the run is being defined (the task's constructor and data, its network or
+objective, the optimizer's constructor) leaves no run to record: `prepare` raises `PluginFailure`,
+the same for every seed. User errors raise `HarnessError` before any work.
 """
 
 from __future__ import annotations
 
+import contextlib
+import math
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 import poleharness
-from poleharness.budget import FlopCounter
+from poleharness.budget import BudgetViolation, FlopCounter
 from poleharness.errors import HarnessError
+from poleharness.optimizer import Progress
 from poleharness.registry import Registry
 from poleharness.run import spec_id
+
+_KIND = {"optimizers": "optimizer", "tasks": "task"}
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -37,19 +55,64 @@ class TrainSpec:
     max_flops: float | None = None  # the task's default budget when None
     task_params: Mapping[str, Any] = field(default_factory=dict)
     optimizer_params: Mapping[str, Any] = field(default_factory=dict)
+    max_wall_s: float | None = None
+    max_iterations: int | None = None
+
+
+def error_record(registry: Registry, kind: str, name: str, exc: BaseException) -> dict[str, str]:
+    """The `error` object of a result document: which entry of which plugin raised what."""
+    plugin = registry.entry(kind, name).plugin
+    return {"kind": _KIND[kind], "entry": name, "plugin": plugin.name, "distribution": plugin.distribution,
+            "version": plugin.version, "type": type(exc).__name__, "message": str(exc)}
+
+
+def error_line(error: Mapping[str, str]) -> str:
+    """One line naming the entry, its plugin and the exception (for stderr)."""
+    message = " ".join(error["message"].split())
+    return (f"{error['kind']} {error['entry']!r} (plugin {error['plugin']!r}, {error['distribution']} "
+            f"{error['version']}) raised {error['type']}: {message}")
+
+
+class PluginFailure(Exception):
+    """A plugin's code raised while a training run was being defined; `error` is its record."""
+
+    def __init__(self, error: dict[str, str]) -> None:
+        super().__init__(error_line(error))
+        self.error = error
+
+
+def _plugin_call(registry: Registry, kind: str, name: str, call: Callable[[], T]) -> T:
+    """`call()`, with an exception of the plugin's code turned into `PluginFailure` naming it
+    (a `HarnessError` is the user's and passes through)."""
+    try:
+        return call()
+    except HarnessError:
+        raise
+    except Exception as exc:
+        raise PluginFailure(error_record(registry, kind, name, exc)) from exc
+
+
+def _check_limits(spec: TrainSpec) -> None:
+    if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
+        raise HarnessError(f"--seed must be a non-negative integer, got {spec.seed!r}")
+    wall, iterations = spec.max_wall_s, spec.max_iterations
+    if wall is not None and (isinstance(wall, bool) or not isinstance(wall, (int, float)) or not 0 < wall < math.inf):
+        raise HarnessError(f"--max-wall-s must be a positive number of seconds, got {wall!r}")
+    if iterations is not None and (isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1):
+        raise HarnessError(f"--max-iterations must be a positive whole number, got {iterations!r}")
 
 
 def prepare(spec: TrainSpec, registry: Registry):
-    """Resolve names, parameters and the network; check the budget pays for one evaluation."""
-    if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
-        raise HarnessError(f"--seed must be a non-negative integer, got {spec.seed!r}")
-    task = registry.get("tasks", spec.task)(**spec.task_params)
-    optimizer = registry.get("optimizers", spec.optimizer)(**spec.optimizer_params)
-    net = task.network(spec.hidden, spec.activation, spec.connectivity, spec.output)
+    """Resolve names, parameters and the network; check the budgets (flops pay for one evaluation)."""
+    _check_limits(spec)
+    task_cls, optimizer_cls = registry.get("tasks", spec.task), registry.get("optimizers", spec.optimizer)
+    task = _plugin_call(registry, "tasks", spec.task, lambda: task_cls(**spec.task_params))
+    optimizer = _plugin_call(registry, "optimizers", spec.optimizer, lambda: optimizer_cls(**spec.optimizer_params))
+    net = _plugin_call(registry, "tasks", spec.task, lambda: task.network(spec.hidden, spec.activation, spec.connectivity, spec.output))
     budget = float(spec.max_flops if spec.max_flops is not None else task.default_max_flops)
     if not budget > 0:
         raise HarnessError(f"--max-flops must be positive, got {budget:g}")
-    objective = task.objective(net, FlopCounter(budget))
+    objective = _plugin_call(registry, "tasks", spec.task, lambda: task.objective(net, FlopCounter(budget)))
     one = objective.f_flops() + objective.grad_flops()
     if budget < one:
         raise HarnessError(
@@ -61,12 +124,13 @@ def prepare(spec: TrainSpec, registry: Registry):
 
 def identity(spec: TrainSpec, task, optimizer, net, objective, budget: float) -> dict[str, Any]:
     """The fields that define a training run; its run id is a hash of them."""
+    limits = {"max_wall_s": spec.max_wall_s, "max_iterations": spec.max_iterations}
     return {
         "seed": spec.seed,
         "task": {"name": spec.task, "params": dict(task.params), "patterns": objective.patterns, "loss": task.loss},
         "network": {**asdict(net), "n_weights": net.n_weights},
         "optimizer": {"name": spec.optimizer, "params": dict(optimizer.params)},
-        "budget": {"max_flops": budget},
+        "budget": {"max_flops": budget, **{k: v for k, v in limits.items() if v is not None}},
     }
 
 
@@ -75,14 +139,33 @@ def run_id(defining: dict[str, Any]) -> str:
 
 
 def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, Any]:
-    """Run `spec` and return its result document (schema `harness/schemas/train-v1.json`)."""
+    """Run `spec` and return its result document (schema `harness/schemas/train-v1.json`); a
+    failure of the optimizer or the task's extras is recorded in it (stop_reason "error")."""
     task, optimizer, net, objective, budget = prepare(spec, registry)
     defining = identity(spec, task, optimizer, net, objective, budget)
     w0 = net.initial_weights(np.random.default_rng(np.random.SeedSequence(spec.seed)))
     started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
     t0, c0 = time.perf_counter(), time.process_time()
-    result = optimizer.minimize(objective, w0)
+    progress = Progress(objective, w0, spec.max_iterations, spec.max_wall_s)
+    error = None
+    try:
+        result = optimizer.minimize(objective, w0, progress=progress)
+        progress.check()  # the charges after the last iteration too
+    except Exception as exc:
+        error = error_record(registry, "optimizers", spec.optimizer, exc)
+        result = progress.result("error")
+        with contextlib.suppress(BudgetViolation):
+            progress.check()  # the charges made since the last iteration count, unless they broke the budget
     wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+    final_error, value = objective.training_error(result.w), result.f
+    if error is not None and progress.iterations < 0:  # no point recorded: the start's value, not charged
+        value = task.objective(net, FlopCounter()).f(result.w)
+    extras: dict[str, Any] = {}
+    if error is None:
+        try:
+            extras = task.extras(objective, result.w)
+        except Exception as exc:
+            error = error_record(registry, "tasks", spec.task, exc)
     return {
         "schema": "poleharness/train",
         "schema_version": 1,
@@ -92,17 +175,18 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         **defining,
-        "stop_reason": result.stop_reason,
+        "stop_reason": "error" if error is not None else result.stop_reason,
+        **({"error": error} if error is not None else {}),
         "iterations": result.iterations,
         "evaluations": {k: int(objective.evaluations.get(k, 0)) for k in ("f", "grad", "f_and_grad", "hvp")},
         "metrics": {
-            "final_error": objective.training_error(result.w),
-            "objective": result.f,
-            "flops": objective.flops.spent,
+            "final_error": final_error,
+            "objective": value,
+            "flops": progress.spent,
             "wall_s": wall_s,
             "cpu_s": cpu_s,
         },
         "curve": result.curve,
         "weights": result.w.tolist(),
-        "extras": task.extras(objective, result.w),
+        "extras": extras,
     }

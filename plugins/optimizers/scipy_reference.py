@@ -10,7 +10,6 @@ these references. Their tolerances are set to zero so that they run until the bu
 
 from __future__ import annotations
 
-import math
 from typing import ClassVar
 
 import numpy as np
@@ -18,7 +17,7 @@ import scipy.optimize
 
 from poleharness import hookimpl
 from poleharness.budget import FlopBudgetExhausted
-from poleharness.optimizer import OptimizeResult, Optimizer
+from poleharness.optimizer import OptimizeResult, Optimizer, Progress, StopOptimizing
 
 _OPTIONS = {
     "BFGS": {"gtol": 0.0, "maxiter": 10**9},
@@ -32,30 +31,26 @@ class ScipyReference(Optimizer):
 
     method: ClassVar[str]
 
-    def minimize(self, objective, w0, max_iterations=None) -> OptimizeResult:
-        curve: list[dict[str, float]] = []
-        last = [np.array(w0, dtype=np.float64), math.nan]
+    def minimize(self, objective, w0, max_iterations=None, progress=None) -> OptimizeResult:
+        """scipy's loop, with the harness's `Progress` recording and checking each of its iterates."""
+        progress = progress if progress is not None else Progress(objective, w0, max_iterations)
 
         def record(w: np.ndarray) -> None:
-            f = objective.f(w)  # the point scipy just evaluated: reused, not charged again
-            last[0], last[1] = np.array(w), f
-            curve.append({"iteration": len(curve), "flops": objective.flops.spent, "objective": f,
-                          "training_error": objective.training_error(w)})
-            if max_iterations is not None and len(curve) > max_iterations:
-                raise StopIteration
+            progress.record(w, objective.f(w))  # the point scipy just evaluated: reused, not charged again
 
         stop = "converged"
         try:
-            objective.f_and_grad(last[0])
-            record(last[0])
+            start = progress.w.copy()
+            objective.f_and_grad(start)
+            record(start)
             options = dict(_OPTIONS[self.method])
-            scipy.optimize.minimize(objective.f_and_grad, last[0], jac=True, method=self.method,
+            scipy.optimize.minimize(objective.f_and_grad, start, jac=True, method=self.method,
                                     callback=record, options=options)
         except FlopBudgetExhausted:
             stop = "flops"
-        except StopIteration:
-            stop = "iterations"
-        return OptimizeResult(last[0], float(last[1]), max(len(curve) - 1, 0), stop, curve)
+        except StopOptimizing as stopped:
+            stop = stopped.reason
+        return progress.result(stop)
 
 
 class ScipyBFGS(ScipyReference):
