@@ -158,7 +158,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
             progress.check()  # the charges made since the last iteration count, unless they broke the budget
     wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     final_error, value = objective.training_error(result.w), result.f
-    if error is not None and progress.iterations < 0:  # no point recorded: the start's value, not charged
+    if progress.iterations < 0:  # no point recorded (stopped or failed before the first): the start's value, not charged
         value = task.objective(net, FlopCounter()).f(result.w)
     extras: dict[str, Any] = {}
     if error is None:

@@ -9,8 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from poleharness.budget import Budget, FlopBudgetExhausted, FlopCounter, axpy, dot, matvec
+from poleharness.budget import Budget, BudgetViolation, FlopAudit, FlopBudgetExhausted, FlopCounter, axpy, dot, matvec
 from poleharness.errors import HarnessError
+from poleharness.optimizer import Curve
 from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
 
 
@@ -37,6 +38,69 @@ def test_unlimited_counter():
     counter = FlopCounter()
     counter.charge(10**12)
     assert counter.spent == 10**12 and counter.affordable(5) == math.inf
+
+
+def test_the_counter_advances_only_by_charging():
+    counter = FlopCounter(100)
+    counter.charge(40)
+    with pytest.raises(AttributeError):
+        counter.spent += 10**7
+    with pytest.raises(AttributeError):
+        counter.limit = 10**9
+    with pytest.raises(AttributeError):
+        counter.extra = 1  # slots: no new attributes either
+    with pytest.raises(ValueError, match="a flop charge cannot be negative, got -5"):
+        counter.charge(-5)
+    with pytest.raises(TypeError):
+        counter.charge(1.5)
+    counter.charge(np.int64(2))
+    assert (counter.spent, counter.limit) == (42, 100) and type(counter.spent) is int
+
+
+def test_audit_catches_a_total_changed_behind_the_counters_back():
+    counter = FlopCounter(100)
+    audit = FlopAudit(counter)
+    counter.charge(30)
+    assert audit.check() == 30
+    counter._spent = 20  # a plugin reaching into the private slot
+    with pytest.raises(BudgetViolation, match="the flop total went from 30 to 20"):
+        audit.check()
+    counter._spent, counter._limit = 150, 10**9
+    with pytest.raises(BudgetViolation, match="the flop total 150 exceeds the budget of 100"):
+        audit.check()
+    counter._spent = 50.5
+    with pytest.raises(BudgetViolation, match="went from 30 to 50.5"):
+        audit.check()
+    assert audit.spent == 30  # the last total that passed
+
+
+class _Errors:
+    """A stand-in objective whose training error names the iteration (w = [iteration])."""
+
+    def __init__(self) -> None:
+        self.evaluated: list[int] = []
+
+    def training_error(self, w):
+        self.evaluated.append(int(w[0]))
+        return float(w[0])
+
+
+@given(st.integers(2, 40), st.integers(1, 3000))
+def test_curve_keeps_at_most_its_limit_evenly_thinned_with_first_and_last(limit, n):
+    objective = _Errors()
+    curve = Curve(objective, limit)
+    for i in range(n):
+        curve.add(i, 10 * i, -float(i), np.array([float(i)]))
+    points = curve.to_list()
+    iterations = [p["iteration"] for p in points]
+    assert len(points) <= limit and iterations[0] == 0 and iterations[-1] == n - 1
+    assert all(p["training_error"] == p["iteration"] == p["flops"] / 10 == -p["objective"] for p in points)
+    if n <= limit:
+        assert iterations == list(range(n))  # a short run keeps its whole curve
+    else:
+        assert len(points) > limit // 2 - 1  # thinned, not emptied
+        assert all(i % curve.stride == 0 for i in iterations[:-1]) and iterations == sorted(set(iterations))
+    assert len(objective.evaluated) <= limit * (1 + math.log2(n)) + 1  # errors only for points kept, not all n
 
 
 @pytest.mark.parametrize(

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from poleharness.results import read
+from poleharness.results import read, validate
 from poleharness.train import TrainSpec, prepare, train
 
 TASKS = ["sin", "abs", "xor", "10encoder", "simpole", "classify", "munro", "errorbars"]
@@ -201,3 +204,279 @@ def test_shipped_control_task_files_expand(registry):
     assert fig64.spec.budget.max_trials == 50_000 and not fig64.spec.stop_on_success
     fig55 = {p.run_id for p in planned if p.job.suite == "fig6.5-simplex"}
     assert fig55 <= {p.run_id for p in planned if p.job.suite == "policy-search-comparison"}  # shared runs
+
+
+# --- budgets the harness enforces, and failures that stay inside the plugin (issue 8, items 5-6) ---
+
+MISBEHAVING = """
+import numpy as np
+from poleharness import hookimpl
+from poleharness.optimizer import Optimizer
+from poleharness.plugins.tasks.xor import Xor
+
+
+class SelfCharging(Optimizer):
+    name = "self-charging"
+    description = "adds to the flop counter's total itself"
+
+    def iterate(self, objective, w0):
+        f, g = objective.f_and_grad(w0)
+        yield w0, f
+        while True:
+            objective.flops.spent += 10**7
+            yield w0, f
+
+
+class NeverCharging(Optimizer):
+    name = "never-charging"
+    description = "yields for ever without evaluating"
+
+    def iterate(self, objective, w0):
+        while True:
+            yield w0, 1.0
+
+
+class Raising(Optimizer):
+    name = "raising"
+    description = "gradient steps, then raises on seeds whose first weight exceeds 0.3"
+
+    def iterate(self, objective, w0):
+        w = w0
+        for _ in range(3):
+            f, g = objective.f_and_grad(w)
+            yield w, f
+            w = w - 0.01 * g
+        if w0[0] > 0.3:
+            raise ValueError("boom\\nat iteration 3")
+        yield w, objective.f(w)
+
+
+class NoData(Xor):
+    name = "no-data"
+    description = "a task whose data cannot be made"
+
+    def data(self):
+        raise RuntimeError("the data file is missing")
+
+
+@hookimpl
+def register_optimizers(register):
+    for cls in (SelfCharging, NeverCharging, Raising):
+        register(cls)
+
+
+@hookimpl
+def register_tasks(register):
+    register(NoData)
+"""
+
+
+@pytest.fixture
+def misbehaving(tmp_path, monkeypatch):
+    """A fake installed distribution, misbehaving-optimizers 0.1, with the plugin `misbehaving`."""
+    from plugin_factory import install_fake_plugin
+
+    site = tmp_path / "site"
+    install_fake_plugin(site, "misbehaving-optimizers", "0.1", {"misbehaving": "misbehaving_optimizers"},
+                        {"misbehaving_optimizers": MISBEHAVING})
+    monkeypatch.syspath_prepend(str(site))
+    return tmp_path / "out"
+
+
+def _train_cli(cli, out, *args):
+    return cli("train", "--task", "xor", "--max-flops", "1e5", "--out", str(out), "--json", *args)
+
+
+def test_self_charging_optimizer_cannot_overspend(cli, misbehaving):
+    r = _train_cli(cli, misbehaving, "--optimizer", "self-charging")
+    assert r.code == 1
+    doc = r.json()
+    assert doc["stop_reason"] == "error" and doc["metrics"]["flops"] <= 1e5 and doc["iterations"] == 0
+    assert doc["error"] == {"kind": "optimizer", "entry": "self-charging", "plugin": "misbehaving",
+                            "distribution": "misbehaving-optimizers", "version": "0.1", "type": "AttributeError",
+                            "message": doc["error"]["message"]}
+    assert "spent" in doc["error"]["message"]
+    assert r.err.startswith("error: seed 0: optimizer 'self-charging' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
+                            "raised AttributeError:") and r.err.count("\n") == 1
+    (path,) = misbehaving.glob("xor-self-charging-seed0-*.json")
+    assert read(path) == doc
+
+
+@pytest.mark.parametrize("args, stop, budget", [
+    (["--max-iterations", "50"], "iterations", {"max_flops": 1e5, "max_iterations": 50}),
+    (["--max-wall-s", "0.2"], "wall", {"max_flops": 1e5, "max_wall_s": 0.2}),
+])
+def test_never_charging_optimizer_stops_at_its_iteration_or_wall_budget(cli, misbehaving, args, stop, budget):
+    from poleharness.optimizer import CURVE_POINTS
+
+    r = _train_cli(cli, misbehaving, "--optimizer", "never-charging", *args)
+    assert r.code == 0, r.err
+    doc = r.json()
+    assert (doc["stop_reason"], doc["budget"], doc["metrics"]["flops"]) == (stop, budget, 0)
+    assert len(doc["curve"]) <= CURVE_POINTS and doc["curve"][-1]["iteration"] == doc["iterations"]
+    if stop == "iterations":
+        assert doc["iterations"] == 50 and [c["iteration"] for c in doc["curve"]] == list(range(51))
+
+
+def test_never_charging_optimizer_without_wall_or_iteration_budget_ends_in_an_error(cli, misbehaving):
+    from poleharness.optimizer import STALL_ITERATIONS
+
+    r = _train_cli(cli, misbehaving, "--optimizer", "never-charging")
+    assert r.code == 1
+    doc = r.json()
+    assert doc["stop_reason"] == "error" and doc["iterations"] == STALL_ITERATIONS
+    assert (doc["error"]["type"], doc["error"]["entry"]) == ("BudgetViolation", "never-charging")
+    assert doc["error"]["message"].startswith("the optimizer made no evaluation (no flop charge) in 10,000 iterations")
+    assert doc["budget"] == {"max_flops": 1e5}
+
+
+def test_raising_optimizer_fails_alone_and_the_other_seeds_run(cli, misbehaving):
+    r = _train_cli(cli, misbehaving, "--optimizer", "raising", "--seed", "2", "--runs", "3")
+    assert r.code == 1
+    assert r.err == ("error: seed 3: optimizer 'raising' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
+                     "raised ValueError: boom at iteration 3\n")
+    summary = r.json()
+    assert summary["errors"] == 1 and [run["stop_reason"] for run in summary["runs"]] == ["converged", "error", "converged"]
+    fine = sorted(run["final_error"] for run in summary["runs"] if run["stop_reason"] != "error")
+    assert summary["median_final_error"] == float(np.median(fine))
+    docs = {d["seed"]: d for d in map(read, misbehaving.glob("xor-raising-seed*.json"))}
+    assert sorted(docs) == [2, 3, 4]
+    failed = docs[3]
+    assert failed["error"]["message"] == "boom\nat iteration 3" and failed["iterations"] == 2 and len(failed["curve"]) == 3
+    assert failed["metrics"]["flops"] == failed["curve"][-1]["flops"] > 0
+    assert failed["metrics"]["final_error"] == failed["curve"][-1]["training_error"]
+    assert all("error" not in docs[s] and docs[s]["iterations"] == 3 for s in (2, 4))
+
+
+def test_a_task_whose_data_fails_is_one_line_and_exit_1(cli, misbehaving):
+    r = cli("train", "--task", "no-data", "--optimizer", "scg", "--out", str(misbehaving))
+    assert r.code == 1 and r.err == ("error: task 'no-data' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
+                                     "raised RuntimeError: the data file is missing\n")
+    assert not misbehaving.exists()
+
+
+def test_train_budget_options_are_checked_before_work(cli, tmp_path):
+    r = cli("train", "--task", "xor", "--optimizer", "scg", "--max-wall-s", "0", "--out", str(tmp_path / "o"))
+    assert r.code == 2 and r.err == "error: --max-wall-s must be a positive number of seconds, got 0.0\n"
+    r = cli("train", "--task", "xor", "--optimizer", "scg", "--max-iterations", "-1", "--out", str(tmp_path / "o"))
+    assert r.code == 2 and r.err == "error: --max-iterations must be a positive whole number, got -1\n"
+
+
+def test_budgets_not_given_leave_the_run_id_unchanged(registry):
+    base = TrainSpec("xor", "scg", max_flops=2e4)
+    doc = train(base, registry, ["test"])
+    limited = train(TrainSpec("xor", "scg", max_flops=2e4, max_iterations=10**6, max_wall_s=1e6), registry, ["test"])
+    assert doc["budget"] == {"max_flops": 2e4} and limited["budget"] == {"max_flops": 2e4, "max_iterations": 10**6, "max_wall_s": 1e6}
+    assert limited["run_id"] != doc["run_id"] and limited["metrics"]["final_error"] == doc["metrics"]["final_error"]
+    assert doc["run_id"] == train(base, registry, ["again"])["run_id"]
+
+
+def test_reference_results_are_reproduced(registry):
+    """Rows of results/training/summary.csv (the thesis comparisons) come out the same, run id included."""
+    from pathlib import Path
+
+    rows = {r["run_id"]: r for r in csv.DictReader((Path(__file__).parent.parent / "results" / "training" / "summary.csv").open())}
+    for spec in (TrainSpec("sin", "gdmom", seed=0), TrainSpec("xor", "rprop", seed=3)):
+        doc = train(spec, registry, ["test"])
+        row = rows[doc["run_id"]]
+        assert (doc["metrics"]["final_error"], doc["metrics"]["flops"], doc["iterations"], doc["stop_reason"]) == (
+            float(row["final_error"]), int(row["flops"]), int(row["iterations"]), row["stop_reason"])
+
+
+@pytest.fixture(scope="module")
+def own_registry():
+    """A registry of the built-ins that tests may add entries to (the session's stays as installed)."""
+    from poleharness.registry import Registry
+
+    return Registry.load(strict=True)
+
+
+def _add(registry, kind, cls):
+    from poleharness.registry import PluginInfo
+
+    if cls.name not in registry.names(kind):
+        registry.add(kind, cls, PluginInfo("test-plugin", "test-dist", "9.9", "tests"))
+
+
+def _optimizers():
+    """Two misbehaving optimizers for in-process runs: one writes the counter's private total
+    (past the read-only `spent`), one never evaluates."""
+    from poleharness.optimizer import Optimizer
+
+    class SlotWriter(Optimizer):
+        name = "slot-writer"
+        description = "writes the counter's private total"
+
+        def iterate(self, objective, w0):
+            f, g = objective.f_and_grad(w0)
+            yield w0, f
+            objective.flops._spent += 10**7
+            yield w0, f
+
+    class Idle(Optimizer):
+        name = "idle"
+        description = "yields for ever without evaluating"
+
+        def iterate(self, objective, w0):
+            while True:
+                yield w0, 0.5
+
+    return SlotWriter, Idle
+
+
+def test_an_optimizer_writing_the_private_total_ends_in_an_error_and_cannot_raise_the_recorded_flops(own_registry):
+    slot_writer, _ = _optimizers()
+    _add(own_registry, "optimizers", slot_writer)
+    doc = train(TrainSpec("xor", "slot-writer", max_flops=1e5), own_registry, ["test"])
+    assert doc["stop_reason"] == "error" and doc["error"]["type"] == "BudgetViolation"
+    assert doc["error"]["message"].startswith("the flop total 10000") and "exceeds the budget of 100000" in doc["error"]["message"]
+    assert (doc["error"]["plugin"], doc["error"]["distribution"], doc["error"]["version"]) == ("test-plugin", "test-dist", "9.9")
+    assert doc["metrics"]["flops"] == doc["curve"][0]["flops"] < 1e5
+    validate(doc)
+
+
+def test_a_task_whose_extras_raise_records_the_error_against_the_task(own_registry):
+    from poleharness.plugins.tasks.xor import Xor
+
+    class BadExtras(Xor):
+        name = "bad-extras"
+        description = "extras raise"
+
+        def extras(self, objective, w):
+            raise KeyError("figure")
+
+    _add(own_registry, "tasks", BadExtras)
+    doc = train(TrainSpec("bad-extras", "scg", max_flops=2e4), own_registry, ["test"])
+    assert doc["stop_reason"] == "error" and doc["extras"] == {}
+    assert {k: doc["error"][k] for k in ("kind", "entry", "type", "message")} == {
+        "kind": "task", "entry": "bad-extras", "type": "KeyError", "message": "'figure'"}
+    validate(doc)
+
+
+@given(st.data())
+@settings(max_examples=25)
+def test_budgets_hold_for_any_budget_and_optimizer(own_registry, data):
+    """metrics.flops <= budget.max_flops, the iterations and curve within their bounds, whatever runs."""
+    import poleharness.optimizer
+
+    for cls in _optimizers():
+        _add(own_registry, "optimizers", cls)
+    optimizer = data.draw(st.sampled_from(own_registry.names("optimizers")))
+    one = prepare(TrainSpec("xor", "gd", max_flops=1e300), own_registry)[3]
+    evaluation = one.f_flops() + one.grad_flops()
+    max_flops = data.draw(st.integers(evaluation, 60 * evaluation))
+    max_iterations = data.draw(st.one_of(st.none(), st.integers(1, 200)))
+    points = data.draw(st.integers(2, 12))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(poleharness.optimizer, "CURVE_POINTS", points)
+        mp.setattr(poleharness.optimizer, "STALL_ITERATIONS", 500)
+        doc = train(TrainSpec("xor", optimizer, max_flops=float(max_flops), max_iterations=max_iterations), own_registry, ["test"])
+    validate(doc)
+    assert doc["metrics"]["flops"] <= doc["budget"]["max_flops"] == max_flops
+    assert len(doc["curve"]) <= points
+    assert max_iterations is None or doc["iterations"] <= max_iterations
+    assert math.isfinite(doc["metrics"]["objective"])  # also when the budget ended the run before a first point
+    flops = [c["flops"] for c in doc["curve"]]
+    assert flops == sorted(flops) and all(f <= doc["metrics"]["flops"] for f in flops)
+    assert [c["iteration"] for c in doc["curve"][-1:]] == ([doc["iterations"]] if flops else [])
+    assert (doc["stop_reason"] == "error") == (optimizer == "slot-writer" or (optimizer == "idle" and max_iterations is None))
