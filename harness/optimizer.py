@@ -15,6 +15,7 @@ What the harness checks after every iteration, whatever the optimizer does:
   no arithmetic: it would never reach the flop budget) ends in `BudgetViolation` when the run has
   no wall or iteration budget to end it; with either budget it simply runs until that budget.
 - The curve stays bounded: at most `CURVE_POINTS` points however many iterations run (`Curve`).
+The checks run between iterations: one iteration that never returns cannot be stopped in-process.
 An exception from the optimizer (or `BudgetViolation`) propagates out of `minimize`; the caller's
 `Progress` still holds what was recorded until then (a training run writes it as an error).
 """
@@ -64,7 +65,7 @@ class Curve:
     Every point is kept until `limit` are held; when one more arrives, every other point is
     dropped and the stride doubles, so the curve keeps the iterations that are multiples of the
     stride — evenly spaced, iteration 0 always among them — plus the last point. A run of at most
-    `limit` iterations keeps its whole curve. The training error (an uncharged forward pass) is
+    `limit` points keeps its whole curve. The training error (an uncharged forward pass) is
     computed only for the points kept.
     """
 
@@ -138,7 +139,11 @@ class Progress:
 
 
 class Optimizer:
-    """Base of registered optimizers; configured by `__init__(**overrides)` of `parameters`."""
+    """Base of registered optimizers; configured by `__init__(**overrides)` of `parameters`.
+
+    An optimizer writes `iterate`; one that must drive its own loop (the scipy references) may
+    override `minimize`, with the same signature, handing every iterate to `progress.record`.
+    """
 
     name: ClassVar[str]
     description: ClassVar[str]

@@ -70,7 +70,7 @@ def error_line(error: Mapping[str, str]) -> str:
     """One line naming the entry, its plugin and the exception (for stderr)."""
     message = " ".join(error["message"].split())
     return (f"{error['kind']} {error['entry']!r} (plugin {error['plugin']!r}, {error['distribution']} "
-            f"{error['version']}) raised {error['type']}: {message}")
+            f"{error['version']}) failed: {error['type']}: {message}")
 
 
 class PluginFailure(Exception):

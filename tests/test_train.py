@@ -297,7 +297,7 @@ def test_self_charging_optimizer_cannot_overspend(cli, misbehaving):
                             "message": doc["error"]["message"]}
     assert "spent" in doc["error"]["message"]
     assert r.err.startswith("error: seed 0: optimizer 'self-charging' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                            "raised AttributeError:") and r.err.count("\n") == 1
+                            "failed: AttributeError:") and r.err.count("\n") == 1
     (path,) = misbehaving.glob("xor-self-charging-seed0-*.json")
     assert read(path) == doc
 
@@ -334,7 +334,7 @@ def test_raising_optimizer_fails_alone_and_the_other_seeds_run(cli, misbehaving)
     r = _train_cli(cli, misbehaving, "--optimizer", "raising", "--seed", "2", "--runs", "3")
     assert r.code == 1
     assert r.err == ("error: seed 3: optimizer 'raising' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                     "raised ValueError: boom at iteration 3\n")
+                     "failed: ValueError: boom at iteration 3\n")
     summary = r.json()
     assert summary["errors"] == 1 and [run["stop_reason"] for run in summary["runs"]] == ["converged", "error", "converged"]
     fine = sorted(run["final_error"] for run in summary["runs"] if run["stop_reason"] != "error")
@@ -351,7 +351,7 @@ def test_raising_optimizer_fails_alone_and_the_other_seeds_run(cli, misbehaving)
 def test_a_task_whose_data_fails_is_one_line_and_exit_1(cli, misbehaving):
     r = cli("train", "--task", "no-data", "--optimizer", "scg", "--out", str(misbehaving))
     assert r.code == 1 and r.err == ("error: task 'no-data' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                                     "raised RuntimeError: the data file is missing\n")
+                                     "failed: RuntimeError: the data file is missing\n")
     assert not misbehaving.exists()
 
 
