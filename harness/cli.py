@@ -251,7 +251,7 @@ def _summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
     low, high = bootstrap_median_ci(values, seed=first["seed"])
     return {
         "schema": "poleharness/summary",
-        "schema_version": 1,
+        "schema_version": 2,
         "command": first["command"],
         "poleharness_version": poleharness.__version__,
         "plant": first["plant"]["name"],
@@ -374,7 +374,7 @@ def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dic
     errors = np.array([d["metrics"]["final_error"] for d in documents])
     low, high = bootstrap_median_ci(errors, seed=documents[0]["seed"])
     return {
-        "schema": "poleharness/train-summary", "schema_version": 1, "command": documents[0]["command"],
+        "schema": "poleharness/train-summary", "schema_version": 2, "command": documents[0]["command"],
         "poleharness_version": poleharness.__version__, "task": documents[0]["task"]["name"],
         "optimizer": documents[0]["optimizer"]["name"], "seeds": [d["seed"] for d in documents],
         "runs": [{"seed": d["seed"], "run_id": d["run_id"], "file": f[0].name, "final_error": d["metrics"]["final_error"],

@@ -3,14 +3,25 @@ network variant and flop budget, one line per optimizer (the median over seeds, 
 3.9-3.22; total flops against CPU seconds per run (figure 3.6); medians.md, the table of
 median final errors per task, network and optimizer; and for control runs the eq 5.2 trace of
 trial durations per seed (figures 2.3, 2.4) and the histogram of durations (figure 2.5).
+
+Result documents are untrusted data (`poleharness.results.read`): a file that is not a result
+document is skipped and a rejected one named, each with a one-line note on stderr. No path is
+built from a name inside a document: figure names use `slug`. Figures and tables are written
+atomically; temporary files a killed report left in `--out` are removed first. A non-finite
+value (null in the document, listed in its `nonfinite`) shows as NONFINITE_MARK in tables and as
+a gap in curves.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import math
+import re
+import sys
 import warnings
 from collections import Counter, defaultdict
+from collections.abc import Callable
 from pathlib import Path
 
 import matplotlib
@@ -20,17 +31,47 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from poleharness.errors import HarnessError  # noqa: E402
-from poleharness.results import atomic_write, read  # noqa: E402
+from poleharness.results import TEMP_SUFFIX, NotAResult, atomic_write, read, restore_nonfinite  # noqa: E402
 from poleharness.stats import bootstrap_median_ci, median, trace, trials_or_inf  # noqa: E402
 
 
-def load_results(results_dir: Path) -> tuple[list[dict], list[dict]]:
-    """Every training and control result document below `results_dir` (bench's runs/ included)."""
+#: How a non-finite value (NaN or infinity, written as null and listed in `nonfinite`) shows in
+#: medians.md and control-table.md.
+NONFINITE_MARK = "\u2014"
+#: Figure names: at most this many characters of a slug.
+SLUG_MAX = 60
+
+
+def slug(name: str) -> str:
+    """A file-name-safe form of a name taken from a document: lowercase [a-z0-9._-], no leading
+    dot or dash, at most SLUG_MAX characters, plus a short hash of the name unless it is the
+    name itself (so two names never share a slug)."""
+    safe = re.sub(r"[^a-z0-9._-]+", "-", name.lower()).lstrip(".-")[:SLUG_MAX]
+    if safe == name:
+        return safe
+    return f"{safe[:SLUG_MAX - 9]}-{hashlib.sha256(name.encode()).hexdigest()[:8]}".lstrip("-")
+
+
+def _note(message: str) -> None:
+    print(f"poleharness report: {message}", file=sys.stderr)
+
+
+def load_results(results_dir: Path, note: Callable[[str], None] = _note) -> tuple[list[dict], list[dict]]:
+    """Every training and control result document below `results_dir` (bench's runs/ included),
+    with non-finite values restored; other JSON files are skipped and rejected ones named, each
+    with one `note`."""
     if not results_dir.is_dir():
         raise HarnessError(f"no such results folder: {results_dir}")
     training, control = [], []
     for path in sorted(results_dir.rglob("*.json")):
-        document = read(path)
+        try:
+            document = restore_nonfinite(read(path))
+        except NotAResult:
+            note(f"skipped {path}: not a poleharness result document")
+            continue
+        except HarnessError as exc:
+            note(f"rejected {exc}")
+            continue
         if document["schema"] == "poleharness/train":
             training.append(document)
         elif document["schema"] == "poleharness/run":
@@ -52,10 +93,13 @@ def _params_text(document: dict) -> str:
 
 def median_curve(documents: list[dict], grid: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Median, min and max over seeds of the training error reached by each flop count."""
-    values = []
+    values = [np.full(grid.shape, np.nan)]  # a run with an empty curve adds nothing
     for d in documents:
+        if not d["curve"]:
+            continue
         flops = np.array([c["flops"] for c in d["curve"]], dtype=float)
-        error = np.array([c["training_error"] for c in d["curve"]])
+        error = np.array([c["training_error"] for c in d["curve"]], dtype=float)
+        error[~np.isfinite(error)] = np.nan  # a gap, not a point at infinity
         idx = np.searchsorted(flops, grid, side="right") - 1
         values.append(np.where(idx >= 0, error[np.clip(idx, 0, None)], np.nan))
     stack = np.array(values)
@@ -66,21 +110,40 @@ def median_curve(documents: list[dict], grid: np.ndarray) -> tuple[np.ndarray, n
 
 def write_medians(panels: dict, out: Path) -> Path:
     """medians.md: per task and network variant, each optimizer's median final error over seeds,
-    best first, with its ratio to the best — the comparison table of the bench."""
+    best first, with its ratio to the best — the comparison table of the bench. A non-finite
+    final error counts as worse than every finite one; a median or ratio that is not finite
+    shows as NONFINITE_MARK."""
     lines = ["| task | network | flops | optimizer | seeds | median final error | x best |",
              "|---|---|---|---|---|---|---|"]
     for (task, net, budget), by_optimizer in sorted(panels.items()):
-        medians = {label: float(np.median([d["metrics"]["final_error"] for d in runs])) for label, runs in by_optimizer.items()}
+        medians = {label: float(np.median([_finite_or_inf(d["metrics"]["final_error"]) for d in runs]))
+                   for label, runs in by_optimizer.items()}
         best = min(medians.values())
         for label, value in sorted(medians.items(), key=lambda kv: kv[1]):
             ratio = value / best if best > 0 else float("inf")
-            lines.append(f"| {task} | {net} | {budget:.0e} | {label} | {len(by_optimizer[label])} | {value:.3g} | {ratio:.3g} |")
+            lines.append(f"| {_cell(task)} | {net} | {budget:.0e} | {_cell(label)} | {len(by_optimizer[label])} | "
+                         f"{_number(value)} | {_number(ratio)} |")
     return atomic_write(out / "medians.md", "\n".join(lines) + "\n")
 
 
-def report(results_dir: Path, out: Path) -> list[Path]:
+def _finite_or_inf(value: float) -> float:
+    return value if math.isfinite(value) else math.inf
+
+
+def _number(value: float) -> str:
+    return f"{value:.3g}" if math.isfinite(value) else NONFINITE_MARK
+
+
+def _cell(text: str) -> str:
+    """A name from a document as one markdown table cell."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
+def report(results_dir: Path, out: Path, note: Callable[[str], None] = _note) -> list[Path]:
     """Every figure the results in `results_dir` call for; returns the files written."""
-    training, control = load_results(results_dir)
+    for stale in [*out.glob(f".*.png.*{TEMP_SUFFIX}"), *out.glob(f".*.md.*{TEMP_SUFFIX}")]:
+        stale.unlink(missing_ok=True)  # left by a report that was killed
+    training, control = load_results(results_dir, note)
     written = training_figures(training, out) if training else []
     return written + (control_figures(control, out) if control else [])
 
@@ -96,13 +159,14 @@ def control_figures(documents: list[dict], out: Path, tau: float = 0.2) -> list[
     configurations = Counter(key[:2] for key in groups)
     written = [control_table(groups, out)]
     for (plant, learner, params), runs in sorted(groups.items()):
-        tag = f"{plant}-{learner}"
+        tag = f"{slug(plant)}-{slug(learner)}"
         if configurations[(plant, learner)] > 1:  # several settings of one learner: tell them apart
             tag += "-" + hashlib.sha256(params.encode()).hexdigest()[:6]
         fig, ax = plt.subplots(figsize=(7, 4.5))
         searching = any("policy" in t for d in runs for t in d["trials"][:1])
         for d in sorted(runs, key=lambda d: d["seed"]):
-            seconds = np.array([t["seconds"] for t in d["trials"]])
+            seconds = np.array([t["seconds"] for t in d["trials"]], dtype=float)
+            seconds[~np.isfinite(seconds)] = np.nan  # a gap in the line
             # policy search: the duration of each trial, as figures 6.5-6.8; otherwise eq 5.2's trace
             shown = seconds if searching else trace(seconds, tau)
             ax.plot(np.arange(1, len(seconds) + 1), np.maximum(shown, 1e-2), lw=1, label=f"seed {d['seed']}")
@@ -114,18 +178,22 @@ def control_figures(documents: list[dict], out: Path, tau: float = 0.2) -> list[
         if len(runs) <= 12:
             ax.legend(fontsize=7, ncol=2)
         ax.grid(True, which="both", alpha=0.3)
-        written.append(_save(fig, out / f"trace-{tag}.png"))
+        written.append(_save(fig, out, f"trace-{tag}.png"))
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        seconds = np.array([t["seconds"] for d in runs for t in d["trials"]])
-        bins = np.geomspace(max(seconds.min(), 0.02), max(seconds.max(), 0.04) * 1.01, 40)
-        ax.hist(np.maximum(seconds, 0.02), bins=bins)
+        every = np.array([t["seconds"] for d in runs for t in d["trials"]], dtype=float)
+        seconds = every[np.isfinite(every)]
+        if seconds.size:
+            bins = np.geomspace(max(seconds.min(), 0.02), max(seconds.max(), 0.04) * 1.01, 40)
+            ax.hist(np.maximum(seconds, 0.02), bins=bins)
+            ax.set_yscale("log")  # so that the rare long trials show
         ax.set_xscale("log")
-        ax.set_yscale("log")  # so that the rare long trials show
         ax.set_xlabel("trial duration, s")
         ax.set_ylabel("trials")
-        ax.set_title(f"{learner} on {plant}: {len(seconds)} trials, longest {seconds.max():.3g} s")
+        longest = f", longest {seconds.max():.3g} s" if seconds.size else ""
+        odd = f", {every.size - seconds.size} non-finite" if every.size > seconds.size else ""
+        ax.set_title(f"{learner} on {plant}: {every.size} trials{longest}{odd}")
         ax.grid(True, alpha=0.3)
-        written.append(_save(fig, out / f"durations-{tag}.png"))
+        written.append(_save(fig, out, f"durations-{tag}.png"))
     return written
 
 
@@ -135,27 +203,29 @@ def control_table(groups: dict[tuple[str, str, str], list[dict]], out: Path) -> 
     infinitely many trials, so the median exists only when more than half succeed)."""
     lines = ["| plant | learner | settings | seeds | successes | median trials to success | 95% CI |",
              "|---|---|---|---|---|---|---|"]
-    show = lambda v: "inf" if math.isinf(v) else f"{v:g}"
+    show = lambda v: "inf" if math.isinf(v) else f"{v:g}"  # inf: never succeeded (not a NaN)
     settings: dict[str, list[dict]] = defaultdict(list)
     for (_plant, learner, _params), runs in groups.items():
         settings[learner].append(runs[0]["learner"]["params"])
     for (plant, learner, _params), runs in sorted(groups.items()):
         mine = runs[0]["learner"]["params"]
         varying = sorted(k for k in mine if len({repr(p.get(k)) for p in settings[learner]}) > 1)
-        params = ", ".join(f"{k}={mine[k]}" for k in varying) or "-"
+        params = _cell(", ".join(f"{k}={mine[k]}" for k in varying) or "-")
         values = trials_or_inf([d["metrics"]["trials_to_success"] for d in runs])
         low, high = bootstrap_median_ci(values, seed=0)
         successes = int(np.isfinite(values).sum())
-        lines.append(f"| {plant} | {learner} | {params} | {len(runs)} | {successes} | {show(median(values))} | "
+        lines.append(f"| {_cell(plant)} | {_cell(learner)} | {params} | {len(runs)} | {successes} | {show(median(values))} | "
                      f"{show(low)} to {show(high)} |")
     return atomic_write(out / "control-table.md", "\n".join(lines) + "\n")
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig, out: Path, name: str) -> Path:
+    """Write a figure to `out/name` atomically; `name` is built from slugs only."""
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
     plt.close(fig)
-    return path
+    return atomic_write(out / name, buffer.getvalue())
 
 
 def training_figures(documents: list[dict], out: Path) -> list[Path]:
@@ -177,7 +247,7 @@ def training_figures(documents: list[dict], out: Path) -> list[Path]:
     written = []
     for (task, net, top), by_optimizer in sorted(panels.items()):
         fig, ax = plt.subplots(figsize=(7, 4.5))
-        first = min(c["flops"] for runs in by_optimizer.values() for d in runs for c in d["curve"][:1])
+        first = min((c["flops"] for runs in by_optimizer.values() for d in runs for c in d["curve"][:1]), default=1)
         grid = np.geomspace(max(first, 1), top, 200)
         for label, runs in sorted(by_optimizer.items()):
             med, low, high = median_curve(runs, grid)
@@ -191,7 +261,7 @@ def training_figures(documents: list[dict], out: Path) -> list[Path]:
         ax.set_title(f"{task}, {net}, {top:.0e} flops")
         ax.legend(fontsize=7, ncol=2)
         ax.grid(True, which="both", alpha=0.3)
-        written.append(_save(fig, out / f"error-{task}-{net.replace(' ', '_')}-{top:.0e}.png"))
+        written.append(_save(fig, out, f"error-{slug(task)}-{net.replace(' ', '_')}-{top:.0e}.png"))
     written.append(write_medians(panels, out))
     fig, ax = plt.subplots(figsize=(6, 4.5))
     flops = np.array([d["metrics"]["flops"] for d in documents], dtype=float)
@@ -201,5 +271,5 @@ def training_figures(documents: list[dict], out: Path) -> list[Path]:
     ax.set_ylabel("CPU seconds")
     ax.set_title("flops against CPU seconds (figure 3.6)")
     ax.grid(True, alpha=0.3)
-    written.append(_save(fig, out / "flops-cpu.png"))
+    written.append(_save(fig, out, "flops-cpu.png"))
     return written

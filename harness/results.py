@@ -1,13 +1,24 @@
-"""Result documents: JSON Schema validation (on write and on read), atomic JSON and CSV files.
+"""Result documents: JSON Schema validation, the writer (non-finite values, digest, atomic JSON
+and CSV) and the one reader every consumer uses (results are untrusted data).
 
-Every run writes one JSON document (schema `harness/schemas/run-v1.json`) and one CSV of its
-per-trial curve; `--runs K` adds a summary document. Files appear whole or not at all: each is
-written to a temporary file in the same folder, flushed to disk and renamed into place.
+Every run writes one JSON document (schema `harness/schemas/run-v2.json` or `train-v2.json`)
+and one CSV of its curve; `--runs K` adds a summary document. `docs/results.md` documents every
+field of versions 1 and 2. Files appear whole or not at all: each is written to a temporary file
+in the same folder, flushed to disk and renamed into place; a run's CSV is written first and its
+JSON last, so the JSON marks a complete pair (a CSV without its JSON is treated as absent).
+
+The writer turns every NaN and infinity in a document into null and records it in `nonfinite`
+(JSON pointer -> "nan", "inf" or "-inf"), then stores a `digest` of the document. The reader
+bounds the file's size, refuses NaN and Infinity literals, validates against the schema the
+document's `schema` and `schema_version` name, and checks the digest; every rejection names the
+file.
 """
 
 from __future__ import annotations
 
+import copy
 import csv
+import hashlib
 import io
 import json
 import math
@@ -23,29 +34,54 @@ import jsonschema
 
 from poleharness.errors import HarnessError
 
+#: (schema, schema_version) -> the schema file shipped in `harness/schemas/`.
 SCHEMA_FILES = {
-    "poleharness/run": "run-v1.json",
-    "poleharness/summary": "summary-v1.json",
-    "poleharness/train": "train-v1.json",
-    "poleharness/train-summary": "train-summary-v1.json",
+    ("poleharness/run", 1): "run-v1.json",
+    ("poleharness/run", 2): "run-v2.json",
+    ("poleharness/summary", 1): "summary-v1.json",
+    ("poleharness/summary", 2): "summary-v2.json",
+    ("poleharness/train", 1): "train-v1.json",
+    ("poleharness/train", 2): "train-v2.json",
+    ("poleharness/train-summary", 1): "train-summary-v1.json",
+    ("poleharness/train-summary", 2): "train-summary-v2.json",
 }
+#: The version every producer writes; readers accept every version in SCHEMA_FILES.
+CURRENT_VERSION = 2
+#: Files larger than this are refused before they are parsed (64 MiB; the largest result a
+#: thesis suite writes is a few MiB).
+MAX_DOCUMENT_BYTES = 64 * 2**20
 RUN_CSV_HEADER = ("trial", "steps", "seconds", "flops")
 CURVE_CSV_HEADER = ("iteration", "flops", "objective", "training_error")
+_NONFINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
+
+
+class NotAResult(HarnessError):
+    """The file is JSON but not a poleharness result document (readers of a folder skip it)."""
 
 
 @cache
-def schema(kind: str) -> dict[str, Any]:
-    """The JSON Schema of a document kind, as shipped in the package."""
-    return json.loads(files("poleharness").joinpath("schemas", SCHEMA_FILES[kind]).read_text())
+def schema(kind: str, version: int = CURRENT_VERSION) -> dict[str, Any]:
+    """The JSON Schema of a document kind and version, as shipped in the package."""
+    return json.loads(files("poleharness").joinpath("schemas", SCHEMA_FILES[kind, version]).read_text())
+
+
+@cache
+def _validator(kind: str, version: int) -> jsonschema.Draft202012Validator:
+    return jsonschema.Draft202012Validator(schema(kind, version))
 
 
 def validate(document: Mapping[str, Any]) -> None:
-    """Raise HarnessError unless `document` is valid against the schema its `schema` field names."""
+    """Raise HarnessError unless `document` is valid against the schema its `schema` and
+    `schema_version` fields name (NotAResult when it names no poleharness schema)."""
     kind = document.get("schema") if isinstance(document, Mapping) else None
-    if kind not in SCHEMA_FILES:
-        raise HarnessError(f"not a poleharness result document (schema field: {kind!r})")
-    validator = jsonschema.Draft202012Validator(schema(kind))
-    error = jsonschema.exceptions.best_match(validator.iter_errors(document))
+    if not any(kind == k for k, _v in SCHEMA_FILES):
+        raise NotAResult(f"not a poleharness result document (schema field: {kind!r})")
+    version = document.get("schema_version")
+    if isinstance(version, bool) or (kind, version) not in SCHEMA_FILES:
+        known = ", ".join(str(v) for k, v in SCHEMA_FILES if k == kind)
+        raise HarnessError(f"invalid {kind} document at schema_version: {version!r} is not a version this "
+                           f"poleharness reads ({known})")
+    error = jsonschema.exceptions.best_match(_validator(kind, version).iter_errors(document))
     if error is not None:
         where = "/".join(str(p) for p in error.absolute_path) or "(top level)"
         raise HarnessError(f"invalid {kind} document at {where}: {error.message}")
@@ -62,13 +98,17 @@ def ensure_out_dir(path: Path) -> Path:
     return path
 
 
-def atomic_write(path: Path, text: str) -> Path:
+#: Temporary files of `atomic_write` are `.NAME.XXXXXXXX.tmp` in the target's folder.
+TEMP_SUFFIX = ".tmp"
+
+
+def atomic_write(path: Path, text: str | bytes) -> Path:
     """Write `text` to `path` so that readers see the old file or the new one, never a part."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; results are ordinary files
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(text.encode("utf-8") if isinstance(text, str) else text)
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
@@ -85,8 +125,19 @@ def _umask() -> int:
 
 
 def to_json(document: Mapping[str, Any]) -> str:
-    """Canonical JSON text of a document (NaN and infinity are not JSON, so they are refused)."""
+    """The JSON text of a document as written (NaN and infinity are not JSON, so they are refused)."""
     return json.dumps(document, indent=2, allow_nan=False) + "\n"
+
+
+def canonical_json(document: Mapping[str, Any]) -> str:
+    """The canonical text a digest hashes: sorted keys, no spaces, no NaN or infinity."""
+    return json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def digest(document: Mapping[str, Any]) -> str:
+    """"sha256:" + the hex SHA-256 of the canonical JSON of `document` without its `digest`."""
+    body = {k: v for k, v in document.items() if k != "digest"}
+    return "sha256:" + hashlib.sha256(canonical_json(body).encode("utf-8")).hexdigest()
 
 
 def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
@@ -97,6 +148,85 @@ def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
     return buffer.getvalue()
 
 
+def _escape(key: str) -> str:
+    return key.replace("~", "~0").replace("/", "~1")
+
+
+def _unescape(token: str) -> str:
+    return token.replace("~1", "/").replace("~0", "~")
+
+
+def pointer_tokens(pointer: str) -> list[str]:
+    """The reference tokens of an RFC 6901 JSON pointer ("" is the whole document)."""
+    if pointer and not pointer.startswith("/"):
+        raise ValueError(f"not a JSON pointer: {pointer!r}")
+    return [_unescape(t) for t in pointer.split("/")[1:]]
+
+
+def _nonfinite_name(value: float) -> str:
+    return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+
+
+def without_nonfinite(value: Any, pointer: str = "", found: dict[str, str] | None = None) -> tuple[Any, dict[str, str]]:
+    """A copy of a JSON-like value with every NaN and infinity replaced by None, and the
+    pointers (RFC 6901) where they were, each mapped to "nan", "inf" or "-inf"."""
+    found = {} if found is None else found
+    if isinstance(value, float) and not math.isfinite(value):
+        found[pointer] = _nonfinite_name(value)
+        return None, found
+    if isinstance(value, Mapping):
+        return {k: without_nonfinite(v, f"{pointer}/{_escape(str(k))}", found)[0] for k, v in value.items()}, found
+    if isinstance(value, (list, tuple)):
+        return [without_nonfinite(v, f"{pointer}/{i}", found)[0] for i, v in enumerate(value)], found
+    return value, found
+
+
+def _resolve(document: Any, pointer: str) -> tuple[Any, str | int]:
+    """The container holding the value at `pointer`, and its key or index (KeyError if absent)."""
+    tokens = pointer_tokens(pointer)
+    if not tokens:
+        raise KeyError(pointer)
+    node = document
+    for token in tokens[:-1]:
+        node = node[_index(node, token)]
+    return node, _index(node, tokens[-1])
+
+
+def _index(node: Any, token: str) -> str | int:
+    if isinstance(node, list):
+        if not token.isdigit() or (token != "0" and token.startswith("0")) or int(token) >= len(node):
+            raise KeyError(token)
+        return int(token)
+    if isinstance(node, dict) and token in node:
+        return token
+    raise KeyError(token)
+
+
+def restore_nonfinite(document: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of a document read back with its `nonfinite` values restored as floats (for
+    computing with it; `poleharness.report` shows them as its NONFINITE_MARK)."""
+    out = copy.deepcopy(dict(document))
+    for pointer, name in document.get("nonfinite", {}).items():
+        container, key = _resolve(out, pointer)
+        container[key] = _NONFINITE[name]
+    return out
+
+
+def seal(document: Mapping[str, Any]) -> dict[str, Any]:
+    """The document as it is written: non-finite values as null and listed in `nonfinite`, its
+    `digest` set (run and training documents of version 2 and later), and checked against its
+    schema."""
+    clean, found = without_nonfinite({k: v for k, v in document.items() if k not in ("digest", "nonfinite")})
+    marks = {**document.get("nonfinite", {}), **found}
+    if marks:
+        clean["nonfinite"] = dict(sorted(marks.items()))
+        _check_marks(clean)
+    validate(clean)
+    if "digest" in schema(clean["schema"], clean["schema_version"])["properties"]:
+        clean["digest"] = digest(clean)
+    return clean
+
+
 def run_stem(document: Mapping[str, Any]) -> str:
     """File name stem: what ran on what (plant and learner, or task and optimizer), seed, run id."""
     what = (document["plant"]["name"], document["learner"]["name"]) if "plant" in document else (
@@ -104,36 +234,102 @@ def run_stem(document: Mapping[str, Any]) -> str:
     return f"{what[0]}-{what[1]}-seed{document['seed']}-{document['run_id'][:8]}"
 
 
+def _curve_csv(document: Mapping[str, Any]) -> str:
+    """A run's CSV: per trial, or per iteration for a training run; non-finite values are written
+    as the text nan, inf or -inf (Python's float repr, which csv readers and numpy parse)."""
+    d = restore_nonfinite(document)
+    if "trials" in d:
+        rows: Iterable[Sequence[Any]] = ((t["trial"], t["steps"], repr(t["seconds"]), t["flops"]) for t in d["trials"])
+        return csv_text(RUN_CSV_HEADER, rows)
+    rows = ((c["iteration"], c["flops"], repr(c["objective"]), repr(c["training_error"])) for c in d["curve"])
+    return csv_text(CURVE_CSV_HEADER, rows)
+
+
 def write_run(document: Mapping[str, Any], out: Path) -> tuple[Path, Path]:
-    """Validate and write a run's JSON document and its CSV curve (per trial, or per
-    iteration for a training run) into folder `out`."""
-    validate(document)
-    stem = run_stem(document)
-    if "trials" in document:
-        header: Sequence[str] = RUN_CSV_HEADER
-        rows: Iterable[Sequence[Any]] = ((t["trial"], t["steps"], repr(t["seconds"]), t["flops"]) for t in document["trials"])
-    else:
-        header = CURVE_CSV_HEADER
-        rows = ((c["iteration"], c["flops"], repr(c["objective"]), repr(c["training_error"])) for c in document["curve"])
-    csv_path = atomic_write(out / f"{stem}.csv", csv_text(header, rows))
-    json_path = atomic_write(out / f"{stem}.json", to_json(document))
+    """Seal and write a run's JSON document and its CSV curve into folder `out`: both texts are
+    made first (a failure leaves neither file), then the CSV is written, then the JSON."""
+    sealed = seal(document)
+    stem = run_stem(sealed)
+    json_text, csv_body = to_json(sealed), _curve_csv(sealed)
+    csv_path = atomic_write(out / f"{stem}.csv", csv_body)
+    json_path = atomic_write(out / f"{stem}.json", json_text)
     return json_path, csv_path
 
 
 def write_document(document: Mapping[str, Any], path: Path) -> Path:
-    """Validate and write any result document to `path`."""
-    validate(document)
-    return atomic_write(path, to_json(document))
+    """Seal and write any result document to `path`."""
+    return atomic_write(path, to_json(seal(document)))
 
 
-def read(path: Path) -> dict[str, Any]:
-    """Load and validate a result document."""
+def _refuse_constant(literal: str) -> Any:
+    raise ValueError(f"{literal} is not JSON (non-finite numbers are written as null)")
+
+
+def _finite_float(literal: str) -> float:
+    value = float(literal)
+    if not math.isfinite(value):
+        raise ValueError(f"number {literal[:40]} overflows to infinity")
+    return value
+
+
+def _no_duplicates(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[str] = set()
+        duplicate = next(k for k, _v in pairs if k in seen or seen.add(k))
+        raise ValueError(f"duplicate key {duplicate!r}")
+    return out
+
+
+def parse(text: str | bytes) -> Any:
+    """Strict JSON: no NaN or Infinity literals, no number that overflows, no duplicate keys."""
+    return json.loads(text, parse_constant=_refuse_constant, parse_float=_finite_float,
+                      object_pairs_hook=_no_duplicates)
+
+
+def read(path: Path, *, require_digest: bool = False, max_bytes: int | None = None) -> dict[str, Any]:
+    """Load a result document as untrusted data: at most `max_bytes` (MAX_DOCUMENT_BYTES by
+    default), strict JSON, valid against its schema, every `nonfinite` pointer a null, and its
+    digest matching when it has one (`require_digest`: it must have one). Returns the document
+    without its (checked) `digest`; non-finite values stay null (see `restore_nonfinite`). Every
+    rejection is a HarnessError (NotAResult for JSON that is not a result document) naming the
+    file."""
+    limit = MAX_DOCUMENT_BYTES if max_bytes is None else max_bytes
+    name = str(path)
+    if not os.path.isfile(path):
+        raise HarnessError(f"cannot read result {name!r}: not a regular file")
     try:
-        document = json.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise HarnessError(f"cannot read result {str(path)!r}: {exc}") from None
-    validate(document)
+        with open(path, "rb") as handle:
+            data = handle.read(limit + 1)
+    except OSError as exc:
+        raise HarnessError(f"cannot read result {name!r}: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise HarnessError(f"cannot read result {name!r}: larger than the limit of {limit:,} bytes")
+    try:
+        document = parse(data)
+    except (ValueError, RecursionError) as exc:
+        raise HarnessError(f"cannot read result {name!r}: {exc}") from None
+    try:
+        validate(document)
+        _check_marks(document)
+    except HarnessError as exc:
+        raise type(exc)(f"{name}: {exc}") from None
+    stored = document.pop("digest", None)
+    if stored is None and require_digest:
+        raise HarnessError(f"{name}: no digest (written by hand or by an old version), not reused")
+    if stored is not None and stored != digest(document):
+        raise HarnessError(f"{name}: digest does not match the contents (edited or corrupted)")
     return document
+
+
+def _check_marks(document: Mapping[str, Any]) -> None:
+    for pointer in document.get("nonfinite", {}):
+        try:
+            container, key = _resolve(document, pointer)
+        except (KeyError, TypeError, ValueError):
+            raise HarnessError(f"invalid {document['schema']} document at nonfinite: {pointer!r} names no value") from None
+        if container[key] is not None:
+            raise HarnessError(f"invalid {document['schema']} document at nonfinite: the value at {pointer!r} is not null")
 
 
 def finite_or_none(value: float) -> float | None:

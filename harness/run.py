@@ -255,7 +255,7 @@ def execute(
     defining = identity(s)
     return {
         "schema": "poleharness/run",
-        "schema_version": 1,
+        "schema_version": 2,
         "run_id": spec_id(defining),
         "started_at": started_at,
         "command": list(command),

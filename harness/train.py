@@ -85,7 +85,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
     wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     return {
         "schema": "poleharness/train",
-        "schema_version": 1,
+        "schema_version": 2,
         "run_id": run_id(defining),
         "started_at": started_at,
         "command": list(command),
