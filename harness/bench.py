@@ -19,7 +19,7 @@ from typing import Any
 
 from poleharness.errors import HarnessError
 from poleharness.registry import Registry
-from poleharness.results import atomic_write, csv_text, read, run_stem, write_run
+from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
 from poleharness.suite import Job
 from poleharness.run import execute, setup, spec_id
 from poleharness.run import identity as run_identity
@@ -61,9 +61,9 @@ def _done(p: Planned) -> dict[str, Any] | None:
     if not p.path.exists():
         return None
     try:
-        document = read(p.path)
+        document = restore_nonfinite(read(p.path, require_digest=True))
     except HarnessError:
-        return None  # a damaged result is redone
+        return None  # a damaged, edited or digest-less result is redone
     return document if document.get("run_id") == p.run_id else None
 
 

@@ -24,7 +24,7 @@ from poleharness.budget import Budget
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import parse_assignments
 from poleharness.registry import KINDS, STRICT_ENV, Registry
-from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
+from poleharness.results import as_read, atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
 from poleharness.run import RunSpec, execute, setup, trajectory
 from poleharness.bench import bench
@@ -240,7 +240,7 @@ def _write_summary_or_json(summary: Optional[dict], documents: list[dict], out: 
     if summary is not None:
         write_document(summary, out / "summary.json")
     if as_json:
-        _print_json(summary if summary is not None else documents[0])
+        _print_json(as_read(summary if summary is not None else documents[0]))
     return as_json
 
 

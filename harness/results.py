@@ -227,6 +227,14 @@ def seal(document: Mapping[str, Any]) -> dict[str, Any]:
     return clean
 
 
+def as_read(document: Mapping[str, Any]) -> dict[str, Any]:
+    """The document as `read` returns it once written (sealed, without its digest): what
+    `--json` prints."""
+    sealed = seal(document)
+    sealed.pop("digest", None)
+    return sealed
+
+
 def run_stem(document: Mapping[str, Any]) -> str:
     """File name stem: what ran on what (plant and learner, or task and optimizer), seed, run id."""
     what = (document["plant"]["name"], document["learner"]["name"]) if "plant" in document else (

@@ -1,16 +1,29 @@
-"""Result documents: schema validity on write and read, atomic writes."""
+"""Result documents: schema versions 1 and 2, the writer (non-finite values, digest, the CSV and
+JSON committed together), atomic writes. Reading untrusted documents: tests/test_untrusted.py."""
 
 from __future__ import annotations
 
 import copy
+import csv
 import json
+import math
+import shutil
+from pathlib import Path
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.results import atomic_write, read, schema, validate, write_run
+from poleharness.results import (
+    SCHEMA_FILES, atomic_write, digest, pointer_tokens, read, restore_nonfinite, schema, seal, validate,
+    without_nonfinite, write_document, write_run,
+)
 from poleharness.run import RunSpec, execute
+from poleharness.train import TrainSpec, train
+
+DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture(scope="module")
@@ -19,13 +32,23 @@ def document(registry):
                    registry, ["poleharness", "run"])
 
 
+@pytest.fixture(scope="module")
+def training(registry):
+    return train(TrainSpec("xor", "scg", seed=2, hidden=2, max_flops=5000), registry, ["poleharness", "train"])
+
+
 def test_document_is_valid_and_round_trips(document, tmp_path):
     validate(document)
     json_path, csv_path = write_run(document, tmp_path)
     assert read(json_path) == document
+    assert json.loads(json_path.read_text())["digest"] == digest(document)
     lines = csv_path.read_text().splitlines()
     assert lines[0] == "trial,steps,seconds,flops" and len(lines) == 1 + len(document["trials"])
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([json_path.name, csv_path.name])
+
+
+def test_producers_write_version_2(document, training):
+    assert document["schema_version"] == training["schema_version"] == 2
 
 
 @pytest.mark.parametrize(
@@ -34,8 +57,15 @@ def test_document_is_valid_and_round_trips(document, tmp_path):
         (lambda d: d.pop("seed"), "(top level)"),
         (lambda d: d["metrics"].update(flops=-1), "metrics/flops"),
         (lambda d: d["trials"][0].update(ended="exploded"), "trials/0/ended"),
-        (lambda d: d.update(schema_version=2), "schema_version"),
+        (lambda d: d.update(schema_version=3), "schema_version"),
+        (lambda d: d.update(schema_version=True), "schema_version"),
         (lambda d: d.update(extra=1), "(top level)"),
+        (lambda d: d.update(stop_reason="error"), "(top level)"),  # an error stop needs its error
+        (lambda d: d.update(error={"kind": "learner", "type": "ValueError", "message": "x"}), "stop_reason"),
+        (lambda d: d.update(resume_key=""), "resume_key"),
+        (lambda d: d["trials"][0].update(aborted_reason="link"), "trials/0/ended"),
+        (lambda d: d.update(provenance={"plant": {"kind": "plants", "name": "barto"}}), "provenance/plant"),
+        (lambda d: d.update(provenance={"optimizer": {}}), "provenance"),
     ],
 )
 def test_invalid_documents_are_refused_on_write_and_on_read(document, tmp_path, mutate, where):
@@ -46,18 +76,186 @@ def test_invalid_documents_are_refused_on_write_and_on_read(document, tmp_path, 
     assert not list(tmp_path.iterdir())
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(bad))
-    with pytest.raises(HarnessError, match="invalid poleharness/run document"):
+    with pytest.raises(HarnessError, match=f"^{path}: invalid poleharness/run document"):
         read(path)
 
 
-def test_reading_garbage_is_a_clear_error(tmp_path):
-    path = tmp_path / "x.json"
-    path.write_text("{not json")
-    with pytest.raises(HarnessError, match="cannot read result"):
+def test_version_2_optional_fields_validate(document, training):
+    entry = {"kind": "plants", "name": "barto", "plugin": "barto", "distribution": "poleharness", "version": "0.1.0"}
+    run = copy.deepcopy(document)
+    run.update(stop_reason="error", resume_key="k", provenance={"plant": entry, "learner": {**entry, "kind": "learners"},
+                                                                 "uses": [{**entry, "kind": "decoders"}]},
+               error={"kind": "learner", "entry": "linear", "plugin": "linear", "distribution": "poleharness",
+                      "version": "0.1.0", "type": "ZeroDivisionError", "message": "division by zero"})
+    run["trials"][0].update(ended="aborted", aborted_reason="link deadline missed", **{"return": -1.0})
+    run["trials"][1].update(ended="goal")
+    validate(run)
+    tr = copy.deepcopy(training)
+    tr.update(stop_reason="wall", provenance={"task": {**entry, "kind": "tasks"}, "optimizer": {**entry, "kind": "optimizers"}})
+    tr["budget"].update(max_wall_s=1.5, max_iterations=10)
+    validate(tr)
+    tr["budget"]["max_iterations"] = 1.5
+    with pytest.raises(HarnessError, match="budget/max_iterations"):
+        validate(tr)
+
+
+@pytest.mark.parametrize("name", ["run", "train"])
+def test_version_1_documents_still_read(name):
+    """Documents written by the base commit (schema_version 1, no digest) validate against the
+    v1 schema and read; bench does not reuse them (no digest)."""
+    path = DATA / f"{name}-v1.json"
+    document = read(path)
+    assert document["schema_version"] == 1 and "digest" not in document
+    with pytest.raises(HarnessError, match=f"{path}: no digest"):
+        read(path, require_digest=True)
+
+
+def test_version_1_stays_strict(tmp_path):
+    document = json.loads((DATA / "run-v1.json").read_text())
+    document["nonfinite"] = {}  # a version-2 field
+    path = tmp_path / "v1.json"
+    path.write_text(json.dumps(document))
+    with pytest.raises(HarnessError, match="invalid poleharness/run document at [(]top level[)]"):
         read(path)
-    path.write_text("{}")
-    with pytest.raises(HarnessError, match="not a poleharness result document"):
-        read(path)
+
+
+def test_every_schema_file_is_shipped_and_named_by_its_id():
+    for (kind, version), _file in SCHEMA_FILES.items():
+        assert schema(kind, version)["$id"] == f"{kind}/{version}"
+    assert schema("poleharness/run")["$id"] == "poleharness/run/2"
+
+
+def test_nonfinite_values_become_null_and_are_listed(document, tmp_path):
+    bad = copy.deepcopy(document)
+    bad["trials"][1]["seconds"] = math.inf
+    bad["metrics"]["best_duration_s"] = math.nan
+    bad["plant"]["params"]["a/b~c"] = -math.inf
+    json_path, csv_path = write_run(bad, tmp_path)
+    stored = json.loads(json_path.read_text())
+    assert stored["nonfinite"] == {"/metrics/best_duration_s": "nan", "/plant/params/a~1b~0c": "-inf",
+                                   "/trials/1/seconds": "inf"}
+    assert stored["trials"][1]["seconds"] is None and stored["plant"]["params"]["a/b~c"] is None
+    assert bad["trials"][1]["seconds"] == math.inf  # the caller's document is not changed
+    rows = list(csv.reader(csv_path.open()))
+    assert rows[2][2] == "inf"
+    restored = restore_nonfinite(read(json_path))
+    assert restored["trials"][1]["seconds"] == math.inf and math.isnan(restored["metrics"]["best_duration_s"])
+
+
+def test_a_failure_while_serialising_leaves_neither_file(document, tmp_path, monkeypatch):
+    def boom(*_a, **_k):
+        raise RuntimeError("serialiser broke")
+
+    monkeypatch.setattr("poleharness.results.to_json", boom)
+    with pytest.raises(RuntimeError):
+        write_run(document, tmp_path)
+    monkeypatch.undo()
+    monkeypatch.setattr("poleharness.results.csv_text", boom)
+    with pytest.raises(RuntimeError):
+        write_run(document, tmp_path)
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_json_is_written_last(document, tmp_path, monkeypatch):
+    written = []
+    real = atomic_write
+
+    def spy(path, text):
+        written.append(path.suffix)
+        return real(path, text)
+
+    monkeypatch.setattr("poleharness.results.atomic_write", spy)
+    write_run(document, tmp_path)
+    assert written == [".csv", ".json"]
+
+
+def test_summaries_carry_nonfinite_marks_but_no_digest(tmp_path):
+    summary = {"schema": "poleharness/train-summary", "schema_version": 2, "command": [], "poleharness_version": "0",
+               "task": "sin", "optimizer": "gd", "seeds": [0], "runs": [], "median_final_error": math.nan,
+               "ci": [math.nan, math.inf], "confidence": 0.95, "errors": 0}
+    stored = json.loads(write_document(summary, tmp_path / "s.json").read_text())
+    assert stored["nonfinite"] == {"/ci/0": "nan", "/ci/1": "inf", "/median_final_error": "nan"}
+    assert "digest" not in stored
+
+
+def test_json_pointers_follow_rfc_6901():
+    _clean, found = without_nonfinite({"a": [0, {"": math.nan, "~/": math.inf}], "b": -math.inf})
+    assert found == {"/a/1/": "nan", "/a/1/~0~1": "inf", "/b": "-inf"}
+    assert pointer_tokens("/a/1/~0~1") == ["a", "1", "~/"]
+
+
+# JSON-like values with NaN and infinities sprinkled in: keys may hold "/" and "~".
+_leaves = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.text(max_size=5),
+                    st.floats(allow_nan=True, allow_infinity=True))
+_values = st.recursive(_leaves, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.dictionaries(st.text(alphabet="ab/~0", max_size=4), inner, max_size=4)), max_leaves=20)
+
+
+@given(extras=st.dictionaries(st.text(alphabet="xy/~", max_size=3), _values, max_size=4),
+       weights=st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=6))
+def test_nonfinite_writer_round_trips(training, tmp_path_factory, extras, weights):
+    """After writing and reading, every `nonfinite` pointer resolves to null, restoring gives the
+    original non-finite floats back, and every other value round-trips exactly."""
+    out = tmp_path_factory.mktemp("hyp")
+    doc = {**training, "extras": extras, "weights": weights}
+    json_path, _csv = write_run(doc, out)
+    back = read(json_path)
+    _clean, expected = without_nonfinite(doc)
+    assert back.get("nonfinite", {}) == expected
+    for pointer in expected:
+        node = back
+        for token in pointer_tokens(pointer):
+            node = node[int(token) if isinstance(node, list) else token]
+        assert node is None
+    restored = restore_nonfinite(back)
+    restored.pop("nonfinite", None)
+    assert _same(restored, json.loads(json.dumps(doc)))
+    shutil.rmtree(out)
+
+
+def _same(a, b) -> bool:
+    """Equality that counts NaN equal to NaN (and tuples as lists, as JSON does)."""
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return type(a) is type(b) and a == b
+
+
+def test_train_cli_with_nonfinite_optimizers_writes_clean_documents(cli, registry, tmp_path):
+    """`train --task sin --max-flops 2309` makes some optimizers hit a non-finite value: each
+    writes a valid document (CSV and JSON) whose `nonfinite` names the pointers."""
+    marked = {}
+    for name in sorted(registry.names("optimizers")):
+        out = tmp_path / name
+        r = cli("train", "--task", "sin", "--optimizer", name, "--max-flops", "2309", "--out", str(out))
+        assert r.code == 0, (name, r.err)
+        (json_path,) = out.glob("*.json")
+        assert json_path.with_suffix(".csv").exists()
+        stored = json.loads(json_path.read_text())
+        document = read(json_path)
+        for pointer in stored.get("nonfinite", {}):
+            marked[name] = stored["nonfinite"]
+            assert pointer.startswith(("/metrics/", "/curve/", "/weights/", "/extras/"))
+        assert document["schema_version"] == 2
+    assert "scg" in marked and marked["scg"]["/metrics/objective"] == "nan"
+
+
+def test_run_cli_with_overflowing_dt_writes_a_clean_document(cli, tmp_path):
+    r = cli("run", "--learner", "linear", "--plant", "barto", "--plant-param", "dt=1e308", "--max-trials", "2",
+            "--out", str(tmp_path), "--json")
+    if r.code == 2:  # the input validation refuses the value: nothing written
+        assert not list(tmp_path.glob("*.json")) and "dt" in r.err
+        return
+    assert r.code == 0, r.err
+    (json_path,) = tmp_path.glob("*.json")
+    assert json_path.with_suffix(".csv").exists()
+    stored = json.loads(json_path.read_text())
+    assert stored["nonfinite"]["/trials/0/seconds"] == "inf"
+    assert stored["nonfinite"]["/metrics/best_duration_s"] == "inf"
+    read(json_path)
 
 
 def test_atomic_write_replaces_whole_and_cleans_up_on_failure(tmp_path, monkeypatch):
@@ -74,11 +272,6 @@ def test_atomic_write_replaces_whole_and_cleans_up_on_failure(tmp_path, monkeypa
     assert [p.name for p in tmp_path.iterdir()] == ["f.txt"]
 
 
-def test_schemas_are_shipped_in_the_package():
-    assert schema("poleharness/run")["$id"] == "poleharness/run/1"
-    assert schema("poleharness/summary")["$id"] == "poleharness/summary/1"
-
-
 def test_written_files_get_ordinary_permissions(tmp_path):
     import os
     import stat
@@ -87,3 +280,11 @@ def test_written_files_get_ordinary_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
+
+
+def test_seal_keeps_marks_of_a_document_read_back(document, tmp_path):
+    bad = copy.deepcopy(document)
+    bad["metrics"]["best_duration_s"] = math.inf
+    json_path, _ = write_run(bad, tmp_path)
+    again = seal(read(json_path))
+    assert again["nonfinite"] == {"/metrics/best_duration_s": "inf"} and again["digest"] == json.loads(json_path.read_text())["digest"]
