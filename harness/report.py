@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import io
 import math
-import re
 import sys
 import warnings
 from collections import Counter, defaultdict
@@ -31,27 +30,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from poleharness.errors import HarnessError  # noqa: E402
-from poleharness.results import TEMP_SUFFIX, NotAResult, atomic_write, read, restore_nonfinite  # noqa: E402
+from poleharness.results import TEMP_SUFFIX, NotAResult, atomic_write, read, restore_nonfinite, slug  # noqa: E402
 from poleharness.stats import bootstrap_median_ci, median, trace, trials_or_inf  # noqa: E402
 
 
 #: How a non-finite value (NaN or infinity, written as null and listed in `nonfinite`) shows in
 #: medians.md and control-table.md.
 NONFINITE_MARK = "\u2014"
-#: Figure names: at most this many characters of a slug.
-SLUG_MAX = 60
-
-
-def slug(name: str) -> str:
-    """A file-name-safe form of a name taken from a document: lowercase [a-z0-9._-], no leading
-    dot or dash, at most SLUG_MAX characters, plus a short hash of the name unless it is the
-    name itself (so two names never share a slug)."""
-    safe = re.sub(r"[^a-z0-9._-]+", "-", name.lower()).lstrip(".-")[:SLUG_MAX]
-    if safe == name:
-        return safe
-    return f"{safe[:SLUG_MAX - 9]}-{hashlib.sha256(name.encode()).hexdigest()[:8]}".lstrip("-")
-
-
 def _note(message: str) -> None:
     print(f"poleharness report: {message}", file=sys.stderr)
 

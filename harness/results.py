@@ -23,6 +23,7 @@ import io
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from functools import cache
@@ -235,11 +236,27 @@ def as_read(document: Mapping[str, Any]) -> dict[str, Any]:
     return sealed
 
 
+#: File names made from names: at most this many characters of a slug.
+SLUG_MAX = 60
+
+
+def slug(name: str, keep_case: bool = False) -> str:
+    """A file-name-safe form of a name: lowercase [a-z0-9._-] (`keep_case`: A-Z too), no leading
+    dot or dash, at most SLUG_MAX characters, plus a short hash of the name unless the slug is
+    the name itself (so two names never share a slug). No slug can leave its folder."""
+    text = name if keep_case else name.lower()
+    safe = re.sub("[^A-Za-z0-9._-]+" if keep_case else "[^a-z0-9._-]+", "-", text).lstrip(".-")[:SLUG_MAX]
+    if safe == name:
+        return safe
+    return f"{safe[:SLUG_MAX - 9]}-{hashlib.sha256(name.encode()).hexdigest()[:8]}".lstrip("-")
+
+
 def run_stem(document: Mapping[str, Any]) -> str:
-    """File name stem: what ran on what (plant and learner, or task and optimizer), seed, run id."""
+    """File name stem: what ran on what (plant and learner, or task and optimizer), seed, run id;
+    the names as slugs that keep their case (so `gdmomB` stays itself)."""
     what = (document["plant"]["name"], document["learner"]["name"]) if "plant" in document else (
         document["task"]["name"], document["optimizer"]["name"])
-    return f"{what[0]}-{what[1]}-seed{document['seed']}-{document['run_id'][:8]}"
+    return f"{slug(what[0], True)}-{slug(what[1], True)}-seed{document['seed']}-{document['run_id'][:8]}"
 
 
 def _curve_csv(document: Mapping[str, Any]) -> str:
