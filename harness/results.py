@@ -16,7 +16,6 @@ file.
 
 from __future__ import annotations
 
-import copy
 import csv
 import hashlib
 import io
@@ -85,7 +84,8 @@ def validate(document: Mapping[str, Any]) -> None:
     error = jsonschema.exceptions.best_match(_validator(kind, version).iter_errors(document))
     if error is not None:
         where = "/".join(str(p) for p in error.absolute_path) or "(top level)"
-        raise HarnessError(f"invalid {kind} document at {where}: {error.message}")
+        message = error.message if len(error.message) <= 200 else error.message[:200] + "..."
+        raise HarnessError(f"invalid {kind} document at {where}: {message}")
 
 
 def ensure_out_dir(path: Path) -> Path:
@@ -204,12 +204,21 @@ def _index(node: Any, token: str) -> str | int:
 
 
 def restore_nonfinite(document: Mapping[str, Any]) -> dict[str, Any]:
-    """A copy of a document read back with its `nonfinite` values restored as floats (for
-    computing with it; `poleharness.report` shows them as its NONFINITE_MARK)."""
-    out = copy.deepcopy(dict(document))
+    """The document with its `nonfinite` values restored as floats, for computing with it
+    (`poleharness.report` shows them as its NONFINITE_MARK). Containers on the way to a restored
+    value are copied, the rest is shared with `document`, which is left unchanged."""
+    out = dict(document)
+    copied = {id(out)}
     for pointer, name in document.get("nonfinite", {}).items():
-        container, key = _resolve(out, pointer)
-        container[key] = _NONFINITE[name]
+        node: Any = out
+        tokens = pointer_tokens(pointer)
+        for token in tokens[:-1]:
+            key = _index(node, token)
+            if id(node[key]) not in copied:
+                node[key] = list(node[key]) if isinstance(node[key], list) else dict(node[key])
+                copied.add(id(node[key]))
+            node = node[key]
+        node[_index(node, tokens[-1])] = _NONFINITE[name]
     return out
 
 
@@ -332,17 +341,18 @@ def read(path: Path, *, require_digest: bool = False, max_bytes: int | None = No
         raise HarnessError(f"cannot read result {name!r}: larger than the limit of {limit:,} bytes")
     try:
         document = parse(data)
-    except (ValueError, RecursionError) as exc:
-        raise HarnessError(f"cannot read result {name!r}: {exc}") from None
-    try:
         validate(document)
         _check_marks(document)
+        stored = document.pop("digest", None)
+        matches = stored is None or stored == digest(document)
+    except (ValueError, RecursionError) as exc:
+        reason = "nested too deeply" if isinstance(exc, RecursionError) else exc
+        raise HarnessError(f"cannot read result {name!r}: {reason}") from None
     except HarnessError as exc:
         raise type(exc)(f"{name}: {exc}") from None
-    stored = document.pop("digest", None)
     if stored is None and require_digest:
         raise HarnessError(f"{name}: no digest (written by hand or by an old version), not reused")
-    if stored is not None and stored != digest(document):
+    if not matches:
         raise HarnessError(f"{name}: digest does not match the contents (edited or corrupted)")
     return document
 

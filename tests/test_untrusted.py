@@ -14,7 +14,7 @@ import pytest
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
 from poleharness.report import NONFINITE_MARK, report
-from poleharness.results import read, slug, write_run
+from poleharness.results import read, restore_nonfinite, slug, write_run
 from poleharness.run import RunSpec, execute
 from poleharness.train import TrainSpec, train
 
@@ -117,6 +117,24 @@ def test_nonfinite_marks_must_point_at_nulls(trained, tmp_path):
         path.write_text(json.dumps({**document, "nonfinite": marks}))
         with pytest.raises(HarnessError, match=f"^{path}: invalid poleharness/train document at nonfinite: .*{message}"):
             read(path)
+
+
+def test_deep_nesting_is_read_or_refused_cleanly(trained, tmp_path):
+    path = _write_all(trained[:1], tmp_path)[0]
+    document = json.loads(path.read_text())
+    del document["digest"]
+    text = json.dumps({**document, "extras": {}})
+    path.write_text(text.replace('"extras": {}', '"extras": {"a": ' + "[" * 100_000 + "]" * 100_000 + "}"))
+    with pytest.raises(HarnessError, match=f"^cannot read result '{path}': nested too deeply"):
+        read(path)
+
+
+def test_restoring_copies_only_what_it_changes(trained, tmp_path):
+    path = _write_all([{**trained[0], "weights": [math.nan, 1.0, math.inf]}], tmp_path)[0]
+    document = read(path)
+    restored = restore_nonfinite(document)
+    assert document["weights"] == [None, 1.0, None] and restored["weights"][1:] == [1.0, math.inf]
+    assert restored["curve"] is document["curve"]
 
 
 def test_the_size_limit_is_checked_before_parsing(trained, tmp_path, monkeypatch):
