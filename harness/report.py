@@ -37,6 +37,8 @@ from poleharness.stats import bootstrap_median_ci, median, trace, trials_or_inf 
 #: How a non-finite value (NaN or infinity, written as null and listed in `nonfinite`) shows in
 #: medians.md and control-table.md.
 NONFINITE_MARK = "\u2014"
+
+
 def _note(message: str) -> None:
     print(f"poleharness report: {message}", file=sys.stderr)
 
@@ -55,7 +57,7 @@ def load_results(results_dir: Path, note: Callable[[str], None] = _note) -> tupl
             note(f"skipped {path}: not a poleharness result document")
             continue
         except HarnessError as exc:
-            note(f"rejected {exc}")
+            note(f"rejected: {exc}")
             continue
         if document["schema"] == "poleharness/train":
             training.append(document)

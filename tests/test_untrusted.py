@@ -71,8 +71,8 @@ def test_report_skips_other_json_and_names_rejected_files(trained, tmp_path, cap
     err = capsys.readouterr().err.splitlines()
     assert f"poleharness report: skipped {results / 'package.json'}: not a poleharness result document" in err
     assert f"poleharness report: skipped {results / 'list.json'}: not a poleharness result document" in err
-    assert any(line.startswith(f"poleharness report: rejected cannot read result '{results / 'broken.json'}'") for line in err)
-    assert any(line.startswith(f"poleharness report: rejected {paths[0]}: invalid") for line in err)
+    assert any(line.startswith(f"poleharness report: rejected: cannot read result '{results / 'broken.json'}'") for line in err)
+    assert any(line.startswith(f"poleharness report: rejected: {paths[0]}: invalid") for line in err)
     assert len(err) == 4 and written
 
 
