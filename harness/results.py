@@ -195,7 +195,7 @@ def _resolve(document: Any, pointer: str) -> tuple[Any, str | int]:
 
 def _index(node: Any, token: str) -> str | int:
     if isinstance(node, list):
-        if not token.isdigit() or (token != "0" and token.startswith("0")) or int(token) >= len(node):
+        if not (token.isascii() and token.isdigit()) or (token != "0" and token.startswith("0")) or int(token) >= len(node):
             raise KeyError(token)
         return int(token)
     if isinstance(node, dict) and token in node:
@@ -230,8 +230,8 @@ def seal(document: Mapping[str, Any]) -> dict[str, Any]:
     marks = {**document.get("nonfinite", {}), **found}
     if marks:
         clean["nonfinite"] = dict(sorted(marks.items()))
-        _check_marks(clean)
     validate(clean)
+    _check_marks(clean)
     if "digest" in schema(clean["schema"], clean["schema_version"])["properties"]:
         clean["digest"] = digest(clean)
     return clean

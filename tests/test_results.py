@@ -240,7 +240,8 @@ def test_train_cli_with_nonfinite_optimizers_writes_clean_documents(cli, registr
             marked[name] = stored["nonfinite"]
             assert pointer.startswith(("/metrics/", "/curve/", "/weights/", "/extras/"))
         assert document["schema_version"] == 2
-    assert "scg" in marked and marked["scg"]["/metrics/objective"] == "nan"
+    assert marked, "no optimizer hit a non-finite value at this budget: the test no longer tests the writer"
+    assert all(mark in ("nan", "inf", "-inf") for marks in marked.values() for mark in marks.values())
 
 
 def test_run_cli_with_overflowing_dt_writes_a_clean_document(cli, tmp_path):
