@@ -24,7 +24,7 @@ from poleharness.budget import Budget
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import parse_assignments
 from poleharness.registry import KINDS, STRICT_ENV, Registry
-from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
+from poleharness.results import as_read, atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
 from poleharness.run import RunSpec, execute, setup, trajectory
 from poleharness.bench import bench
@@ -240,7 +240,7 @@ def _write_summary_or_json(summary: Optional[dict], documents: list[dict], out: 
     if summary is not None:
         write_document(summary, out / "summary.json")
     if as_json:
-        _print_json(summary if summary is not None else documents[0])
+        _print_json(as_read(summary if summary is not None else documents[0]))
     return as_json
 
 
@@ -251,7 +251,7 @@ def _summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
     low, high = bootstrap_median_ci(values, seed=first["seed"])
     return {
         "schema": "poleharness/summary",
-        "schema_version": 1,
+        "schema_version": 2,
         "command": first["command"],
         "poleharness_version": poleharness.__version__,
         "plant": first["plant"]["name"],
@@ -399,7 +399,7 @@ def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dic
     errors = np.array([d["metrics"]["final_error"] for d in documents if d["stop_reason"] != "error"])
     median_error, (low, high) = (median(errors), bootstrap_median_ci(errors, seed=documents[0]["seed"])) if errors.size else (None, (None, None))
     return {
-        "schema": "poleharness/train-summary", "schema_version": 1, "command": documents[0]["command"],
+        "schema": "poleharness/train-summary", "schema_version": 2, "command": documents[0]["command"],
         "poleharness_version": poleharness.__version__, "task": documents[0]["task"]["name"],
         "optimizer": documents[0]["optimizer"]["name"], "seeds": [d["seed"] for d in documents],
         "runs": [{"seed": d["seed"], "run_id": d["run_id"], "file": f[0].name, "final_error": d["metrics"]["final_error"],

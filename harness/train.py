@@ -168,7 +168,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
             error = error_record(registry, "tasks", spec.task, exc)
     return {
         "schema": "poleharness/train",
-        "schema_version": 1,
+        "schema_version": 2,
         "run_id": run_id(defining),
         "started_at": started_at,
         "command": list(command),
