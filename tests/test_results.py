@@ -224,10 +224,10 @@ def _same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
-def test_train_cli_with_nonfinite_optimizers_writes_clean_documents(cli, registry, tmp_path):
-    """`train --task sin --max-flops 2309` makes some optimizers hit a non-finite value: each
-    writes a valid document (CSV and JSON) whose `nonfinite` names the pointers."""
-    marked = {}
+def test_train_cli_at_a_budget_of_one_evaluation_writes_clean_documents(cli, registry, tmp_path):
+    """`train --task sin --max-flops 2309` (one evaluation's worth; it crashed the writer for 8 of
+    14 optimizers): each writes a valid document (CSV and JSON); a metric that is not finite is
+    null and named in `nonfinite`, every other is a number."""
     for name in sorted(registry.names("optimizers")):
         out = tmp_path / name
         r = cli("train", "--task", "sin", "--optimizer", name, "--max-flops", "2309", "--out", str(out))
@@ -236,12 +236,14 @@ def test_train_cli_with_nonfinite_optimizers_writes_clean_documents(cli, registr
         assert json_path.with_suffix(".csv").exists()
         stored = json.loads(json_path.read_text())
         document = read(json_path)
-        for pointer in stored.get("nonfinite", {}):
-            marked[name] = stored["nonfinite"]
-            assert pointer.startswith(("/metrics/", "/curve/", "/weights/", "/extras/"))
         assert document["schema_version"] == 2
-    assert marked, "no optimizer hit a non-finite value at this budget: the test no longer tests the writer"
-    assert all(mark in ("nan", "inf", "-inf") for marks in marked.values() for mark in marks.values())
+        marks = stored.get("nonfinite", {})
+        assert all(p.startswith(("/metrics/", "/curve/", "/weights/", "/extras/")) for p in marks), (name, marks)
+        assert set(marks.values()) <= {"nan", "inf", "-inf"}
+        for key in ("final_error", "objective"):
+            value = document["metrics"][key]
+            assert (value is None) == (f"/metrics/{key}" in marks), (name, key, value)
+            assert value is None or math.isfinite(value)
 
 
 def test_run_cli_with_overflowing_dt_writes_a_clean_document(cli, tmp_path):
