@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import sys
+import traceback
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Optional
@@ -26,7 +27,7 @@ from poleharness.params import parse_assignments
 from poleharness.registry import KINDS, STRICT_ENV, Registry
 from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
-from poleharness.run import RunSpec, execute, setup, trajectory
+from poleharness.run import PluginFailure, RunSpec, describe, execute, setup, trajectory
 from poleharness.bench import bench
 from poleharness.suite import discover, load
 from poleharness.train import TrainSpec, prepare, train
@@ -43,7 +44,8 @@ app = typer.Typer(
 )
 out_console = Console()
 err_console = Console(stderr=True)
-_options: dict[str, Any] = {"strict": False, "argv": []}
+_options: dict[str, Any] = {"strict": False, "argv": [], "debug": False}
+DEBUG_ENV = "POLEHARNESS_DEBUG"
 
 PARAM_HELP = "Learner parameter NAME=VALUE (repeatable); `poleharness show learner NAME` lists them."
 PLANT_PARAM_HELP = "Plant parameter NAME=VALUE (repeatable), e.g. mu_r=0 or friction=florian; `poleharness show plant NAME` lists them."
@@ -62,13 +64,26 @@ def _root(
         help=f"Treat a plugin that fails to load or registers something malformed as an error (env {STRICT_ENV}=1).",
     ),
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
+    debug: bool = typer.Option(
+        False, "--debug", envvar=DEBUG_ENV,
+        help=f"Show the traceback of an exception a plugin raised during a run (env {DEBUG_ENV}=1).",
+    ),
 ) -> None:
     _options["strict"] = strict_plugins
+    _options["debug"] = debug
 
 
 def _say(console: Console, text: str) -> None:
     """Print plain text as one unwrapped line (no markup, no highlighting)."""
     console.print(text, markup=False, highlight=False, soft_wrap=True)
+
+
+def _report_failure(failure: PluginFailure, context: str = "") -> None:
+    """One line naming the plugin, entry and message; with --debug the traceback too."""
+    _say(err_console, f"error: {context}{describe(failure.record)}"
+         + ("" if _options["debug"] else " (--debug shows the traceback)"))
+    if _options["debug"]:
+        sys.stderr.write("".join(traceback.format_exception(failure.error)))
 
 
 def _registry() -> Registry:
@@ -199,8 +214,11 @@ def run_command(
     out: Path = typer.Option(Path("out"), "--out", help="Folder for the result files."),
     keep_going: bool = typer.Option(False, "--keep-going", help="Do not stop at the first success: run every trial."),
     as_json: bool = typer.Option(False, "--json", help="Print the result document (or, with --runs > 1, the summary) as JSON."),
-) -> None:
-    """Run a learner on a plant: trials until a success or a budget runs out; write JSON and CSV."""
+) -> int:
+    """Run a learner on a plant: trials until a success or a budget runs out; write JSON and CSV.
+
+    An exception raised by a plugin ends that seed's run with stop_reason "error" (its document is
+    still written, naming the plugin); the other seeds run, and the command exits 1."""
     if runs < 1:
         raise HarnessError(f"--runs must be positive, got {runs}")
     registry = _registry()
@@ -212,7 +230,13 @@ def run_command(
              for i in range(runs)]
     setup(specs[0], registry)  # every name and parameter checked before work or files
     ensure_out_dir(out)
-    documents, files = [], []
+    documents, files, notes = [], [], set()
+
+    def on_note(text: str) -> None:
+        if text not in notes:  # once per command, not per seed
+            notes.add(text)
+            _say(err_console, text)
+
     with _progress() as progress:
         seeds = progress.add_task("seeds", total=runs, status="", visible=runs > 1)
         for spec in specs:
@@ -223,15 +247,17 @@ def run_command(
                 best[0] = max(best[0], trial.seconds)
                 progress.update(task, completed=trial.trial, status=f"best {best[0]:.2f} s")
 
-            document = execute(spec, registry, _command(), on_trial)
+            document = execute(spec, registry, _command(), on_trial, on_note,
+                               lambda failure, seed=spec.seed: _report_failure(failure, f"seed {seed}: "))
             progress.remove_task(task)
             progress.advance(seeds)
             documents.append(document)
             files.append(write_run(document, out))
     summary = _summary(documents, files) if runs > 1 else None
-    if _write_summary_or_json(summary, documents, out, as_json):
-        return
-    _print_run_table(documents, files, summary)
+    failed = any(d["stop_reason"] == "error" for d in documents)
+    if not _write_summary_or_json(summary, documents, out, as_json):
+        _print_run_table(documents, files, summary)
+    return 1 if failed else 0
 
 
 def _write_summary_or_json(summary: Optional[dict], documents: list[dict], out: Path, as_json: bool) -> bool:
@@ -262,6 +288,7 @@ def _summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
             for d, f in zip(documents, files)
         ],
         "successes": int(sum(d["metrics"]["trials_to_success"] is not None for d in documents)),
+        "errors": sum(d["stop_reason"] == "error" for d in documents),
         "median_trials_to_success": finite_or_none(median(values)),
         "ci": [finite_or_none(low), finite_or_none(high)],
         "confidence": 0.95,
@@ -303,7 +330,10 @@ def trajectory_command(
     plant_param: list[str] = typer.Option([], "--plant-param", help=PLANT_PARAM_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary of what was written."),
 ) -> None:
-    """Record one trial step by step as CSV (no row for the start state; a collapse row is last)."""
+    """Record one trial step by step as CSV (no row for the start state; a collapse row is last).
+
+    With a policy-search learner (random-search, cma-es, ...) the trial is of the learner's first
+    proposed regulator, held fixed (run step by step, the same trial a run's first trial is)."""
     spec = _spec(plant, learner, seed, start, Budget(1, max(steps, 1)), param, plant_param)
     s, rows = trajectory(spec, _registry(), steps)
     ensure_out_dir(out.parent if str(out.parent) else Path("."))
@@ -473,6 +503,9 @@ def main(argv: Optional[list[str]] = None) -> int:
     except HarnessError as exc:
         _say(err_console, f"error: {exc}")
         return 2
+    except PluginFailure as failure:  # a plugin raised outside a run's trial loop (set-up, trajectory)
+        _report_failure(failure)
+        return 1
     except TyperException as exc:  # usage errors: unknown option, missing value, bad type
         message = exc.format_message()
         if type(exc).__name__ == "NoArgsIsHelpError":

@@ -5,6 +5,21 @@ Every plant is driven as a *session* — reset, observe, apply a force, observe 
 same to the trial loop. A simulation additionally exposes its dynamics as one pure compiled
 function ``step_one(state, u, p) -> next_state`` that hot loops (learners' trial kernels) call
 directly, and a NumPy-level ``step`` that serves one state or a batch through that same function.
+
+The two shapes, and how a trial ends with each:
+
+- *Live* (a subclass of `Plant` with `session()` only): every learner runs step by step through
+  the session (a policy-search learner's regulator too, as section 8.2 proposes for the rig).
+  `session.reset(start)` returns the observed state; the trial begins there unless
+  `plant.failed(state)` says it is already out of bounds. `session.apply(u)` returns the
+  observed state and whether it collapsed (the session decides: its own bounds or limit
+  switches). A session that cannot finish a step — a link's missed deadline, a fault — raises
+  `TrialAborted(reason)` from `reset` or `apply` after parking the device: the trial is recorded
+  as ``ended: "aborted"`` (never a collapse), the step that failed is not learned from, and the
+  run goes on with the next trial. A session may have `close()`, called once at the end of a run.
+- *Simulated* (`SimulatedPlant`): the same session over `step_one`, plus the compiled fast paths
+  when `step_one` is numba-compiled (`compiled`); a plain-Python `step_one` is legal and runs
+  step by step.
 """
 
 from __future__ import annotations
@@ -15,6 +30,7 @@ from typing import Any, ClassVar, Protocol
 
 import numpy as np
 from numba import njit
+from numba.extending import is_jitted
 
 from poleharness.errors import unknown_name
 from poleharness.params import Param, resolve
@@ -35,21 +51,29 @@ class Start:
         return rng.uniform(-self.spread, self.spread, size)
 
 
+class TrialAborted(Exception):
+    """Raised by a session's `reset` or `apply` when it cannot complete the step (a live link's
+    deadline missed, a device fault): the trial is aborted, not collapsed. `str(exc)` is the
+    reason recorded in the trial (``aborted_reason``)."""
+
+
 class PlantSession(Protocol):
     """What the trial loop needs of any plant, simulated or live."""
 
     def reset(self, start: np.ndarray) -> np.ndarray:
-        """Bring the plant to (or near) `start`; return the observed state."""
+        """Bring the plant to (or near) `start`; return the observed state (or raise TrialAborted)."""
 
     def apply(self, u: float) -> tuple[np.ndarray, bool]:
-        """Apply force `u` for one time step; return the observed state and whether it collapsed."""
+        """Apply force `u` for one time step; return the observed state and whether it collapsed
+        (or raise TrialAborted)."""
 
 
 class Plant:
     """A registered plant class. Instances are configured by `__init__(**overrides)`.
 
-    Subclasses set `name`, `description`, `parameters`, `state_names`, `starts` and implement
-    `session()`.
+    Subclasses set `name`, `description`, `parameters`, `state_names`, `starts`, `bounds` (or
+    override `failed`) and implement `session()`; `default_start` names the start used when a
+    learner's default start is not among `starts` (the first of `starts` unless set).
     """
 
     name: ClassVar[str]
@@ -57,6 +81,15 @@ class Plant:
     parameters: ClassVar[tuple[Param, ...]]
     state_names: ClassVar[tuple[str, ...]]
     starts: ClassVar[Mapping[str, Start]]
+    default_start: ClassVar[str]
+    #: (n, 2) open intervals per state variable; outside them (or NaN) the plant has collapsed.
+    bounds: np.ndarray
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        starts = getattr(cls, "starts", None)
+        if "default_start" not in cls.__dict__ and starts and getattr(cls, "default_start", None) not in starts:
+            cls.default_start = next(iter(starts))
 
     def __init__(self, **overrides: Any) -> None:
         self.params = resolve(self.parameters, overrides, f"plant {self.name!r}")
@@ -66,6 +99,15 @@ class Plant:
             return self.starts[name]
         except KeyError:
             raise unknown_name(f"start state of plant {self.name!r}", name, self.starts) from None
+
+    def failed(self, state: np.ndarray | tuple) -> bool | np.ndarray:
+        """Whether a state (n,) is out of `bounds` (or NaN), or for a batch (b, n) a boolean array
+        per row. The trial loop asks it of the state a session's `reset` returns."""
+        if isinstance(state, np.ndarray) and state.ndim == 2:
+            out = np.empty(state.shape[0], dtype=np.bool_)
+            outside_rows(np.ascontiguousarray(state, dtype=np.float64), self.bounds, out)
+            return out
+        return bool(outside(tuple(float(v) for v in state), self.bounds))
 
     def session(self) -> PlantSession:
         raise NotImplementedError
@@ -95,16 +137,17 @@ class SimulatedPlant(Plant):
     """A plant given by a pure discrete-time map, compiled with numba.
 
     Subclasses provide `step_one(state: tuple, u, p) -> tuple` (the dynamics of one state: the
-    only implementation of the physics), `step_rows(states, u, p, out)` (the same function over the
-    rows of a batch), `packed()` (the float64 parameter vector `p`) and `bounds`, an (n, 2) array
-    of open intervals outside which the plant has collapsed (table B.2 for the cart-pole).
-    Learners' compiled trial kernels call `step_one` directly; states are tuples there because
-    numba passes them in registers, which is about twice as fast as array rows.
+    only implementation of the physics), optionally `step_rows(states, u, p, out)` (the same
+    function over the rows of a batch), `packed()` (the float64 parameter vector `p`) and
+    `bounds`, an (n, 2) array of open intervals outside which the plant has collapsed (table B.2
+    for the cart-pole). Learners' compiled trial kernels call `step_one` directly; states are
+    tuples there because numba passes them in registers, which is about twice as fast as array
+    rows. A plain-Python `step_one` (not numba-compiled) is legal: `compiled` is then False and
+    the harness runs every trial step by step through the session instead.
     """
 
     step_one: ClassVar[Any]
-    step_rows: ClassVar[Any]
-    bounds: np.ndarray
+    step_rows: ClassVar[Any] = None
 
     def __init__(self, **overrides: Any) -> None:
         super().__init__(**overrides)
@@ -114,26 +157,26 @@ class SimulatedPlant(Plant):
     def dt(self) -> float:
         return float(self.params["dt"])
 
+    @property
+    def compiled(self) -> bool:
+        """Whether `step_one` is numba-compiled, so compiled trial kernels can call it."""
+        return is_jitted(type(self).step_one)
+
     def packed(self) -> np.ndarray:
         raise NotImplementedError
 
     def step(self, state: np.ndarray, u: float | np.ndarray) -> np.ndarray:
         """The next state(s): `state` is one state (n,) or a batch (b, n), `u` a force or (b,)."""
         state = np.asarray(state, dtype=np.float64)
+        step_one = type(self).step_one
         if state.ndim == 1:
-            return np.array(type(self).step_one(tuple(state), float(u), self.p))
-        out = np.empty_like(state)
+            return np.array(step_one(tuple(state), float(u), self.p), dtype=np.float64)
         forces = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=np.float64), state.shape[:1]))
+        if type(self).step_rows is None:
+            return np.array([step_one(tuple(row), float(f), self.p) for row, f in zip(state, forces)], dtype=np.float64)
+        out = np.empty_like(state)
         type(self).step_rows(np.ascontiguousarray(state), forces, self.p, out)
         return out
-
-    def failed(self, state: np.ndarray | tuple) -> bool | np.ndarray:
-        """Whether a state (n,) has collapsed, or for a batch (b, n) a boolean array per row."""
-        if isinstance(state, np.ndarray) and state.ndim == 2:
-            out = np.empty(state.shape[0], dtype=np.bool_)
-            outside_rows(np.ascontiguousarray(state, dtype=np.float64), self.bounds, out)
-            return out
-        return bool(outside(tuple(float(v) for v in state), self.bounds))
 
     def session(self) -> "SimulatedSession":
         return SimulatedSession(self)
@@ -151,5 +194,5 @@ class SimulatedSession:
         return np.array(self.state)
 
     def apply(self, u: float) -> tuple[np.ndarray, bool]:
-        self.state = type(self.plant).step_one(self.state, float(u), self.plant.p)
-        return np.array(self.state), bool(outside(self.state, self.plant.bounds))
+        self.state = tuple(type(self.plant).step_one(self.state, float(u), self.plant.p))
+        return np.array(self.state, dtype=np.float64), bool(outside(self.state, self.plant.bounds))

@@ -4,17 +4,20 @@
 learner's regulator too). `mlp`: one hidden layer of tanh nodes and a linear output, the
 poleharness.nn weight layout (biases as weights), `hidden` settable. A trial holds the parameters
 fixed (section 6.3.5) and runs compiled on a simulated plant's `step_one` until a collapse (the
-state leaves the bounds, or a NaN/infinite force makes it NaN) or `max_steps`.
+state leaves the bounds, or a NaN/infinite force makes it NaN) or `max_steps`; on a live plant,
+or a simulated one whose `step_one` is plain Python, the same regulator runs step by step through
+the plant's session (`Fixed`, as section 8.2 proposes for the rig), with the same arithmetic
+(`act` calls the compiled force of the trial) and the same flop charge per step.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit, prange
 
-from poleharness.budget import dot
+from poleharness.budget import FlopCounter, dot
 from poleharness.nn.network import Network
 from poleharness.plant import SimulatedPlant, outside
 
@@ -97,20 +100,57 @@ class Regulator:
         """linear: a length-4 dot product and the bias (8); mlp: one forward pass of its network."""
         return dot(self.n_state) + 1 if self.kind == "linear" else self.network.forward_flops(1)
 
-    def force(self, params: np.ndarray, state: np.ndarray) -> float:
-        if self.kind == "linear":
-            return float(linear_force(params[:-1], params[-1], 0.0, state))
-        w1, w2, _ = self.network.unpack(params)
-        return float(mlp_force(np.ascontiguousarray(w1), np.ascontiguousarray(w2), state))
-
-    def trial(self, plant: SimulatedPlant, params: np.ndarray, start: np.ndarray, max_steps: int) -> tuple[int, bool]:
-        """One trial with `params` held fixed: (steps, collapsed)."""
-        step_one, p, bounds = type(plant).step_one, plant.p, plant.bounds
+    def weights(self, params: np.ndarray) -> tuple:
+        """The arguments the compiled force takes: (gains, bias) or (W1, W2), float64, contiguous."""
         params = np.asarray(params, dtype=np.float64)
         if self.kind == "linear":
-            steps, collapsed, _ = linear_trial(step_one, p, bounds, params[:-1], params[-1], 0.0, tuple(start), max_steps)
+            return np.ascontiguousarray(params[:-1]), float(params[-1])
+        w1, w2, _ = self.network.unpack(params)
+        return np.ascontiguousarray(w1), np.ascontiguousarray(w2)
+
+    def act(self, params: np.ndarray, state) -> float:
+        """The force at one state: the arithmetic of the compiled trial, one step of it (charges
+        nothing; `Fixed` charges `flops_per_step` per step, as the harness does for a trial)."""
+        return self.force(self.weights(params), state)
+
+    def force(self, weights: tuple, state) -> float:
+        """`act` with the parameters already unpacked by `weights`."""
+        if self.kind == "linear":
+            return float(linear_force(weights[0], weights[1], 0.0, state))
+        return float(mlp_force(weights[0], weights[1], state))
+
+    def trial(self, plant: SimulatedPlant, params: np.ndarray, start: np.ndarray, max_steps: int) -> tuple[int, bool]:
+        """One compiled trial with `params` held fixed: (steps, collapsed). Needs `plant.compiled`."""
+        step_one, p, bounds = type(plant).step_one, plant.p, plant.bounds
+        weights = self.weights(params)
+        if self.kind == "linear":
+            steps, collapsed, _ = linear_trial(step_one, p, bounds, weights[0], weights[1], 0.0, tuple(start), max_steps)
         else:
-            w1, w2, _ = self.network.unpack(params)
-            steps, collapsed, _ = mlp_trial(step_one, p, bounds, np.ascontiguousarray(w1), np.ascontiguousarray(w2),
-                                            tuple(start), max_steps)
+            steps, collapsed, _ = mlp_trial(step_one, p, bounds, weights[0], weights[1], tuple(start), max_steps)
         return int(steps), bool(collapsed)
+
+
+@dataclass
+class Fixed:
+    """A regulator with its parameters held fixed, in the online learner's shape (`start_trial`,
+    `act`, `learn`) so the step-by-step trial loop drives it: each `act` charges
+    `regulator.flops_per_step` before computing the force (as a compiled trial charges
+    `steps * flops_per_step` for the steps its flop cap allows), and nothing is learned."""
+
+    regulator: Regulator
+    params: np.ndarray
+    flops: FlopCounter
+    _weights: tuple = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._weights = self.regulator.weights(self.params)
+
+    def start_trial(self, state: np.ndarray) -> None:
+        """Nothing to reset: the parameters are fixed for the trial."""
+
+    def act(self, state: np.ndarray) -> float:
+        self.flops.charge(self.regulator.flops_per_step)
+        return self.regulator.force(self._weights, state)
+
+    def learn(self, reward: float, next_state: np.ndarray, failed: bool) -> None:
+        """A fixed regulator learns nothing within a trial (section 6.3.5)."""

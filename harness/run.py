@@ -1,10 +1,25 @@
 """The trial loop: plant + learner + seed + budget -> a run result document.
 
-A trial starts at the learner's (or the given) start state and ends at a collapse (the state
-leaves the plant's bounds, or becomes NaN) or when it has lasted `max_steps` steps, which is a
-success. A trial's length in steps counts every force applied, the one that caused a collapse
-included (Gymnasium's episode length). The run stops at its first success, after `max_trials`
-trials, or when its flop or wall-time budget is spent; `stop_reason` says which.
+A trial starts at the learner's (or the given) start state — the plant's `default_start` when the
+plant has no start of the learner's default name — and ends at a collapse (the state leaves the
+plant's bounds, or becomes NaN) or when it has lasted `max_steps` steps, which is a success. A
+trial's length in steps counts every force applied, the one that caused a collapse included
+(Gymnasium's episode length). The run stops at its first success, after `max_trials` trials, or
+when its flop or wall-time budget is spent; `stop_reason` says which.
+
+Paths: a trial runs in a compiled loop (a learner's `trial_kernel`, or the regulator's compiled
+trial for policy search) when the plant is simulated with a numba-compiled `step_one`;
+otherwise — a live plant, a learner without a kernel, or a plain-Python `step_one` — step by
+step through the plant's session, the regulator of a policy-search learner held fixed
+(`poleharness.regulator.Fixed`). Both paths give the same trials where the arithmetic is the same.
+
+Containment: an exception raised by a plugin's code during a run (the plant's session, the
+learner's `start_trial`/`act`/`learn`/`trial_kernel`/`propose`/`tell`, a compiled trial) ends
+the run with `stop_reason` "error" and an `error` record naming the plant or learner it came
+from, its plugin, distribution and version; the trials so far are kept, the failing one as
+`ended: "error"`. A session's `TrialAborted` ends only its trial (`ended: "aborted"`). After
+every trial the harness checks the flop counter against its limit itself; a counter past its
+limit is an error of the learner.
 """
 
 from __future__ import annotations
@@ -16,7 +31,7 @@ from itertools import islice
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
-from typing import Any
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -24,15 +39,100 @@ import poleharness
 from poleharness.budget import Budget, FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner, PolicySearchLearner
-from poleharness.plant import Plant, SimulatedPlant
+from poleharness.plant import Plant, PlantSession, SimulatedPlant, TrialAborted
 from poleharness.decoder import Decoder
 from poleharness.registry import PluginInfo, Registry
+from poleharness.regulator import Fixed
 
 #: The provider recorded for what a task file defines (its decoders).
 TASK_FILE = PluginInfo(name="task-file", distribution="task-file", version="-", module="-")
 
 #: How often (in steps) a step-by-step trial checks the wall-time budget.
 WALL_CHECK_STEPS = 4096
+
+#: The longest exception message an error record keeps.
+MAX_MESSAGE = 2000
+
+
+class PluginFailure(Exception):
+    """An exception raised by a plugin's code during a run, attributed by where it was raised:
+    `kind` "plant" or "learner" ("harness" for the trial loop itself). `error` is the original
+    exception (its traceback intact); `steps` the steps of the failing trial completed before it;
+    `record` the document's `error` object once the run's names are known (`attribute`)."""
+
+    def __init__(self, kind: str, error: BaseException) -> None:
+        super().__init__(f"{kind}: {type(error).__name__}: {error}")
+        self.kind = kind
+        self.error = error
+        self.steps = 0
+        self.record: dict[str, str] = {}
+
+
+class FlopBudgetOverspent(Exception):
+    """The flop counter read more than its limit after a trial (flops added outside `charge`)."""
+
+
+#: Exceptions that are the trial loop's own control flow, passed through by `guarded`.
+_CONTROL = (FlopBudgetExhausted, TrialAborted, PluginFailure)
+
+
+def guarded(kind: str, function: Callable[..., Any], *args: Any) -> Any:
+    """`function(*args)`, an exception from it (other than the loop's control flow) re-raised as a
+    `PluginFailure` of `kind`."""
+    try:
+        return function(*args)
+    except _CONTROL:
+        raise
+    except Exception as exc:
+        raise PluginFailure(kind, exc) from exc
+
+
+def _construct(kind: str, cls: type, *args: Any, **kwargs: Any) -> Any:
+    """A plugin's class configured; its user errors (HarnessError) stay user errors."""
+    try:
+        return cls(*args, **kwargs)
+    except HarnessError:
+        raise
+    except Exception as exc:
+        raise PluginFailure(kind, exc) from exc
+
+
+def attribute(failure: PluginFailure, spec: "RunSpec", registry: Registry) -> PluginFailure:
+    """Fill `failure.record`, the contract's `error` object, from the run's names."""
+    if failure.kind == "harness":
+        name, info = "trial-loop", PluginInfo("poleharness", "poleharness", poleharness.__version__, "poleharness")
+    else:
+        entry = registry.entry(f"{failure.kind}s", spec.plant if failure.kind == "plant" else spec.learner)
+        name, info = entry.name, entry.plugin
+    failure.record = {
+        "kind": failure.kind, "entry": name, "plugin": info.name, "distribution": info.distribution,
+        "version": info.version, "type": type(failure.error).__name__, "message": str(failure.error)[:MAX_MESSAGE],
+    }
+    return failure
+
+
+def describe(record: Mapping[str, str]) -> str:
+    """An `error` record as one line: who raised what (the message's first line)."""
+    message = next((line for line in record["message"].splitlines() if line.strip()), "")
+    return (f"{record['kind']} {record['entry']!r} (plugin {record['plugin']!r}, {record['distribution']} "
+            f"{record['version']}) raised {record['type']}" + (f": {message}" if message else ""))
+
+
+class Actor(Protocol):
+    """What the step-by-step loop drives: an online learner, or a regulator held fixed."""
+
+    def start_trial(self, state: np.ndarray) -> None: ...
+    def act(self, state: np.ndarray) -> float: ...
+    def learn(self, reward: float, next_state: np.ndarray, failed: bool) -> None: ...
+
+
+class Outcome(NamedTuple):
+    """How one trial ended: its steps, `ended` (collapse, max_steps, flops, wall, aborted), and
+    the session's reason for an aborted trial."""
+
+    steps: int
+    ended: str
+    aborted_reason: str | None = None
 
 
 @dataclass(frozen=True)
@@ -54,8 +154,8 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class Trial:
-    """One trial's outcome: `ended` is collapse, max_steps, flops or wall; `flops` is cumulative;
-    `policy` the regulator parameters of a policy-search trial."""
+    """One trial's outcome: `ended` is collapse, max_steps, flops, wall, aborted or error;
+    `flops` is cumulative; `policy` the regulator parameters of a policy-search trial."""
 
     trial: int
     steps: int
@@ -64,12 +164,10 @@ class Trial:
     ended: str
     start_state: list[float]
     policy: list[float] | None = None
+    aborted_reason: str | None = None
 
     def record(self) -> dict[str, Any]:
-        out = dict(self.__dict__)
-        if self.policy is None:
-            del out["policy"]
-        return out
+        return {k: v for k, v in self.__dict__.items() if v is not None or k not in ("policy", "aborted_reason")}
 
 
 @dataclass
@@ -82,81 +180,123 @@ class Setup:
     start_name: str
     flops: FlopCounter
     start_rng: np.random.Generator
+    session: PlantSession | None = None
+
+    @property
+    def compiled(self) -> bool:
+        """Whether compiled trials can run: a simulated plant with a numba-compiled `step_one`."""
+        return isinstance(self.plant, SimulatedPlant) and self.plant.compiled
+
+    def plant_session(self) -> PlantSession:
+        """The plant's session, opened once per run (a live link connects once)."""
+        if self.session is None:
+            self.session = guarded("plant", self.plant.session)
+        return self.session
+
+    def close(self) -> None:
+        """Close the session if it was opened and has `close()`."""
+        close = getattr(self.session, "close", None)
+        self.session = None
+        if close is not None:
+            guarded("plant", close)
 
 
 def setup(spec: RunSpec, registry: Registry) -> Setup:
-    """Resolve names and parameters (every user error surfaces here, before any work)."""
+    """Resolve names and parameters (every user error surfaces here, before any work).
+
+    An exception other than a `HarnessError` from the plant's or learner's constructor is a
+    `PluginFailure`, attributed."""
     if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
         raise HarnessError(f"--seed must be a non-negative integer, got {spec.seed!r}")
     for name, table in spec.decoders.items():
         registry.add("decoders", Decoder.from_table(name, f"defined in a task file: {dict(table)}", table), TASK_FILE)
     plant_cls = registry.get("plants", spec.plant)
     learner_cls = registry.get("learners", spec.learner)
-    plant = plant_cls(**spec.plant_params)
-    start_name = spec.start if spec.start is not None else learner_cls.default_start
-    plant.start(start_name)
-    start_seq, learner_seq = np.random.SeedSequence(spec.seed).spawn(2)
-    flops = FlopCounter(spec.budget.max_flops)
-    learner = learner_cls(plant, np.random.default_rng(learner_seq), flops, registry, **spec.learner_params)
+    try:
+        plant = _construct("plant", plant_cls, **spec.plant_params)
+        start_name = spec.start
+        if start_name is None:
+            start_name = learner_cls.default_start if learner_cls.default_start in plant.starts else plant.default_start
+        plant.start(start_name)
+        start_seq, learner_seq = np.random.SeedSequence(spec.seed).spawn(2)
+        flops = FlopCounter(spec.budget.max_flops)
+        learner = _construct("learner", learner_cls, plant, np.random.default_rng(learner_seq), flops, registry,
+                             **spec.learner_params)
+    except PluginFailure as failure:
+        raise attribute(failure, spec, registry) from failure.error
     return Setup(spec, plant, learner, start_name, flops, np.random.default_rng(start_seq))
 
 
-def stepwise(s: Setup, start: np.ndarray) -> Iterator[tuple[float, np.ndarray, bool]]:
+def stepwise(s: Setup, start: np.ndarray, actor: Actor | None = None) -> Iterator[tuple[float, np.ndarray, bool]]:
     """Drive one trial through the plant's session shape: yields (u, next state, collapsed).
 
-    Ends after a collapsing step, or at once if `start` is already out of bounds. The learner
-    learns from each step before it is yielded; `FlopBudgetExhausted` propagates to the caller.
+    `actor` is the learner unless given (a policy-search learner's regulator held fixed). Ends
+    after a collapsing step, or at once if the state `reset` returns is already out of bounds.
+    The actor learns from each step before it is yielded; `FlopBudgetExhausted` and the
+    session's `TrialAborted` propagate to the caller, other exceptions as `PluginFailure`.
     """
-    session = s.plant.session()
-    state = session.reset(start)
-    s.learner.start_trial(state)
-    if s.plant.failed(state):
+    actor = s.learner if actor is None else actor
+    session = s.plant_session()
+    state = guarded("plant", session.reset, start)
+    guarded("learner", actor.start_trial, state)
+    if guarded("plant", s.plant.failed, state):
         return
     while True:
-        u = float(s.learner.act(state))
-        state, failed = session.apply(u)
-        s.learner.learn(-1.0 if failed else 0.0, state, failed)
+        u = float(guarded("learner", actor.act, state))
+        state, failed = guarded("plant", session.apply, u)
+        guarded("learner", actor.learn, -1.0 if failed else 0.0, state, failed)
         yield u, state, failed
         if failed:
             return
 
 
-def _stepwise_trial(s: Setup, start: np.ndarray, max_steps: int, deadline: float) -> tuple[int, str]:
-    """One trial step by step: (steps, how it ended)."""
+def _stepwise_trial(s: Setup, start: np.ndarray, max_steps: int, deadline: float, actor: Actor | None = None) -> Outcome:
+    """One trial step by step (see `stepwise`)."""
     steps = 0
     try:
-        for _u, _state, failed in stepwise(s, start):
+        for _u, _state, failed in stepwise(s, start, actor):
             steps += 1
             if failed:
-                return steps, "collapse"
+                return Outcome(steps, "collapse")
             if steps == max_steps:
-                return steps, "max_steps"
+                return Outcome(steps, "max_steps")
             if steps % WALL_CHECK_STEPS == 0 and time.perf_counter() > deadline:
-                return steps, "wall"
+                return Outcome(steps, "wall")
     except FlopBudgetExhausted:
-        return steps, "flops"
-    return steps, "collapse"
+        return Outcome(steps, "flops")
+    except TrialAborted as exc:
+        return Outcome(steps, "aborted", str(exc) or type(exc).__name__)
+    except PluginFailure as failure:
+        failure.steps = steps
+        raise
+    return Outcome(steps, "collapse")
 
 
-def _kernel_trial(s: Setup, start: np.ndarray, max_steps: int) -> tuple[int, str] | None:
-    """Run one trial in the learner's compiled kernel, or None when it offers none."""
-    if not isinstance(s.plant, SimulatedPlant):
+def _capped(s: Setup, start: np.ndarray, max_steps: int, flops_per_step: int, kind: str,
+            run: Callable[[np.ndarray, int], tuple[int, bool]]) -> Outcome:
+    """A compiled trial: capped so its flops fit the budget, then charged `steps * flops_per_step`."""
+    if s.plant.failed(start):
+        return Outcome(0, "collapse")
+    cap = min(max_steps, s.flops.affordable(flops_per_step))
+    if cap <= 0:
+        return Outcome(0, "flops")
+    steps, collapsed = guarded(kind, run, start, int(cap))
+    s.flops.charge(int(steps) * flops_per_step)
+    if collapsed:
+        return Outcome(int(steps), "collapse")
+    return Outcome(int(steps), "max_steps" if steps == max_steps else "flops")
+
+
+def _kernel_trial(s: Setup, start: np.ndarray, max_steps: int) -> Outcome | None:
+    """Run one trial in the learner's compiled kernel, or None when there is none to run."""
+    if not s.compiled:
         return None
-    kernel = s.learner.trial_kernel(s.plant)
+    kernel = guarded("learner", s.learner.trial_kernel, s.plant)
     if kernel is None:
         return None
     state = start.copy()
-    s.learner.start_trial(state)
-    if s.plant.failed(state):
-        return 0, "collapse"
-    cap = min(max_steps, s.flops.affordable(kernel.flops_per_step))
-    if cap <= 0:
-        return 0, "flops"
-    steps, collapsed = kernel.run(state, int(cap))
-    s.flops.charge(steps * kernel.flops_per_step)
-    if collapsed:
-        return steps, "collapse"
-    return steps, "max_steps" if steps == max_steps else "flops"
+    guarded("learner", s.learner.start_trial, state)
+    return _capped(s, state, max_steps, kernel.flops_per_step, "learner", kernel.run)
 
 
 def identity(s: Setup) -> dict[str, Any]:
@@ -171,21 +311,39 @@ def identity(s: Setup) -> dict[str, Any]:
     }
 
 
-def _policy_trial(s: Setup, params: np.ndarray, start: np.ndarray, max_steps: int) -> tuple[int, str]:
-    """One trial of a fixed regulator (compiled); the regulator's flops charged per step."""
-    if not isinstance(s.plant, SimulatedPlant):
-        raise HarnessError(f"policy search needs a simulated plant; {s.spec.plant!r} is not one")
-    if s.plant.failed(start):
-        return 0, "collapse"
+def _proposal(s: Setup) -> np.ndarray:
+    """The learner's next regulator parameters, checked for shape (a wrong one is its error)."""
+    policy = np.array(guarded("learner", s.learner.propose), dtype=np.float64)
+    if policy.shape != (s.learner.n_params,):
+        error = ValueError(f"propose() returned shape {policy.shape}, not ({s.learner.n_params},)")
+        raise PluginFailure("learner", error)
+    return policy
+
+
+def _policy_trial(s: Setup, params: np.ndarray, start: np.ndarray, max_steps: int, deadline: float) -> Outcome:
+    """One trial of a fixed regulator, the regulator's flops charged per step: compiled on a
+    simulated plant with a compiled `step_one`, otherwise step by step through the session."""
     regulator = s.learner.regulator
-    cap = min(max_steps, s.flops.affordable(regulator.flops_per_step))
-    if cap <= 0:
-        return 0, "flops"
-    steps, collapsed = regulator.trial(s.plant, params, start, int(cap))
-    s.flops.charge(steps * regulator.flops_per_step)
-    if collapsed:
-        return steps, "collapse"
-    return steps, "max_steps" if steps == max_steps else "flops"
+    if not s.compiled:
+        return _stepwise_trial(s, start, max_steps, deadline, Fixed(regulator, params, s.flops))
+    run = lambda state, cap: regulator.trial(s.plant, params, state, cap)
+    return _capped(s, start, max_steps, regulator.flops_per_step, "plant", run)
+
+
+def _check_flops(flops: FlopCounter) -> None:
+    """The harness's own check after every trial: the counter never exceeds its limit."""
+    if flops.limit is not None and flops.spent > flops.limit:
+        error = FlopBudgetOverspent(f"the flop counter reads {flops.spent:g}, past its limit of {flops.limit:g} "
+                                    "(flops were added other than through FlopCounter.charge)")
+        raise PluginFailure("learner", error)
+
+
+def _slow_note(s: Setup) -> str | None:
+    """The note for a simulated plant whose `step_one` compiled kernels cannot call."""
+    if isinstance(s.plant, SimulatedPlant) and not s.compiled:
+        return (f"note: plant {s.spec.plant!r} has a plain-Python step_one (not numba-compiled): "
+                "every trial runs step by step, which is slow")
+    return None
 
 
 def spec_id(document: Mapping[str, Any], keys: tuple[str, ...] = ("plant", "learner", "seed", "start", "budget")) -> str:
@@ -199,10 +357,15 @@ def execute(
     registry: Registry,
     command: list[str],
     on_trial: Callable[[Trial, int | None], None] | None = None,
+    on_note: Callable[[str], None] | None = None,
+    on_error: Callable[[PluginFailure], None] | None = None,
 ) -> dict[str, Any]:
     """Run `spec` and return its result document (see `poleharness.results` for the schema).
 
-    `on_trial(trial, trials_to_success)` is called after every trial (for progress displays).
+    `on_trial(trial, trials_to_success)` is called after every trial (for progress displays);
+    `on_note(text)` once with a note on how the run is driven (a slow step-by-step fallback);
+    `on_error(failure)` with the `PluginFailure` that ended the run, if one did (its `record` is
+    the document's `error`, its `error` the original exception).
     """
     s = setup(spec, registry)
     budget = spec.budget
@@ -214,46 +377,75 @@ def execute(
     trials: list[Trial] = []
     success: int | None = None
     stop_reason = "max_trials"
+    failure: PluginFailure | None = None
     searching = isinstance(s.learner, PolicySearchLearner)
-    for number in range(1, budget.max_trials + 1):
-        if time.perf_counter() > deadline:
-            stop_reason = "wall"
-            break
-        state0 = start.draw(s.start_rng, len(s.plant.state_names))
-        policy = None
-        if searching:
-            if s.learner.converged:
+    note = _slow_note(s)
+    if note is not None and on_note is not None:
+        on_note(note)
+    running, state0, policy = 0, np.empty(0), None  # running: the number of the trial under way, or 0
+    try:
+        for number in range(1, budget.max_trials + 1):
+            if time.perf_counter() > deadline:
+                stop_reason = "wall"
+                break
+            if searching and s.learner.converged:
                 stop_reason = "converged"
                 break
+            running, state0, policy = number, start.draw(s.start_rng, len(s.plant.state_names)), None
+            if searching:
+                try:
+                    policy = _proposal(s)
+                except FlopBudgetExhausted:
+                    running, stop_reason = 0, "flops"
+                    break
+                outcome = _policy_trial(s, policy, state0, budget.max_steps, deadline)
+            else:
+                outcome = _kernel_trial(s, state0, budget.max_steps)
+                if outcome is None:
+                    outcome = _stepwise_trial(s, state0, budget.max_steps, deadline)
+            steps, ended, reason = outcome
             try:
-                policy = np.asarray(s.learner.propose(), dtype=np.float64)
-            except FlopBudgetExhausted:
-                stop_reason = "flops"
-                break
-            steps, ended = _policy_trial(s, policy, state0, budget.max_steps)
-        else:
-            outcome = _kernel_trial(s, state0, budget.max_steps)
-            steps, ended = outcome if outcome is not None else _stepwise_trial(s, state0, budget.max_steps, deadline)
-        if searching and ended in ("collapse", "max_steps"):
-            try:
-                s.learner.tell(policy, steps)
-            except FlopBudgetExhausted:
-                ended = "flops" if ended == "collapse" else ended
-        trial = Trial(number, steps, steps * dt, s.flops.spent, ended, state0.tolist(),
-                      None if policy is None else policy.tolist())
-        trials.append(trial)
-        if ended == "max_steps" and success is None:
-            success = number
-        if on_trial is not None:
-            on_trial(trial, success)
-        if ended == "max_steps" and not spec.stop_on_success:
-            continue
-        if ended != "collapse":
+                if searching and ended in ("collapse", "max_steps"):
+                    try:
+                        guarded("learner", s.learner.tell, policy, steps)
+                    except FlopBudgetExhausted:
+                        ended = "flops" if ended == "collapse" else ended
+                _check_flops(s.flops)
+            except PluginFailure as exc:
+                exc.steps = steps
+                raise
+            trial = Trial(number, steps, steps * dt, s.flops.spent, ended, state0.tolist(),
+                          None if policy is None else policy.tolist(), reason)
+            trials.append(trial)
+            running = 0
+            if ended == "max_steps" and success is None:
+                success = number
+            if on_trial is not None:
+                on_trial(trial, success)
+            if ended in ("collapse", "aborted") or (ended == "max_steps" and not spec.stop_on_success):
+                continue
             stop_reason = {"max_steps": "success"}.get(ended, ended)
             break
+    except PluginFailure as exc:
+        failure = exc
+    except Exception as exc:  # the trial loop's own bug: still a document, attributed to the harness
+        failure = PluginFailure("harness", exc)
+        failure.__cause__ = exc
+    try:
+        s.close()
+    except PluginFailure as exc:
+        failure = failure or exc
+    if failure is not None:
+        attribute(failure, spec, registry)
+        stop_reason = "error"
+        if running:
+            trials.append(Trial(running, failure.steps, failure.steps * dt, s.flops.spent, "error", state0.tolist(),
+                                None if policy is None else policy.tolist()))
+        if on_error is not None:
+            on_error(failure)
     wall_s = time.perf_counter() - t0
     defining = identity(s)
-    return {
+    document = {
         "schema": "poleharness/run",
         "schema_version": 1,
         "run_id": spec_id(defining),
@@ -273,6 +465,9 @@ def execute(
             "wall_s": wall_s,
         },
     }
+    if failure is not None:
+        document["error"] = failure.record
+    return document
 
 
 @dataclass(frozen=True)
@@ -285,7 +480,9 @@ class Step:
 
 
 def trajectory(spec: RunSpec, registry: Registry, steps: int) -> tuple[Setup, list[Step]]:
-    """One trial of at most `steps` steps, every step recorded; ends after a collapsing step."""
+    """One trial of at most `steps` steps, every step recorded; ends after a collapsing step (or
+    an aborted one). A policy-search learner's trial is of its first proposed regulator, held
+    fixed. A plugin's exception propagates as an attributed `PluginFailure`."""
     if isinstance(steps, bool) or not isinstance(steps, int) or steps <= 0:
         raise HarnessError(f"--steps must be a positive integer, got {steps!r}")
     s = setup(spec, registry)
@@ -293,8 +490,15 @@ def trajectory(spec: RunSpec, registry: Registry, steps: int) -> tuple[Setup, li
     dt = float(s.plant.params["dt"])
     rows: list[Step] = []
     try:
-        for u, state, _failed in islice(stepwise(s, start), steps):
-            rows.append(Step((len(rows) + 1) * dt, tuple(state.tolist()), u))
-    except FlopBudgetExhausted:
-        pass
+        try:
+            policy = isinstance(s.learner, PolicySearchLearner)
+            actor = Fixed(s.learner.regulator, _proposal(s), s.flops) if policy else None
+            for u, state, _failed in islice(stepwise(s, start, actor), steps):
+                rows.append(Step((len(rows) + 1) * dt, tuple(state.tolist()), u))
+        except (FlopBudgetExhausted, TrialAborted):
+            pass
+        finally:
+            s.close()
+    except PluginFailure as failure:
+        raise attribute(failure, spec, registry) from failure.error
     return s, rows

@@ -74,12 +74,12 @@ def test_mlp_regulator_matches_its_network(with_fixed):
     reg = Regulator("mlp", hidden=3)
     params = np.random.default_rng(0).normal(size=reg.n_params)
     state = np.array([0.01, -0.2, 0.3, 0.1])
-    assert reg.force(params, state) == pytest.approx(float(reg.network.forward(params, state[None, :]).o[0, 0]), rel=1e-12)
+    assert reg.act(params, state) == pytest.approx(float(reg.network.forward(params, state[None, :]).o[0, 0]), rel=1e-12)
     plant = Barto()
     steps, collapsed = reg.trial(plant, params, np.array([math.radians(1), 0, 0, 0]), 500)
     s, expected = np.array([math.radians(1), 0, 0, 0]), 0
     while expected < 500:
-        s = plant.step(s, reg.force(params, s))
+        s = plant.step(s, reg.act(params, s))
         expected += 1
         if plant.failed(s):
             break
