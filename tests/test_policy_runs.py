@@ -92,3 +92,111 @@ def test_flop_budget_caps_policy_trials(with_fixed):
     doc = run(with_fixed, budget=Budget(5, 100_000, max_flops=4000))
     assert doc["stop_reason"] == "flops" and doc["metrics"]["flops"] <= 4000
     assert doc["trials"][0]["steps"] == 500
+
+
+# --- The regulator step by step (issue 8 item 4; thesis section 8.2) and trajectory ---
+
+from hypothesis import given  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from poleharness.run import trajectory  # noqa: E402
+from plant_shapes import SteppedBarto, add  # noqa: E402
+
+
+class Drawn(PolicySearchLearner):
+    """Proposes regulators drawn from N(0, scale^2) with its own generator (a test double)."""
+
+    name = "drawn"
+    description = "test double"
+    parameters = REGULATOR_PARAMS + (Param("scale", 10.0, "standard deviation of the draws"),)
+
+    def propose(self) -> np.ndarray:
+        return self.rng.normal(0.0, self.params["scale"], self.n_params)
+
+    def tell(self, params, steps) -> None:
+        self.flops.charge(1)
+
+
+@pytest.fixture(scope="module")
+def shapes():
+    from plant_shapes import shapes_registry
+
+    return add(shapes_registry(), "learners", Drawn, Fixed)
+
+
+@given(st.integers(0, 2**32), st.sampled_from([("linear", 5, 10.0), ("linear", 5, 30.0), ("mlp", 1, 1.0), ("mlp", 3, 2.0)]),
+       st.one_of(st.none(), st.integers(1, 20_000)), st.sampled_from(["perturbed-barto", "random"]))
+def test_compiled_and_step_by_step_regulator_trials_agree(shapes, seed, regulator, max_flops, start):
+    """`Regulator.act` through the session gives the compiled trial's steps, endings and flops
+    for random regulators (the same plant, the same arithmetic, the same flop charge)."""
+    kind, hidden, scale = regulator
+    spec = dict(budget=Budget(8, 400, max_flops=max_flops), seed=seed, start=start,
+                learner_params={"regulator": kind, "hidden": hidden, "scale": scale})
+    fast = execute(RunSpec("barto", "drawn", **spec), shapes, ["test"])
+    slow = execute(RunSpec("stepped-barto", "drawn", **spec), shapes, ["test"])
+    assert [(t["steps"], t["ended"], t["flops"], t["policy"]) for t in fast["trials"]] == [
+        (t["steps"], t["ended"], t["flops"], t["policy"]) for t in slow["trials"]]
+    assert (fast["stop_reason"], fast["metrics"]["flops"]) == (slow["stop_reason"], slow["metrics"]["flops"])
+
+
+def test_act_is_one_step_of_the_compiled_trial():
+    plant, reg = Barto(), Regulator("linear")
+    params = np.array([-19.0, -7.0, 1.0, 2.0, 0.5])
+    state = np.array([0.01, -0.2, 0.3, 0.1])
+    assert reg.act(params, state) == 0.5 + -19.0 * 0.01 + 7.0 * 0.2 + 0.3 + 2.0 * 0.1  # the order of linear_force
+    fixed = Regulator("mlp", hidden=2)
+    p = np.random.default_rng(1).normal(size=fixed.n_params)
+    s, steps = (math.radians(1), 0.0, 0.0, 0.0), 0
+    while steps < 300 and not plant.failed(s):
+        s, steps = tuple(plant.step(np.array(s), fixed.act(p, np.array(s)))), steps + 1
+    assert fixed.trial(plant, p, np.array([math.radians(1), 0, 0, 0]), 300) == (steps, bool(plant.failed(s)))
+
+
+@pytest.mark.parametrize("learner", ["cma-es", "random-search", "simplex", "powell", "predictor", "drawn"])
+def test_trajectory_records_the_first_proposed_regulator_step_by_step(shapes, learner):
+    """`trajectory` with a policy-search learner: one trial of its first proposal, the trial a
+    run of the same seed runs first."""
+    budget = Budget(1, 2000)
+    s, rows = trajectory(RunSpec("barto", learner, budget, seed=3), shapes, 2000)
+    doc = execute(RunSpec("barto", learner, budget, seed=3), shapes, ["test"])
+    first = doc["trials"][0]
+    assert len(rows) == first["steps"] > 0 and s.start_name == "perturbed-barto"
+    params = np.array(first["policy"])
+    state = np.array(doc["start"]["state"])
+    for row in rows:
+        assert row.u == s.learner.regulator.act(params, state)
+        state = np.array(row.state)
+
+
+def test_trajectory_cli_with_a_policy_search_learner(cli, tmp_path):
+    out = tmp_path / "traj.csv"
+    r = cli("trajectory", "--plant", "barto", "--learner", "cma-es", "--steps", "500", "--out", str(out), "--json")
+    assert r.code == 0, r.err
+    info = r.json()
+    lines = out.read_text().splitlines()
+    assert lines[0] == "t,theta,theta_dot,x,x_dot,u" and len(lines) - 1 == info["rows"] > 0
+    assert "first proposed regulator" in " ".join(cli("trajectory", "--help").out.split())
+
+
+@pytest.mark.parametrize("plant", ["live-barto", "py-barto"])
+def test_policy_search_on_a_plant_without_a_compiled_step(shapes, plant):
+    doc = execute(RunSpec(plant, "fixed", Budget(2, 1000)), shapes, ["test"])
+    assert doc["stop_reason"] == "success" and doc["trials"][0]["steps"] == 1000
+    assert doc["metrics"]["flops"] == 1000 * 8
+
+
+class Misshapen(Fixed):
+    name = "misshapen"
+
+    def propose(self) -> np.ndarray:
+        return np.zeros(3)
+
+
+def test_a_proposal_of_the_wrong_shape_is_the_learners_error(shapes):
+    add(shapes, "learners", Misshapen)
+    doc = execute(RunSpec("barto", "misshapen", Budget(2, 100)), shapes, ["test"])
+    validate(doc)
+    assert doc["stop_reason"] == "error" and doc["trials"] == [
+        {"trial": 1, "steps": 0, "seconds": 0.0, "flops": 0, "ended": "error", "start_state": doc["start"]["state"]}]
+    assert doc["error"]["kind"] == "learner" and doc["error"]["entry"] == "misshapen"
+    assert doc["error"]["message"] == "propose() returned shape (3,), not (5,)"
