@@ -100,7 +100,7 @@ from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from poleharness.run import trajectory  # noqa: E402
-from plant_shapes import SteppedBarto, add  # noqa: E402
+from plant_shapes import add  # noqa: E402
 
 
 class Drawn(PolicySearchLearner):
