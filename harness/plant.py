@@ -88,7 +88,9 @@ class Plant:
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         starts = getattr(cls, "starts", None)
-        if "default_start" not in cls.__dict__ and starts and getattr(cls, "default_start", None) not in starts:
+        if "default_start" in cls.__dict__ or not isinstance(starts, Mapping) or not starts:
+            return
+        if getattr(cls, "default_start", None) not in starts:
             cls.default_start = next(iter(starts))
 
     def __init__(self, **overrides: Any) -> None:

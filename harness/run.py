@@ -430,7 +430,6 @@ def execute(
         failure = exc
     except Exception as exc:  # the trial loop's own bug: still a document, attributed to the harness
         failure = PluginFailure("harness", exc)
-        failure.__cause__ = exc
     try:
         s.close()
     except PluginFailure as exc:

@@ -409,3 +409,14 @@ def test_trajectory_attributes_a_plugins_exception(failing):
     with pytest.raises(PluginFailure) as caught:
         trajectory(RunSpec("barto", "raising-act", Budget(1, 100)), failing, 100)
     assert caught.value.record["entry"] == "raising-act" and caught.value.record["message"] == "boom\nsecond line"
+
+
+def test_an_exception_in_the_loop_itself_is_recorded_as_the_harnesss(failing):
+    def progress(trial, success):
+        raise IndexError("a progress display broke")
+
+    doc = execute(RunSpec("barto", "linear", Budget(3, 100), learner_params={"k_theta": "40"}), failing, CMD, progress)
+    validate(doc)
+    assert doc["stop_reason"] == "error" and [t["ended"] for t in doc["trials"]] == ["collapse"]
+    assert {k: doc["error"][k] for k in ("kind", "entry", "plugin", "type")} == {
+        "kind": "harness", "entry": "trial-loop", "plugin": "poleharness", "type": "IndexError"}
