@@ -227,6 +227,15 @@ def setup(spec: RunSpec, registry: Registry) -> Setup:
     return Setup(spec, plant, learner, start_name, flops, np.random.default_rng(start_seq))
 
 
+def _act(actor: Actor, state: np.ndarray) -> float:
+    return float(actor.act(state))
+
+
+def _apply(session: PlantSession, u: float) -> tuple[np.ndarray, bool]:
+    state, failed = session.apply(u)
+    return state, bool(failed)
+
+
 def stepwise(s: Setup, start: np.ndarray, actor: Actor | None = None) -> Iterator[tuple[float, np.ndarray, bool]]:
     """Drive one trial through the plant's session shape: yields (u, next state, collapsed).
 
@@ -242,8 +251,8 @@ def stepwise(s: Setup, start: np.ndarray, actor: Actor | None = None) -> Iterato
     if guarded("plant", s.plant.failed, state):
         return
     while True:
-        u = float(guarded("learner", actor.act, state))
-        state, failed = guarded("plant", session.apply, u)
+        u = guarded("learner", _act, actor, state)
+        state, failed = guarded("plant", _apply, session, u)
         guarded("learner", actor.learn, -1.0 if failed else 0.0, state, failed)
         yield u, state, failed
         if failed:

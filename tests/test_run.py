@@ -420,3 +420,16 @@ def test_an_exception_in_the_loop_itself_is_recorded_as_the_harnesss(failing):
     assert doc["stop_reason"] == "error" and [t["ended"] for t in doc["trials"]] == ["collapse"]
     assert {k: doc["error"][k] for k in ("kind", "entry", "plugin", "type")} == {
         "kind": "harness", "entry": "trial-loop", "plugin": "poleharness", "type": "IndexError"}
+
+
+class Wordy(SteppedLinear):
+    name = "wordy"
+
+    def act(self, state):
+        return "left"
+
+
+def test_a_learner_returning_a_non_number_is_its_error(failing):
+    add(failing, "learners", Wordy)
+    doc = execute(RunSpec("barto", "wordy", Budget(2, 100)), failing, CMD)
+    assert (doc["error"]["kind"], doc["error"]["type"]) == ("learner", "ValueError")
