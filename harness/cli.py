@@ -27,10 +27,11 @@ from poleharness.params import parse_assignments
 from poleharness.registry import KINDS, STRICT_ENV, Registry
 from poleharness.results import as_read, atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
-from poleharness.run import PluginFailure, RunSpec, describe, execute, setup, trajectory
+from poleharness.failure import PluginFailure, describe
+from poleharness.run import RunSpec, execute, setup, trajectory
 from poleharness.bench import bench
 from poleharness.suite import discover, load
-from poleharness.train import PluginFailure, TrainSpec, error_line, prepare, train
+from poleharness.train import TrainSpec, prepare, train
 from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
 
 app = typer.Typer(
@@ -379,19 +380,18 @@ def train_command(
     ]
     try:
         prepare(specs[0], registry)  # every name, parameter and the budget checked before work
-    except PluginFailure as exc:  # the same for every seed: no run to record
-        _say(err_console, f"error: {exc}")
+    except PluginFailure as failure:  # the same for every seed: no run to record
+        _report_failure(failure)
         raise typer.Exit(1)
     ensure_out_dir(out)
     documents, files = [], []
     with _progress() as progress:
         bar = progress.add_task(f"{task} / {optimizer}", total=runs, status="")
         for spec in specs:
-            document = train(spec, registry, _command())
+            document = train(spec, registry, _command(),
+                             lambda failure, seed=spec.seed: _report_failure(failure, f"seed {seed}: "))
             documents.append(document)
             files.append(write_run(document, out))
-            if "error" in document:
-                _say(err_console, f"error: seed {spec.seed}: {error_line(document['error'])}")
             progress.update(bar, advance=1, status=f"seed {spec.seed}: error {document['metrics']['final_error']:.3g}")
     summary = _train_summary(documents, files) if runs > 1 else None
     failed = any(d["stop_reason"] == "error" for d in documents)

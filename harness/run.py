@@ -36,8 +36,9 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 import poleharness
-from poleharness.budget import Budget, FlopBudgetExhausted, FlopCounter
+from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
+from poleharness.failure import PluginFailure
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.plant import Plant, PlantSession, SimulatedPlant, TrialAborted
 from poleharness.decoder import Decoder
@@ -49,28 +50,6 @@ TASK_FILE = PluginInfo(name="task-file", distribution="task-file", version="-", 
 
 #: How often (in steps) a step-by-step trial checks the wall-time budget.
 WALL_CHECK_STEPS = 4096
-
-#: The longest exception message an error record keeps.
-MAX_MESSAGE = 2000
-
-
-class PluginFailure(Exception):
-    """An exception raised by a plugin's code during a run, attributed by where it was raised:
-    `kind` "plant" or "learner" ("harness" for the trial loop itself). `error` is the original
-    exception (its traceback intact); `steps` the steps of the failing trial completed before it;
-    `record` the document's `error` object once the run's names are known (`attribute`)."""
-
-    def __init__(self, kind: str, error: BaseException) -> None:
-        super().__init__(f"{kind}: {type(error).__name__}: {error}")
-        self.kind = kind
-        self.error = error
-        self.steps = 0
-        self.record: dict[str, str] = {}
-
-
-class FlopBudgetOverspent(Exception):
-    """The flop counter read more than its limit after a trial (flops added outside `charge`)."""
-
 
 #: Exceptions that are the trial loop's own control flow, passed through by `guarded`.
 _CONTROL = (FlopBudgetExhausted, TrialAborted, PluginFailure)
@@ -99,23 +78,7 @@ def _construct(kind: str, cls: type, *args: Any, **kwargs: Any) -> Any:
 
 def attribute(failure: PluginFailure, spec: "RunSpec", registry: Registry) -> PluginFailure:
     """Fill `failure.record`, the contract's `error` object, from the run's names."""
-    if failure.kind == "harness":
-        name, info = "trial-loop", PluginInfo("poleharness", "poleharness", poleharness.__version__, "poleharness")
-    else:
-        entry = registry.entry(f"{failure.kind}s", spec.plant if failure.kind == "plant" else spec.learner)
-        name, info = entry.name, entry.plugin
-    failure.record = {
-        "kind": failure.kind, "entry": name, "plugin": info.name, "distribution": info.distribution,
-        "version": info.version, "type": type(failure.error).__name__, "message": str(failure.error)[:MAX_MESSAGE],
-    }
-    return failure
-
-
-def describe(record: Mapping[str, str]) -> str:
-    """An `error` record as one line: who raised what (the message's first line)."""
-    message = next((line for line in record["message"].splitlines() if line.strip()), "")
-    return (f"{record['kind']} {record['entry']!r} (plugin {record['plugin']!r}, {record['distribution']} "
-            f"{record['version']}) raised {record['type']}" + (f": {message}" if message else ""))
+    return failure.attribute(registry, spec.plant if failure.kind == "plant" else spec.learner)
 
 
 class Actor(Protocol):
@@ -339,14 +302,6 @@ def _policy_trial(s: Setup, params: np.ndarray, start: np.ndarray, max_steps: in
     return _capped(s, start, max_steps, regulator.flops_per_step, "plant", run)
 
 
-def _check_flops(flops: FlopCounter) -> None:
-    """The harness's own check after every trial: the counter never exceeds its limit."""
-    if flops.limit is not None and flops.spent > flops.limit:
-        error = FlopBudgetOverspent(f"the flop counter reads {flops.spent:g}, past its limit of {flops.limit:g} "
-                                    "(flops were added other than through FlopCounter.charge)")
-        raise PluginFailure("learner", error)
-
-
 def _slow_note(s: Setup) -> str | None:
     """The note for a simulated plant whose `step_one` compiled kernels cannot call."""
     if isinstance(s.plant, SimulatedPlant) and not s.compiled:
@@ -377,6 +332,7 @@ def execute(
     the document's `error`, its `error` the original exception).
     """
     s = setup(spec, registry)
+    audit = FlopAudit(s.flops)  # the harness's own check after every trial (flops moved other than by charging)
     budget = spec.budget
     started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
     t0 = time.perf_counter()
@@ -419,7 +375,7 @@ def execute(
                         guarded("learner", s.learner.tell, policy, steps)
                     except FlopBudgetExhausted:
                         ended = "flops" if ended == "collapse" else ended
-                _check_flops(s.flops)
+                guarded("learner", audit.check)
             except PluginFailure as exc:
                 exc.steps = steps
                 raise

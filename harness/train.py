@@ -33,6 +33,7 @@ import numpy as np
 import poleharness
 from poleharness.budget import BudgetViolation, FlopCounter
 from poleharness.errors import HarnessError
+from poleharness.failure import PluginFailure
 from poleharness.optimizer import Progress
 from poleharness.registry import Registry
 from poleharness.run import spec_id
@@ -59,28 +60,6 @@ class TrainSpec:
     max_iterations: int | None = None
 
 
-def error_record(registry: Registry, kind: str, name: str, exc: BaseException) -> dict[str, str]:
-    """The `error` object of a result document: which entry of which plugin raised what."""
-    plugin = registry.entry(kind, name).plugin
-    return {"kind": _KIND[kind], "entry": name, "plugin": plugin.name, "distribution": plugin.distribution,
-            "version": plugin.version, "type": type(exc).__name__, "message": str(exc)}
-
-
-def error_line(error: Mapping[str, str]) -> str:
-    """One line naming the entry, its plugin and the exception (for stderr)."""
-    message = " ".join(error["message"].split())
-    return (f"{error['kind']} {error['entry']!r} (plugin {error['plugin']!r}, {error['distribution']} "
-            f"{error['version']}) failed: {error['type']}: {message}")
-
-
-class PluginFailure(Exception):
-    """A plugin's code raised while a training run was being defined; `error` is its record."""
-
-    def __init__(self, error: dict[str, str]) -> None:
-        super().__init__(error_line(error))
-        self.error = error
-
-
 def _plugin_call(registry: Registry, kind: str, name: str, call: Callable[[], T]) -> T:
     """`call()`, with an exception of the plugin's code turned into `PluginFailure` naming it
     (a `HarnessError` is the user's and passes through)."""
@@ -89,7 +68,7 @@ def _plugin_call(registry: Registry, kind: str, name: str, call: Callable[[], T]
     except HarnessError:
         raise
     except Exception as exc:
-        raise PluginFailure(error_record(registry, kind, name, exc)) from exc
+        raise PluginFailure(_KIND[kind], exc).attribute(registry, name) from exc
 
 
 def _check_limits(spec: TrainSpec) -> None:
@@ -138,21 +117,23 @@ def run_id(defining: dict[str, Any]) -> str:
     return spec_id(defining, ("task", "network", "optimizer", "seed", "budget"))
 
 
-def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, Any]:
+def train(spec: TrainSpec, registry: Registry, command: list[str],
+          on_error: Callable[[PluginFailure], None] | None = None) -> dict[str, Any]:
     """Run `spec` and return its result document (schema `harness/schemas/train-v1.json`); a
-    failure of the optimizer or the task's extras is recorded in it (stop_reason "error")."""
+    failure of the optimizer or the task's extras is recorded in it (stop_reason "error") and
+    handed to `on_error` (its `error` the original exception, for a traceback)."""
     task, optimizer, net, objective, budget = prepare(spec, registry)
     defining = identity(spec, task, optimizer, net, objective, budget)
     w0 = net.initial_weights(np.random.default_rng(np.random.SeedSequence(spec.seed)))
     started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
     t0, c0 = time.perf_counter(), time.process_time()
     progress = Progress(objective, w0, spec.max_iterations, spec.max_wall_s)
-    error = None
+    failure: PluginFailure | None = None
     try:
         result = optimizer.minimize(objective, w0, progress=progress)
         progress.check()  # the charges after the last iteration too
     except Exception as exc:
-        error = error_record(registry, "optimizers", spec.optimizer, exc)
+        failure = PluginFailure("optimizer", exc).attribute(registry, spec.optimizer)
         result = progress.result("error")
         with contextlib.suppress(BudgetViolation):
             progress.check()  # the charges made since the last iteration count, unless they broke the budget
@@ -161,11 +142,13 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
     if progress.iterations < 0:  # no point recorded (stopped or failed before the first): the start's value, not charged
         value = task.objective(net, FlopCounter()).f(result.w)
     extras: dict[str, Any] = {}
-    if error is None:
+    if failure is None:
         try:
             extras = task.extras(objective, result.w)
         except Exception as exc:
-            error = error_record(registry, "tasks", spec.task, exc)
+            failure = PluginFailure("task", exc).attribute(registry, spec.task)
+    if failure is not None and on_error is not None:
+        on_error(failure)
     return {
         "schema": "poleharness/train",
         "schema_version": 2,
@@ -175,8 +158,8 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         **defining,
-        "stop_reason": "error" if error is not None else result.stop_reason,
-        **({"error": error} if error is not None else {}),
+        "stop_reason": "error" if failure is not None else result.stop_reason,
+        **({"error": failure.record} if failure is not None else {}),
         "iterations": result.iterations,
         "evaluations": {k: int(objective.evaluations.get(k, 0)) for k in ("f", "grad", "f_and_grad", "hvp")},
         "metrics": {

@@ -173,7 +173,7 @@ def test_batch_of_linear_trials_equals_one_trial_at_a_time(seed, bang):
 import json  # noqa: E402
 
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner  # noqa: E402
-from poleharness.run import PluginFailure  # noqa: E402
+from poleharness.failure import PluginFailure  # noqa: E402
 from plant_shapes import LiveBarto, add, shapes_registry  # noqa: E402
 from plugin_factory import install_fake_plugin  # noqa: E402
 
@@ -238,12 +238,12 @@ class BrokenSession(LiveBarto):
 
 
 class Overspending(SteppedLinear):
-    """Adds to the counter itself, past its limit, bypassing `charge`."""
+    """Adds to the counter's private total itself, past its limit, bypassing `charge` (`spent` is read-only)."""
 
     name = "overspending"
 
     def act(self, state):
-        self.flops.spent += 100
+        self.flops._spent += 100
         return super().act(state)
 
 
@@ -290,7 +290,7 @@ def test_a_flop_counter_past_its_limit_is_an_error_of_the_learner(failing):
                   failing, CMD)
     validate(doc)
     assert doc["stop_reason"] == "error" and doc["trials"][-1]["ended"] == "error"
-    assert doc["error"]["kind"] == "learner" and doc["error"]["type"] == "FlopBudgetOverspent"
+    assert doc["error"]["kind"] == "learner" and doc["error"]["type"] == "BudgetViolation"
     assert doc["metrics"]["trials_to_success"] is None
     unlimited = execute(RunSpec("barto", "overspending", Budget(2, 50), learner_params={"k_theta": "40"}), failing, CMD)
     assert unlimited["stop_reason"] == "max_trials"  # no limit, nothing to exceed

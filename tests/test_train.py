@@ -297,7 +297,7 @@ def test_self_charging_optimizer_cannot_overspend(cli, misbehaving):
                             "message": doc["error"]["message"]}
     assert "spent" in doc["error"]["message"]
     assert r.err.startswith("error: seed 0: optimizer 'self-charging' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                            "failed: AttributeError:") and r.err.count("\n") == 1
+                            "raised AttributeError:") and r.err.count("\n") == 1
     (path,) = misbehaving.glob("xor-self-charging-seed0-*.json")
     assert read(path) == doc
 
@@ -334,7 +334,7 @@ def test_raising_optimizer_fails_alone_and_the_other_seeds_run(cli, misbehaving)
     r = _train_cli(cli, misbehaving, "--optimizer", "raising", "--seed", "2", "--runs", "3")
     assert r.code == 1
     assert r.err == ("error: seed 3: optimizer 'raising' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                     "failed: ValueError: boom at iteration 3\n")
+                     "raised ValueError: boom at iteration 3 (--debug shows the traceback)\n")
     summary = r.json()
     assert summary["errors"] == 1 and [run["stop_reason"] for run in summary["runs"]] == ["converged", "error", "converged"]
     fine = sorted(run["final_error"] for run in summary["runs"] if run["stop_reason"] != "error")
@@ -351,7 +351,7 @@ def test_raising_optimizer_fails_alone_and_the_other_seeds_run(cli, misbehaving)
 def test_a_task_whose_data_fails_is_one_line_and_exit_1(cli, misbehaving):
     r = cli("train", "--task", "no-data", "--optimizer", "scg", "--out", str(misbehaving))
     assert r.code == 1 and r.err == ("error: task 'no-data' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                                     "failed: RuntimeError: the data file is missing\n")
+                                     "raised RuntimeError: the data file is missing (--debug shows the traceback)\n")
     assert not misbehaving.exists()
 
 
@@ -480,3 +480,12 @@ def test_budgets_hold_for_any_budget_and_optimizer(own_registry, data):
     assert flops == sorted(flops) and all(f <= doc["metrics"]["flops"] for f in flops)
     assert [c["iteration"] for c in doc["curve"][-1:]] == ([doc["iterations"]] if flops else [])
     assert (doc["stop_reason"] == "error") == (optimizer == "slot-writer" or (optimizer == "idle" and max_iterations is None))
+
+
+def test_debug_shows_the_traceback_of_a_training_runs_failure(cli, misbehaving):
+    r = cli("--debug", "train", "--task", "sin", "--optimizer", "raising", "--seed", "3", "--max-flops", "1e5",
+            "--out", str(misbehaving))
+    assert r.code == 1
+    first, *rest = r.err.splitlines()
+    assert first.startswith("error: seed 3: optimizer 'raising'") and "--debug" not in first
+    assert rest[0] == "Traceback (most recent call last):" and rest[-2:] == ["ValueError: boom", "at iteration 3"]
