@@ -464,6 +464,41 @@ def check_derivatives_command(
          f"Hessian asymmetry {result.hessian_asymmetry:.2e} (largest relative errors against central differences)")
 
 
+@check_app.command("plugin")
+def check_plugin_command(
+    target: str = typer.Argument(..., metavar="DIST_OR_ENTRY",
+                                 help="A distribution (e.g. poleharness-ice), a plugin's entry-point name, an entry name, or KIND:NAME."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Conformance checks of a plugin's entries (docs/plugins.md): small bounded runs with a default
+    partner check determinism, compiled against step-by-step paths, flop charging and budgets,
+    non-finite values and parameter validation; exits 1 when a check fails."""
+    from poleharness.conformance import STATUS_FAILED, check_entries, select
+
+    registry = _registry()
+    entries = select(registry, target)
+    with _progress() as progress:
+        bar = progress.add_task("checking", total=len(entries), status="")
+
+        def on_entry(entry) -> None:
+            progress.update(bar, advance=1, status=f"{entry.kind[:-1]} {entry.name}")
+
+        outcomes = check_entries(registry, entries, _command(), on_entry)
+    failed = [o for o in outcomes if o.status == STATUS_FAILED]
+    if as_json:
+        _print_json({"target": target, "entries": len(entries), "failed": len(failed),
+                     "checks": [o.record() for o in outcomes]})
+    else:
+        table = Table("entry", "check", "status", "detail")
+        for o in outcomes:
+            table.add_row(o.entry, o.check, o.status, o.detail)
+        out_console.print(table)
+        _say(out_console, f"{len(entries)} entries, {len(outcomes)} checks: "
+             + (f"{len(failed)} FAILED" if failed else "all passed or skipped"))
+    if failed:
+        raise typer.Exit(1)
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     """Entry point: runs the app and turns user errors into one line and exit code 2."""
     argv = sys.argv[1:] if argv is None else list(argv)

@@ -447,14 +447,15 @@ class LearnerSubject(ControlSubject):
     def stepwise(self) -> dict[str, Any]:
         """The run of `first` with the trial kernel switched off (the step-by-step path)."""
         if self.kernel is None:
-            raise Skipped("no trial kernel")
+            raise Skipped("policy search: the harness runs the regulator" if issubclass(self.obj, PolicySearchLearner)
+                          else "no trial kernel")
         cls = self.obj
         plain = type(cls.__name__, (cls,), {"trial_kernel": lambda self, plant: None, "__module__": cls.__module__})
         return _finished(self.run(with_entry(self.registry, "learners", plain)), "the step-by-step run")
 
     def kernel_agreement(self) -> str:
-        self.first
-        for a, b in zip(self.first["trials"], self.stepwise["trials"]):
+        stepwise = self.stepwise
+        for a, b in zip(self.first["trials"], stepwise["trials"]):
             if (a["steps"], a["ended"]) != (b["steps"], b["ended"]):
                 raise Failed(f"trial {a['trial']}: the kernel took {a['steps']} steps ({a['ended']}), "
                              f"the step-by-step path {b['steps']} ({b['ended']})")
@@ -464,10 +465,10 @@ class LearnerSubject(ControlSubject):
         return f"{len(self.first['trials'])} trials alike on both paths"
 
     def declared_flops(self) -> str:
-        self.first
-        declared = self.kernel.flops_per_step if self.kernel is not None else None
+        stepwise = self.stepwise
+        declared = self.kernel.flops_per_step
         before_a = before_b = 0
-        for a, b in zip(self.first["trials"], self.stepwise["trials"]):
+        for a, b in zip(self.first["trials"], stepwise["trials"]):
             spent_a, spent_b = a["flops"] - before_a, b["flops"] - before_b
             if spent_a != spent_b:
                 raise Failed(f"trial {a['trial']}: {b['steps']} steps charged {spent_b:,} flops step by step, "
