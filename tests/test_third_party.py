@@ -1,9 +1,10 @@
 """A third-party plugin plugs in through its entry point alone, without touching the core.
 
-tests/example_plugin is a separate distribution, `poleharness-ice` 0.2.0, registering the plant
-`ice`. It is installed, offline, into a throwaway virtual environment that sees the project's own
-environment through a .pth file; the CLI there must list and run `ice`, and the project's own
-environment must not know it.
+tests/example_plugin is a separate distribution, `poleharness-ice` 0.3.0, with one entry of every
+kind (docs/plugins.md). It is installed, offline, into a throwaway virtual environment that sees
+the project's own environment through a .pth file; the CLI there must list, show, run, record,
+train, bench and conformance-check its entries beside the built-ins, its result documents must name
+its distribution and version, and the project's own environment must not know it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,37 @@ from pathlib import Path
 import pytest
 
 EXAMPLE = Path(__file__).parent / "example_plugin"
-DIST, VERSION = "poleharness-ice", "0.2.0"
+DIST, VERSION = "poleharness-ice", "0.3.0"
+ENTRIES = {("plants", "ice"), ("plants", "ice-rig"), ("learners", "ice-ase"), ("learners", "one-plus-one"),
+           ("optimizers", "backtrack"), ("tasks", "saddle"), ("decoders", "ice81")}
+PROVIDER = {"name": "ice", "distribution": DIST, "version": VERSION}
+#: A bench folder mixing built-in and plugin entries, in a training and a control suite.
+SUITES = {
+    "mixed-training.toml": """
+kind = "training"
+tasks = ["sin", "saddle"]
+optimizers = ["gd", "backtrack"]
+seeds = 1
+max_flops = 2e4
+""",
+    "mixed-control.toml": """
+kind = "control"
+plant = "ice"
+learner = "ase-ace"
+seeds = 1
+max_trials = 3
+max_steps = 200
+[[variant]]
+label = "ase-ace-ice81"
+params = {decoder = "ice81"}
+[[variant]]
+label = "ice-ase"
+learner = "ice-ase"
+[[variant]]
+label = "one-plus-one"
+learner = "one-plus-one"
+""",
+}
 
 def _env() -> dict[str, str]:
     """The environment without pip configuration (no index, no find-links) and strict plugins."""
@@ -70,25 +101,115 @@ def ice_venv(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     return python, work
 
 
-def test_third_party_plant_is_listed(ice_venv: tuple[Path, Path]) -> None:
-    python, work = ice_venv
-    plants = _plants(python, work)
-    assert "barto" in plants and plants["barto"]["distribution"] == "poleharness"
-    ice = plants["ice"]
-    assert (ice["kind"], ice["plugin"], ice["distribution"], ice["version"]) == ("plants", "ice", DIST, VERSION)
-    assert ice["description"] == "Cart-pole on ice: the barto plant without friction"
+def _cli(python: Path, work: Path, *args: str | Path) -> subprocess.CompletedProcess[str]:
+    return _run([python, "-m", "poleharness", *args], work)
 
 
-def test_third_party_plant_runs(ice_venv: tuple[Path, Path]) -> None:
+def _names_provider(document: dict) -> None:
+    """A result document names the example's distribution and version (`plugins`; `provenance`
+    too, where the harness writes it)."""
+    assert PROVIDER in document["plugins"]
+    provenance = document.get("provenance")
+    if provenance is not None:
+        ours = [v for k, v in provenance.items() if k != "uses"] + provenance.get("uses", [])
+        assert any((p["distribution"], p["version"]) == (DIST, VERSION) for p in ours), provenance
+
+
+def test_every_entry_is_listed_with_its_distribution(ice_venv: tuple[Path, Path]) -> None:
     python, work = ice_venv
-    out = work / "out"
-    cmd = [python, "-m", "poleharness", "run", "--plant", "ice", "--learner", "linear", "--max-steps", "500"]
-    done = _run(cmd + ["--out", out, "--json"], work)
-    result = json.loads(done.stdout)
-    assert result["plant"]["name"] == "ice"
-    assert result["plant"]["params"]["mu_r"] == 0 and result["plant"]["params"]["mu_p"] == 0
-    assert {"name": "ice", "distribution": DIST, "version": VERSION} in result["plugins"]
-    assert result["learner"]["name"] == "linear"
+    listed = json.loads(_cli(python, work, "list", "--json").stdout)
+    ours = {(e["kind"], e["name"]): e for e in listed if e["distribution"] == DIST}
+    assert set(ours) == ENTRIES
+    assert {(e["plugin"], e["version"]) for e in ours.values()} == {("ice", VERSION)}
+    assert ours[("plants", "ice")]["description"] == "Cart-pole on ice: the frictionless cart-pole (eqs B.23-B.24 without friction)"
+    assert any(e["name"] == "barto" and e["distribution"] == "poleharness" for e in listed)
+
+
+def test_entries_are_shown(ice_venv: tuple[Path, Path]) -> None:
+    python, work = ice_venv
+    shown = json.loads(_cli(python, work, "show", "learner", "ice-ase", "--json").stdout)
+    assert (shown["distribution"], shown["version"], shown["plugin"]) == (DIST, VERSION, "ice")
+    assert [p["name"] for p in shown["parameters"]] == ["alpha", "delta", "noise", "force"]
+    text = _cli(python, work, "show", "plant", "ice-rig").stdout
+    assert f"ice-rig (plant, plugin ice, {DIST} {VERSION})" in text and "force_limit" in text
+
+
+@pytest.mark.parametrize(("plant", "learner", "params"), [
+    ("ice", "linear", []),
+    ("ice-rig", "ice-ase", []),
+    ("barto", "one-plus-one", []),
+    ("ice", "ase-ace", ["--param", "decoder=ice81"]),
+])
+def test_entries_run_beside_builtins(ice_venv: tuple[Path, Path], plant: str, learner: str, params: list[str]) -> None:
+    python, work = ice_venv
+    done = _cli(python, work, "run", "--plant", plant, "--learner", learner, *params, "--max-trials", "3",
+                "--max-steps", "300", "--out", work / "out" / f"{plant}-{learner}", "--json")
+    document = json.loads(done.stdout)
+    assert (document["plant"]["name"], document["learner"]["name"]) == (plant, learner)
+    assert document["stop_reason"] in ("success", "max_trials", "converged")
+    _names_provider(document)
+
+
+def test_the_ice_plant_is_barto_without_friction(ice_venv: tuple[Path, Path]) -> None:
+    """The example's own compiled physics against the built-in cart-pole with friction zeroed."""
+    python, work = ice_venv
+    script = """
+import numpy as np
+from poleharness.plugins.plants.barto import Barto
+from poleharness_ice.plant import Ice
+states = np.random.default_rng(1).uniform(-0.2, 0.2, (64, 4))
+forces = np.random.default_rng(2).uniform(-10, 10, 64)
+gap = np.abs(Ice().step(states, forces) - Barto(mu_p=0.0, mu_r=0.0).step(states, forces)).max()
+print(gap)
+"""
+    assert float(_run([python, "-c", script], work).stdout) < 1e-12
+
+
+def test_a_live_plant_records_a_trajectory(ice_venv: tuple[Path, Path]) -> None:
+    python, work = ice_venv
+    out = work / "rig.csv"
+    info = json.loads(_cli(python, work, "trajectory", "--plant", "ice-rig", "--learner", "linear", "--steps", "50",
+                           "--out", out, "--json").stdout)
+    assert info == {"file": str(out), "rows": 50, "collapsed": False, "start": "perturbed-barto"}
+    assert out.read_text().splitlines()[0] == "t,theta,theta_dot,x,x_dot,u"
+
+
+def test_the_optimizer_and_task_train(ice_venv: tuple[Path, Path]) -> None:
+    python, work = ice_venv
+    document = json.loads(_cli(python, work, "train", "--task", "saddle", "--optimizer", "backtrack",
+                               "--max-flops", "1e5", "--out", work / "train", "--json").stdout)
+    assert (document["task"]["name"], document["optimizer"]["name"]) == ("saddle", "backtrack")
+    assert document["stop_reason"] == "flops" and document["metrics"]["flops"] <= 1e5
+    assert document["curve"][-1]["objective"] < document["curve"][0]["objective"]
+    _names_provider(document)
+
+
+def test_bench_mixes_builtin_and_plugin_entries(ice_venv: tuple[Path, Path]) -> None:
+    python, work = ice_venv
+    suites = work / "suites"
+    suites.mkdir()
+    for name, text in SUITES.items():
+        (suites / name).write_text(text)
+    out = work / "bench"
+    info = json.loads(_cli(python, work, "bench", suites, "--out", out, "--jobs", "1", "--json").stdout)
+    assert (info["jobs"], info["ran"], info["reused"]) == (7, 7, 0)
+    training = (out / "summary.csv").read_text().splitlines()
+    assert {tuple(row.split(",")[1:5:3]) for row in training[1:]} == {
+        ("sin", "gd"), ("sin", "backtrack"), ("saddle", "gd"), ("saddle", "backtrack")}
+    control = (out / "control-summary.csv").read_text().splitlines()
+    assert sorted(row.split(",")[3] for row in control[1:]) == ["ase-ace", "ice-ase", "one-plus-one"]
+    for path in sorted((out / "runs").glob("*.json")):
+        _names_provider(json.loads(path.read_text()))
+
+
+def test_check_plugin_passes_on_the_example(ice_venv: tuple[Path, Path]) -> None:
+    python, work = ice_venv
+    report = json.loads(_cli(python, work, "check", "plugin", DIST, "--json").stdout)
+    assert report["failed"] == 0 and report["entries"] == len(ENTRIES)
+    assert {(c["kind"], c["name"]) for c in report["checks"]} == ENTRIES
+    status = {(c["name"], c["check"]): c["status"] for c in report["checks"]}
+    assert status[("ice-ase", "kernel-agreement")] == status[("ice-ase", "declared-flops")] == "ok"
+    assert status[("ice-rig", "runs")] == status[("backtrack", "flop-ledger")] == "ok"
 
 
 def test_core_environment_is_untouched(ice_venv: tuple[Path, Path]) -> None:

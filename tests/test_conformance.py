@@ -1,0 +1,131 @@
+"""`poleharness check plugin`: every built-in entry conforms; each deliberately broken entry of
+tests/broken_plugin fails, naming the check it breaks; an unknown name is one line and exit 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from poleharness.conformance import STATUS_FAILED, STATUS_OK, check_entries, first_difference, select, stable
+from poleharness.registry import KINDS, Registry
+
+BROKEN = Path(__file__).parent / "broken_plugin"
+BUILTINS = [(kind, name) for kind in KINDS for name in Registry.load(strict=True).names(kind)]
+COMMAND = ["poleharness", "check", "plugin"]
+#: The checks each kind gets, in order.
+CHECKS = {
+    "plants": ["interface", "parameters", "step-agreement", "finite", "nonfinite", "runs", "determinism"],
+    "learners": ["interface", "parameters", "runs", "determinism", "kernel-agreement", "declared-flops", "budget",
+                 "nonfinite"],
+    "optimizers": ["interface", "parameters", "runs", "determinism", "finite", "budget", "flop-ledger",
+                   "declared-flops", "nonfinite"],
+    "tasks": ["interface", "parameters", "data", "runs", "determinism", "finite", "budget", "flop-ledger",
+              "declared-flops", "nonfinite"],
+    "decoders": ["interface", "box-range", "nonfinite", "runs", "determinism"],
+}
+COMPILED = {"linear", "ase-ace", "q-boxes", "watkins-q", "random-boxes"}
+
+
+@pytest.mark.parametrize(("kind", "name"), BUILTINS, ids=[f"{k[:-1]}-{n}" for k, n in BUILTINS])
+def test_every_builtin_entry_conforms(registry: Registry, kind: str, name: str) -> None:
+    outcomes = check_entries(registry, [registry.entry(kind, name)], COMMAND)
+    assert [o.check for o in outcomes] == CHECKS[kind]
+    assert [(o.check, o.detail) for o in outcomes if o.status == STATUS_FAILED] == []
+    status = {o.check: o.status for o in outcomes}
+    assert status["runs"] == status["determinism"] == STATUS_OK
+    if name in COMPILED:  # both paths exist, so both are compared
+        assert status["kernel-agreement"] == status["declared-flops"] == STATUS_OK
+
+
+def test_check_plugin_passes_a_builtin_plugin(cli) -> None:
+    result = cli("check", "plugin", "functions")
+    assert result.code == 0, result.err
+    assert "task sin" in result.out and "task abs" in result.out and "FAILED" not in result.out
+    assert "2 entries, 20 checks: all passed or skipped" in result.out
+
+
+def test_check_plugin_json(cli) -> None:
+    result = cli("check", "plugin", "learner:linear", "--json")
+    assert result.code == 0, result.err
+    report = result.json()
+    assert (report["target"], report["entries"], report["failed"]) == ("learner:linear", 1, 0)
+    first = report["checks"][0]
+    assert first == {"entry": "learner linear", "kind": "learners", "name": "linear", "plugin": "linear",
+                     "distribution": "poleharness", "version": first["version"], "check": "interface",
+                     "status": "ok", "detail": "online learner, with a trial kernel"}
+
+
+@pytest.mark.parametrize(("target", "match"), [
+    ("linearr", "no distribution, plugin or entry named 'linearr' (did you mean 'linear'?)"),
+    ("plants:bartoo", "unknown plant 'bartoo' (did you mean 'barto'?)"),
+    ("learnr:linear", "unknown kind 'learnr' in 'learnr:linear' (did you mean 'learner'"),
+])
+def test_unknown_name_is_one_line_and_exit_2(cli, target: str, match: str) -> None:
+    result = cli("check", "plugin", target)
+    assert result.code == 2
+    assert result.out == "" and result.err.count("\n") == 1
+    assert result.err.startswith(f"error: {match}")
+
+
+def test_select_by_distribution_plugin_entry_and_kind(registry: Registry) -> None:
+    names = lambda target: sorted((e.kind, e.name) for e in select(registry, target))
+    assert len(select(registry, "poleharness")) == len(BUILTINS)
+    assert names("scipy_reference") == [("optimizers", n) for n in ("scipy-bfgs", "scipy-cg", "scipy-lbfgsb")]
+    assert names("barto") == [("plants", "barto")]  # an entry's name before its plugin's
+    assert names("decoder:750") == [("decoders", "750")]
+
+
+def test_documents_compare_without_their_timing() -> None:
+    a = {"started_at": "x", "metrics": {"wall_s": 1.0, "flops": 3}, "trials": [{"steps": 2}, {"steps": 3}]}
+    b = {"started_at": "y", "metrics": {"wall_s": 2.0, "flops": 3}, "trials": [{"steps": 2}, {"steps": 4}]}
+    assert first_difference(stable(a), stable(a | {"started_at": "z"})) is None
+    assert first_difference(stable(a), stable(b)) == ("/trials/1/steps", 3, 4)
+    assert first_difference([1, 2], [1]) == ("/length", 2, 1)
+
+
+@pytest.fixture
+def broken(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """tests/broken_plugin, 'installed': its dist-info on sys.path beside its source."""
+    info = tmp_path / "poleharness_broken-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: poleharness-broken\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[poleharness]\nbroken = poleharness_broken\n")
+    monkeypatch.syspath_prepend(str(BROKEN))
+    monkeypatch.syspath_prepend(str(tmp_path))
+
+
+@pytest.mark.parametrize(("entry", "fails"), [
+    ("unseeded", {"determinism"}),
+    ("undercharger", {"declared-flops"}),
+    ("overspender", {"budget", "flop-ledger"}),
+    ("nan-targets", {"data", "finite"}),
+])
+def test_each_broken_entry_fails_naming_its_check(cli, broken, entry: str, fails: set[str]) -> None:
+    result = cli("check", "plugin", entry, "--json")
+    assert result.code == 1, result.err
+    report = result.json()
+    assert {c["name"] for c in report["checks"]} == {entry}
+    assert {c["distribution"] for c in report["checks"]} == {"poleharness-broken"}
+    assert {c["check"] for c in report["checks"] if c["status"] == STATUS_FAILED} == fails
+
+
+def test_a_raising_entry_fails_runs_with_its_message(cli, broken) -> None:
+    result = cli("check", "plugin", "raiser", "--json")
+    assert result.code == 1
+    failed = {c["check"]: c["detail"] for c in result.json()["checks"] if c["status"] == STATUS_FAILED}
+    assert "runs" in failed and "RuntimeError: the raiser raises at step 5" in failed["runs"]
+
+
+def test_the_broken_distribution_fails_as_a_whole(cli, broken) -> None:
+    result = cli("check", "plugin", "poleharness-broken")
+    assert result.code == 1
+    assert "5 entries" in result.out and "FAILED" in result.out
+    for line in ("learner undercharger", "optimizer overspender", "task nan-targets"):
+        assert line in result.out
+
+
+def test_undercharging_is_reported_with_both_counts(cli, broken) -> None:
+    checks = cli("check", "plugin", "undercharger", "--json").json()["checks"]
+    detail = next(c["detail"] for c in checks if c["check"] == "declared-flops")
+    assert detail == "trial 1: 200 steps charged 800 flops step by step, but the kernel declares 8 per step (1,600)"
