@@ -237,14 +237,14 @@ class Subject:
 
     def parameters(self) -> str:
         params = getattr(self.obj, "parameters", ())
-        if not params:
-            self.construct()
-            raise Skipped("no parameters")
         names = [p.name for p in params]
         if len(set(names)) != len(names):
             raise Failed(f"parameter names repeat: {names}")
         for p in params:
-            p.validate(p.default, self.owner)
+            try:
+                p.validate(p.default, self.owner)
+            except HarnessError as exc:
+                raise Failed(f"a default does not validate: {exc}") from None
         self.construct()
         accepted = []
         for p in params:
@@ -261,7 +261,9 @@ class Subject:
             pass
         if accepted:
             raise Failed("accepted bad values: " + ", ".join(accepted))
-        return f"{len(params)} defaults valid; bad values rejected"
+        if not params:
+            return "no parameters; an unknown name is rejected"
+        return f"{len(params)} defaults valid; bad values and unknown names rejected"
 
     @cached_property
     def first(self) -> dict[str, Any]:

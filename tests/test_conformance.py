@@ -95,19 +95,28 @@ def broken(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.syspath_prepend(str(tmp_path))
 
 
-@pytest.mark.parametrize(("entry", "fails"), [
-    ("unseeded", {"determinism"}),
-    ("undercharger", {"declared-flops"}),
-    ("overspender", {"budget", "flop-ledger"}),
-    ("nan-targets", {"data", "finite"}),
+@pytest.mark.parametrize(("entry", "fails", "only"), [
+    ("unseeded", {"determinism"}, True),
+    ("undercharger", {"declared-flops"}, True),
+    # An optimizer adding to `spent` is caught by the ledger however the core meets the write (it
+    # may refuse it outright, which fails its other checks too).
+    ("overspender", {"flop-ledger"}, False),
+    ("nan-targets", {"data", "finite"}, False),
 ])
-def test_each_broken_entry_fails_naming_its_check(cli, broken, entry: str, fails: set[str]) -> None:
+def test_each_broken_entry_fails_naming_its_check(cli, broken, entry: str, fails: set[str], only: bool) -> None:
     result = cli("check", "plugin", entry, "--json")
     assert result.code == 1, result.err
     report = result.json()
     assert {c["name"] for c in report["checks"]} == {entry}
     assert {c["distribution"] for c in report["checks"]} == {"poleharness-broken"}
-    assert {c["check"] for c in report["checks"] if c["status"] == STATUS_FAILED} == fails
+    failed = {c["check"] for c in report["checks"] if c["status"] == STATUS_FAILED}
+    assert failed == fails if only else fails <= failed
+
+
+def test_overspending_is_caught_by_the_ledger_and_the_budget(cli, broken) -> None:
+    checks = {c["check"]: c for c in cli("check", "plugin", "overspender", "--json").json()["checks"]}
+    assert checks["flop-ledger"]["detail"].startswith("the counter reads 27,545 flops but charge() was asked for 11,545")
+    assert checks["budget"]["detail"] == "recorded 16,527 flops against a budget of 13,772"
 
 
 def test_a_raising_entry_fails_runs_with_its_message(cli, broken) -> None:
