@@ -7,7 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.conformance import STATUS_FAILED, STATUS_OK, check_entries, first_difference, select, stable
+from poleharness.conformance import (STATUS_FAILED, STATUS_OK, PlantSubject, check_entries, first_difference, select,
+                                     stable, with_entry)
+from poleharness.learner import OnlineLearner
+from poleharness.params import Param
 from poleharness.registry import KINDS, Registry
 
 BROKEN = Path(__file__).parent / "broken_plugin"
@@ -138,3 +141,43 @@ def test_undercharging_is_reported_with_both_counts(cli, broken) -> None:
     checks = cli("check", "plugin", "undercharger", "--json").json()["checks"]
     detail = next(c["detail"] for c in checks if c["check"] == "declared-flops")
     assert detail == "trial 1: 200 steps charged 800 flops step by step, but the kernel declares 8 per step (1,600)"
+
+
+def _outcomes(registry: Registry, kind: str, obj) -> dict[str, tuple[str, str]]:
+    scratch = with_entry(registry, kind, obj)
+    return {o.check: (o.status, o.detail) for o in check_entries(scratch, [scratch.entry(kind, obj.name)], COMMAND)}
+
+
+def test_an_entry_that_ignores_its_parameters_fails_parameters(registry: Registry) -> None:
+    class Lax(OnlineLearner):
+        name, description = "lax", "takes any value at all"
+        parameters = (Param("gain", 1.0, "a gain", low=0.0),)
+
+        def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:
+            self.plant, self.rng, self.flops, self.params = plant, rng, flops, {"gain": 1.0, **overrides}
+
+        def act(self, state):
+            self.flops.charge(1)
+            return -self.params["gain"] * float(state[0])
+
+    outcomes = _outcomes(registry, "learners", Lax)
+    assert outcomes["parameters"] == (STATUS_FAILED, "accepted bad values: gain=-1.0, gain=nan, "
+                                                     "gain='not-a-number', no_such_parameter=1.0")
+    assert outcomes["runs"][0] == STATUS_OK
+
+
+def test_a_plant_without_dt_fails_interface(registry: Registry) -> None:
+    class NoDt(registry.get("plants", "barto")):
+        name = "no-dt"
+        parameters = tuple(p for p in registry.get("plants", "barto").parameters if p.name != "dt")
+
+    assert _outcomes(registry, "plants", NoDt)["interface"] == (STATUS_FAILED, "has no 'dt' parameter (the time step, s)")
+
+
+def test_a_plain_python_step_one_is_noted(registry: Registry) -> None:
+    barto = registry.get("plants", "barto")
+    plain = type("Plain", (barto,), {"name": "plain", "step_one": staticmethod(barto.step_one.py_func)})
+    scratch = with_entry(registry, "plants", plain)
+    subject = PlantSubject(scratch, scratch.entry("plants", "plain"), COMMAND)
+    assert subject.interface() == ("simulated plant; step_one is plain Python (not numba-compiled): "
+                                   "it runs step by step, slowly")
