@@ -12,14 +12,15 @@ Each entry is exercised with small, bounded runs against a default partner (a pl
   result document is valid;
 - determinism: a second run with the same seed gives the same document (timing fields aside);
 - kernel-agreement and declared-flops (an online learner with a trial kernel): the compiled and the
-  step-by-step paths take the same steps, and the step-by-step path charges what the kernel
-  declares (`flops_per_step`) for every step;
+  step-by-step paths take the same steps, and the step-by-step path charges, trial by trial, what
+  the kernel declares (steps x `flops_per_step`);
 - step-agreement (a simulated plant): one state and a batch step alike, and the session agrees;
 - budget: under half the flops the first run spent, the run stops on its flop budget and no
   recorded count exceeds it;
-- flop-ledger and declared-flops (optimizers, tasks): the counter advances only through `charge`
-  (by non-negative whole numbers), and each objective evaluation charges the objective's
-  declared `f_flops`/`grad_flops`/`hvp_flops`;
+- flop-ledger (learners, optimizers, tasks): on a counter that keeps a ledger, the count advances
+  only through `charge`, by non-negative whole numbers;
+- declared-flops (optimizers, tasks): each objective evaluation charges the objective's declared
+  `f_flops`/`grad_flops`/`hvp_flops`;
 - finite and nonfinite: good inputs give finite values; NaN fed to the entry (NaN states, a NaN
   force, a NaN objective, NaN weights) ends a trial or a run cleanly, without an exception.
 
@@ -34,6 +35,7 @@ import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
 from functools import cached_property
+from itertools import islice
 from types import MappingProxyType
 from typing import Any
 
@@ -50,7 +52,7 @@ from poleharness.params import Param
 from poleharness.plant import Plant, SimulatedPlant, Start
 from poleharness.registry import KINDS, Entry, PluginInfo, Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.run import RunSpec, Setup, execute, stepwise
 from poleharness.task import TrainingTask
 from poleharness.train import TrainSpec, prepare, train
 
@@ -413,7 +415,7 @@ class LearnerSubject(ControlSubject):
     def checks(self):
         return super().checks() + [("kernel-agreement", self.kernel_agreement),
                                    ("declared-flops", self.declared_flops), ("budget", self.budget_check),
-                                   ("nonfinite", self.nonfinite)]
+                                   ("flop-ledger", self.flop_ledger), ("nonfinite", self.nonfinite)]
 
     def interface(self) -> str:
         cls = self.obj
@@ -485,6 +487,27 @@ class LearnerSubject(ControlSubject):
         limit = spent // 2
         document = _finished(self.run(budget=replace(self.budget, max_flops=limit)), f"a run with {limit:,} flops")
         return _within_budget(document, limit, [t["flops"] for t in document["trials"]])
+
+    def flop_ledger(self) -> str:
+        """Trials driven step by step (online) or through the regulator (policy search) with the
+        learner charging a ledger counter."""
+        plant = self.registry.get("plants", self.plant)()
+        ledger = LedgerCounter()
+        rng = np.random.default_rng(0)
+        learner = self.obj(plant, np.random.default_rng(1), ledger, self.registry)
+        start_name = self.obj.default_start
+        for _ in range(self.budget.max_trials):
+            start = plant.start(start_name).draw(rng, len(plant.state_names))
+            if isinstance(learner, PolicySearchLearner):
+                if learner.converged:
+                    break
+                params = learner.propose()
+                learner.tell(params, learner.regulator.trial(plant, params, start, self.budget.max_steps)[0])
+            else:
+                setup = Setup(self.spec(), plant, learner, start_name, ledger, rng)
+                for _ in islice(stepwise(setup, start), self.budget.max_steps):
+                    pass
+        return _ledger_balance(ledger)
 
     def nonfinite(self) -> str:
         base = self.registry.get("plants", self.plant)
@@ -570,6 +593,16 @@ class LedgerCounter(FlopCounter):
             self.bad.append(flops)
         super().charge(flops)
         self.charged += flops
+
+
+def _ledger_balance(ledger: LedgerCounter) -> str:
+    """Whether `ledger` was advanced only through `charge`, by non-negative whole numbers."""
+    if ledger.bad:
+        raise Failed(f"charge() was called with amounts that are not non-negative whole numbers: {ledger.bad[:3]}")
+    if ledger.spent != ledger.charged:
+        raise Failed(f"the counter reads {ledger.spent:,} flops but charge() was asked for {ledger.charged:,}: "
+                     "it was advanced outside its charging methods")
+    return f"{ledger.charged:,} flops, all through charge()"
 
 
 class AuditedObjective:
@@ -701,13 +734,7 @@ class TrainingSubject(Subject):
         return ledger, audited
 
     def flop_ledger(self) -> str:
-        ledger, _ = self.audit
-        if ledger.bad:
-            raise Failed(f"charge() was called with amounts that are not non-negative whole numbers: {ledger.bad[:3]}")
-        if ledger.spent != ledger.charged:
-            raise Failed(f"the counter reads {ledger.spent:,} flops but charge() was asked for {ledger.charged:,}: "
-                         "it was advanced outside its charging methods")
-        return f"{ledger.charged:,} flops, all through charge()"
+        return _ledger_balance(self.audit[0])
 
     def declared_flops(self) -> str:
         _, audited = self.audit

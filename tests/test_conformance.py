@@ -20,7 +20,7 @@ COMMAND = ["poleharness", "check", "plugin"]
 CHECKS = {
     "plants": ["interface", "parameters", "step-agreement", "finite", "nonfinite", "runs", "determinism"],
     "learners": ["interface", "parameters", "runs", "determinism", "kernel-agreement", "declared-flops", "budget",
-                 "nonfinite"],
+                 "flop-ledger", "nonfinite"],
     "optimizers": ["interface", "parameters", "runs", "determinism", "finite", "budget", "flop-ledger",
                    "declared-flops", "nonfinite"],
     "tasks": ["interface", "parameters", "data", "runs", "determinism", "finite", "budget", "flop-ledger",
