@@ -466,8 +466,8 @@ def check_derivatives_command(
 
 @check_app.command("plugin")
 def check_plugin_command(
-    target: str = typer.Argument(..., metavar="DIST_OR_ENTRY",
-                                 help="A distribution (e.g. poleharness-ice), a plugin's entry-point name, an entry name, or KIND:NAME."),
+    dist_or_entry: str = typer.Argument(
+        ..., help="A distribution (e.g. poleharness-ice), KIND:NAME, an entry's name, or a plugin's entry-point name."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Conformance checks of a plugin's entries (docs/plugins.md): small bounded runs with a default
@@ -476,7 +476,7 @@ def check_plugin_command(
     from poleharness.conformance import STATUS_FAILED, check_entries, select
 
     registry = _registry()
-    entries = select(registry, target)
+    entries = select(registry, dist_or_entry)
     with _progress() as progress:
         bar = progress.add_task("checking", total=len(entries), status="")
 
@@ -486,7 +486,7 @@ def check_plugin_command(
         outcomes = check_entries(registry, entries, _command(), on_entry)
     failed = [o for o in outcomes if o.status == STATUS_FAILED]
     if as_json:
-        _print_json({"target": target, "entries": len(entries), "failed": len(failed),
+        _print_json({"target": dist_or_entry, "entries": len(entries), "failed": len(failed),
                      "checks": [o.record() for o in outcomes]})
     else:
         table = Table("entry", "check", "status", "detail")
