@@ -467,7 +467,7 @@ def check_derivatives_command(
 @check_app.command("plugin")
 def check_plugin_command(
     dist_or_entry: str = typer.Argument(
-        ..., help="A distribution (e.g. poleharness-ice), KIND:NAME, an entry's name, or a plugin's entry-point name."),
+        ..., metavar="DIST_OR_ENTRY", help="A distribution (e.g. poleharness-ice), KIND:NAME, an entry's name, or a plugin's entry-point name."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON."),
 ) -> None:
     """Conformance checks of a plugin's entries (docs/plugins.md): small bounded runs with a default
