@@ -101,8 +101,8 @@ def broken(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.parametrize(("entry", "fails", "only"), [
     ("unseeded", {"determinism"}, True),
     ("undercharger", {"declared-flops"}, True),
-    # An optimizer adding to `spent` is caught by the ledger however the core meets the write (it
-    # may refuse it outright, which fails its other checks too).
+    # An optimizer adding to the counter's private total is caught by the ledger (and, once past
+    # its limit, by the harness's own audit, which fails the budget check too).
     ("overspender", {"flop-ledger"}, False),
     ("nan-targets", {"data", "finite"}, False),
 ])
@@ -119,7 +119,8 @@ def test_each_broken_entry_fails_naming_its_check(cli, broken, entry: str, fails
 def test_overspending_is_caught_by_the_ledger_and_the_budget(cli, broken) -> None:
     checks = {c["check"]: c for c in cli("check", "plugin", "overspender", "--json").json()["checks"]}
     assert checks["flop-ledger"]["detail"].startswith("the counter reads 27,545 flops but charge() was asked for 11,545")
-    assert checks["budget"]["detail"] == "recorded 16,527 flops against a budget of 13,772"
+    assert checks["budget"]["detail"] == ("a run with 13,772 flops ended in an error: BudgetViolation: the flop total "
+                                          "16527 exceeds the budget of 13772: it was changed other than by charging")
 
 
 def test_a_raising_entry_fails_runs_with_its_message(cli, broken) -> None:

@@ -5,7 +5,7 @@
 | learner `unseeded`    | draws its proposals from an unseeded generator      | determinism          |
 | learner `undercharger`| its act() charges 4 flops a step, its kernel says 8 | declared-flops       |
 | learner `raiser`      | raises in act() at its fifth step                   | runs                 |
-| optimizer `overspender` | adds to the flop counter's `spent` itself         | budget, flop-ledger  |
+| optimizer `overspender` | adds to the flop counter's `_spent` itself        | budget, flop-ledger  |
 | task `nan-targets`    | returns NaN targets                                 | data, finite         |
 """
 
@@ -79,7 +79,8 @@ class Raiser(OnlineLearner):
 
 
 class Overspender(Optimizer):
-    """Steepest descent that adds its arithmetic to the counter's `spent` instead of charging it."""
+    """Steepest descent that adds its arithmetic to the counter's private total instead of charging
+    it (`spent` is read-only, so it has to write `_spent`: a determined cheat)."""
 
     name = "overspender"
     description = "Broken on purpose: adds to flops.spent itself instead of calling charge()"
@@ -89,7 +90,7 @@ class Overspender(Optimizer):
         f, g = objective.f_and_grad(w)
         yield w, f
         while True:
-            objective.flops.spent += 100 * axpy(w.size)  # wrong: bypasses the budget
+            objective.flops._spent += 100 * axpy(w.size)  # wrong: bypasses the budget
             w = w - 0.01 * g
             f, g = objective.f_and_grad(w)
             yield w, f
