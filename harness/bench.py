@@ -79,9 +79,9 @@ def _work(args: tuple[Job, list[str]]) -> dict[str, Any]:
     return _run(job, _worker_registry, command)
 
 
-def _init(strict: bool) -> None:
+def _init(strict: bool, disabled: tuple[str, ...]) -> None:
     global _worker_registry
-    _worker_registry = Registry.load(strict=strict, warn=lambda _m: None)
+    _worker_registry = Registry.load(strict=strict, warn=lambda _m: None, disable=disabled)
 
 
 def bench(
@@ -111,7 +111,7 @@ def bench(
         pool = None
     else:
         context = multiprocessing.get_context("spawn")  # fork is unsafe once OpenMP threads exist
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init, initargs=(registry.strict,))
+        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init, initargs=(registry.strict, registry.disabled))
         outputs = pool.map(_work, [(p.job, command) for p in unique])
     try:
         for p, document in zip(unique, outputs):

@@ -23,7 +23,7 @@ import poleharness
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import parse_assignments
-from poleharness.registry import KINDS, STRICT_ENV, Registry
+from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, disabled_from_env
 from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
 from poleharness.run import RunSpec, execute, setup, trajectory
@@ -43,7 +43,7 @@ app = typer.Typer(
 )
 out_console = Console()
 err_console = Console(stderr=True)
-_options: dict[str, Any] = {"strict": False, "argv": []}
+_options: dict[str, Any] = {"strict": False, "disable": [], "argv": []}
 
 PARAM_HELP = "Learner parameter NAME=VALUE (repeatable); `poleharness show learner NAME` lists them."
 PLANT_PARAM_HELP = "Plant parameter NAME=VALUE (repeatable), e.g. mu_r=0 or friction=florian; `poleharness show plant NAME` lists them."
@@ -61,9 +61,15 @@ def _root(
         False, "--strict-plugins", envvar=STRICT_ENV,
         help=f"Treat a plugin that fails to load or registers something malformed as an error (env {STRICT_ENV}=1).",
     ),
+    disable_plugin: list[str] = typer.Option(
+        [], "--disable-plugin", metavar="NAME",
+        help=f"Do not load this plugin: an entry-point name, a distribution name or DIST:ENTRY_POINT "
+        f"(repeatable; also env {DISABLE_ENV}, comma- or space-separated). Resolves a name conflict.",
+    ),
     version: bool = typer.Option(False, "--version", callback=_version, is_eager=True, help="Print the version and exit."),
 ) -> None:
     _options["strict"] = strict_plugins
+    _options["disable"] = disable_plugin
 
 
 def _say(console: Console, text: str) -> None:
@@ -71,8 +77,11 @@ def _say(console: Console, text: str) -> None:
     console.print(text, markup=False, highlight=False, soft_wrap=True)
 
 
-def _registry() -> Registry:
-    return Registry.load(strict=_options["strict"], warn=lambda m: _say(err_console, f"poleharness: {m}"))
+def _registry(strict: Optional[bool] = None) -> Registry:
+    """The plugins' registry, loaded as the root options say (`strict` overrides theirs)."""
+    return Registry.load(strict=_options["strict"] if strict is None else strict,
+                         disable=[*disabled_from_env(), *_options["disable"]],
+                         warn=lambda m: _say(err_console, f"poleharness: {m}"))
 
 
 def _print_json(data: Any) -> None:
@@ -95,16 +104,18 @@ def list_command(
     registry = _registry()
     rows = [
         {"name": e.name, "kind": k, "plugin": e.plugin.name, "distribution": e.plugin.distribution,
-         "version": e.plugin.version, "description": e.description}
+         "version": e.plugin.version, "description": e.description, **({"conflict": True} if len(found) > 1 else {})}
         for k in ([kind] if kind else KINDS)
-        for e in (registry.entries[k][n] for n in registry.names(k))
+        for found in (registry.providers(k, n) for n in registry.names(k))
+        for e in found
     ]
     if as_json:
         _print_json(rows)
         return
     table = Table("name", "kind", "plugin", "version", "description")
     for r in rows:
-        table.add_row(r["name"], r["kind"][:-1], f"{r['plugin']} ({r['distribution']})", r["version"], r["description"])
+        description = f"CONFLICT (two plugins, see `poleharness plugins`): {r['description']}" if r.get("conflict") else r["description"]
+        table.add_row(r["name"], r["kind"][:-1], f"{r['plugin']} ({r['distribution']})", r["version"], description)
     out_console.print(table)
 
 
@@ -154,16 +165,60 @@ def show_command(
 
 @app.command("plugins")
 def plugins_command(as_json: bool = typer.Option(False, "--json", help="Print JSON.")) -> None:
-    """Show the plugins loaded, their distributions and versions, and those that failed, with why."""
-    registry = _registry()
-    rows = [p.__dict__ for p in registry.plugins]
+    """Show the plugins: distributions, versions and status (ok; disabled; failed, with why; the
+    entries skipped and why; name conflicts with every provider; notes). Works even under
+    --strict-plugins: it reports problems rather than stopping at the first."""
+    rows = _plugin_rows(_registry(strict=False))
     if as_json:
         _print_json(rows)
         return
     table = Table("plugin", "distribution", "version", "module", "status")
-    for p in registry.plugins:
-        table.add_row(p.name, p.distribution, p.version, p.module, "ok" if p.error is None else f"FAILED: {p.error}")
+    for p in rows:
+        table.add_row(p["name"], p["distribution"], p["version"], p["module"], _status(p))
     out_console.print(table)
+
+
+def _plugin_rows(registry: Registry) -> list[dict[str, Any]]:
+    """One row per plugin: its PluginInfo, the entries it had `skipped` (`name` null when it had
+    none), its register hooks that raised (`failed_hooks`), its `conflicts` (with every provider)
+    and `notes`."""
+    rows = []
+    for info in registry.plugins:
+        mine = [r for r in registry.reports if r.plugin == info]
+        conflicts = [
+            {"kind": kind, "name": name, "providers": [{"plugin": e.plugin.name, "distribution": e.plugin.distribution,
+                                                         "version": e.plugin.version} for e in entries]}
+            for (kind, name), entries in registry.conflicts.items() if any(e.plugin == info for e in entries)
+        ]
+        rows.append({
+            **info.__dict__,
+            "skipped": [{"kind": r.kind, "name": r.name, "reason": r.message} for r in mine if r.status == "skipped"],
+            "failed_hooks": [{"hook": f"register_{r.kind}", "error": r.message} for r in mine if r.status == "failed"],
+            "conflicts": conflicts,
+            "notes": [{"kind": r.kind, "name": r.name, "note": r.message} for r in mine if r.status == "note"],
+        })
+    return rows
+
+
+def _status(row: dict[str, Any]) -> str:
+    """A plugin row's status as one line: 'disabled', 'FAILED: why' (it did not load), or 'ok' (or
+    which register hook failed) with the entries skipped, in conflict or noted."""
+    if row["disabled"]:
+        return "disabled"
+    if row["error"] is not None:
+        return f"FAILED: {row['error']}"
+    entry = lambda item: item["kind"][:-1] + ("" if item["name"] is None else f" {item['name']!r}")
+    parts = [f"{h['hook']} FAILED: {h['error']}" for h in row["failed_hooks"]] or ["ok"]
+    if row["skipped"]:
+        n = len(row["skipped"])
+        parts.append(f"{n} {'entry' if n == 1 else 'entries'} skipped: "
+                     + "; ".join(f"{entry(s)} ({s['reason']})" for s in row["skipped"]))
+    for c in row["conflicts"]:
+        others = [p for p in c["providers"] if (p["plugin"], p["distribution"]) != (row["name"], row["distribution"])]
+        parts.append(f"CONFLICT: {entry(c)} " + ("also registered by " + ", ".join(
+            f"{p['plugin']!r} ({p['distribution']} {p['version']})" for p in others) if others else "registered twice"))
+    parts += [f"note: {entry(n)} {n['note']}" for n in row["notes"]]
+    return ", ".join(parts)
 
 
 def _spec(plant: str, learner: str, seed: int, start: Optional[str], budget: Budget,

@@ -45,11 +45,19 @@ class PlantSession(Protocol):
         """Apply force `u` for one time step; return the observed state and whether it collapsed."""
 
 
+class _FirstStart:
+    """The default of `Plant.default_start`: the first name in the plant's `starts` (None if none)."""
+
+    def __get__(self, obj: object, owner: type) -> str | None:
+        starts = getattr(owner, "starts", None)
+        return next(iter(starts), None) if isinstance(starts, Mapping) else None
+
+
 class Plant:
     """A registered plant class. Instances are configured by `__init__(**overrides)`.
 
     Subclasses set `name`, `description`, `parameters`, `state_names`, `starts` and implement
-    `session()`.
+    `session()`; they may set `default_start`.
     """
 
     name: ClassVar[str]
@@ -57,6 +65,9 @@ class Plant:
     parameters: ClassVar[tuple[Param, ...]]
     state_names: ClassVar[tuple[str, ...]]
     starts: ClassVar[Mapping[str, Start]]
+    #: The start state (a name in `starts`) for a run that names none its plant has; unless a
+    #: plant sets it, the first of its `starts`.
+    default_start: ClassVar[str] = _FirstStart()  # type: ignore[assignment]
 
     def __init__(self, **overrides: Any) -> None:
         self.params = resolve(self.parameters, overrides, f"plant {self.name!r}")

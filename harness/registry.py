@@ -1,17 +1,38 @@
 """The plugin manager: loads entry-point plugins, collects what they register, reports breakage.
 
-A plugin that fails to import, or registers something malformed, is reported by name (through
-`warn`, stderr by default) and skipped; everything else keeps working. With `strict` (the CLI's
-``--strict-plugins`` or ``POLEHARNESS_STRICT_PLUGINS=1``) any such report is an error instead.
-Two plugins registering the same name under one kind is always an error naming both.
+Loading and registering:
+
+- A plugin that fails to import, whose register hook raises, or that registers an entry the
+  guide's checks reject (`poleharness.registration`: a simulated plant without `dt`, a plant
+  without a default start, a malformed parameter tuple, a missing method ...) is reported by
+  plugin and entry name on one line (through `warn`, stderr by default) and what it broke is
+  skipped; everything else keeps working. A note (a plain-Python `step_one`) is one line and
+  skips nothing. With `strict` (the CLI's ``--strict-plugins`` or ``POLEHARNESS_STRICT_PLUGINS=1``)
+  every such report but a note is an error instead. `reports` keeps them for
+  ``poleharness plugins``.
+- Two plugins registering one name under one kind is a *conflict*. It does not stop the
+  commands that do not use the name (``poleharness plugins`` and ``list`` show it with both
+  providers): looking the name up is the error, naming both providers and how to disable one.
+  At load time a conflict is a one-line warning (an error under `strict`).
+- Disabling (pytest's ``-p no:NAME``): the names given to `Registry.load` (the CLI's repeatable
+  ``--disable-plugin NAME``, plus ``POLEHARNESS_DISABLE_PLUGINS``, comma- or space-separated) skip
+  plugins before they are imported. A NAME is an entry-point name, a distribution name (every
+  entry point of it), or ``DIST:ENTRY_POINT``; a NAME matching entry points of several
+  distributions is an error listing them, a NAME matching nothing a one-line warning.
+
+Provenance: a run resolves its names through `recording()`, a view of the registry that
+records every entry looked up through it (those the learner or task looks up itself, such as a
+boxes learner's decoder or the predictor's optimizers, included), and its document's
+`provenance` (`Registry.provenance`) names the plugin, distribution and version of each.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import sys
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from importlib.metadata import EntryPoint, entry_points
 from types import ModuleType
 from typing import Any
@@ -19,13 +40,15 @@ from typing import Any
 import pluggy
 
 from poleharness import hookspecs
-from poleharness.decoder import Decoder
-from poleharness.errors import HarnessError, unknown_name
-from poleharness.params import Param
+from poleharness.errors import HarnessError, close_matches, unknown_name
+from poleharness.registration import check
 
 KINDS = ("plants", "learners", "optimizers", "tasks", "decoders")
 STRICT_ENV = "POLEHARNESS_STRICT_PLUGINS"
+DISABLE_ENV = "POLEHARNESS_DISABLE_PLUGINS"
 _SINGULAR = {"plants": "plant", "learners": "learner", "optimizers": "optimizer", "tasks": "task", "decoders": "decoder"}
+#: The roles of a result document's `provenance` that a run uses directly, and their kinds.
+ROLES = {"plant": "plants", "learner": "learners", "task": "tasks", "optimizer": "optimizers"}
 
 
 @dataclass(frozen=True)
@@ -37,6 +60,10 @@ class PluginInfo:
     version: str
     module: str
     error: str | None = None
+    disabled: bool = False
+
+    def label(self) -> str:
+        return f"{self.name!r} ({self.distribution} {self.version})"
 
 
 @dataclass(frozen=True)
@@ -53,26 +80,37 @@ class Entry:
         lines = self.obj.description.strip().splitlines()
         return lines[0] if lines else ""
 
+    def provenance(self) -> dict[str, str]:
+        """Who provided this entry, as a result document's `provenance` records it."""
+        return {"kind": self.kind, "name": self.name, "plugin": self.plugin.name,
+                "distribution": self.plugin.distribution, "version": self.plugin.version}
 
-def _malformed(kind: str, obj: Any) -> str | None:
-    """Why `obj` cannot be registered as a `kind`, or None when it can."""
-    name = getattr(obj, "name", None)
-    if not isinstance(name, str) or not name or name != name.strip():
-        return f"has no usable 'name' (got {name!r})"
-    if not isinstance(getattr(obj, "description", None), str):
-        return f"{name!r} has no 'description' string"
-    if kind == "decoders":
-        return None if isinstance(obj, Decoder) else f"{name!r} is not a poleharness.decoder.Decoder"
-    params = getattr(obj, "parameters", None)
-    if not isinstance(params, tuple) or not all(isinstance(p, Param) for p in params):
-        return f"{name!r} has no 'parameters' tuple of poleharness.params.Param"
-    if not callable(obj):
-        return f"{name!r} is not callable"
-    return None
+
+@dataclass(frozen=True)
+class Report:
+    """What loading found in one plugin: an entry `skipped` (why in `message`; `name` None when
+    it had no usable name), its ``register_KIND`` hook that `failed` (the exception in `message`),
+    or a `note` on an entry that is kept."""
+
+    plugin: PluginInfo
+    status: str
+    kind: str
+    name: str | None
+    message: str
 
 
 def strict_from_env() -> bool:
     return os.environ.get(STRICT_ENV, "").strip().lower() in ("1", "true", "yes")
+
+
+def disabled_from_env() -> list[str]:
+    """The names of ``POLEHARNESS_DISABLE_PLUGINS``, comma- or space-separated."""
+    return [n for n in re.split(r"[,\s]+", os.environ.get(DISABLE_ENV, "")) if n]
+
+
+def _canonical(distribution: str) -> str:
+    """A distribution name as packaging compares them (PEP 503): case and -_. runs ignored."""
+    return re.sub(r"[-_.]+", "-", distribution).lower()
 
 
 def _stderr(message: str) -> None:
@@ -81,12 +119,19 @@ def _stderr(message: str) -> None:
 
 @dataclass
 class Registry:
-    """Names of plants, learners, optimizers and tasks, resolved to the objects plugins gave."""
+    """Names of plants, learners, optimizers, tasks and decoders, resolved to the objects plugins
+    gave; `used` is None, or (in a `recording()` view) every entry looked up through it."""
 
     strict: bool = False
     warn: Callable[[str], None] = _stderr
     plugins: list[PluginInfo] = field(default_factory=list)
     entries: dict[str, dict[str, Entry]] = field(default_factory=lambda: {k: {} for k in KINDS})
+    #: (kind, name) -> every entry registered under it, when more than one plugin registered it.
+    conflicts: dict[tuple[str, str], list[Entry]] = field(default_factory=dict)
+    reports: list[Report] = field(default_factory=list)
+    #: The names asked to be disabled (as given to `load`, so a worker process can load alike).
+    disabled: tuple[str, ...] = ()
+    used: list[Entry] | None = None
 
     @classmethod
     def load(
@@ -94,75 +139,121 @@ class Registry:
         strict: bool | None = None,
         points: Iterable[EntryPoint] | None = None,
         warn: Callable[[str], None] = _stderr,
+        disable: Iterable[str] | None = None,
     ) -> "Registry":
-        """Load every plugin of the ``poleharness`` entry-point group (or the given points)."""
-        registry = cls(strict=strict_from_env() if strict is None else strict, warn=warn)
+        """Load every plugin of the ``poleharness`` entry-point group (or the given points) but
+        those `disable` names (``POLEHARNESS_DISABLE_PLUGINS``'s when None)."""
+        names = tuple(disabled_from_env() if disable is None else disable)
+        registry = cls(strict=strict_from_env() if strict is None else strict, warn=warn, disabled=names)
         pm = pluggy.PluginManager(hookspecs.PROJECT)
         pm.add_hookspecs(hookspecs)
         found = entry_points(group=hookspecs.PROJECT) if points is None else points
+        infos = [(point, _info(point)) for point in sorted(found, key=lambda p: (p.name, _dist_name(p)))]
+        off = registry._to_disable([info for _point, info in infos], names)
         loaded: dict[str, PluginInfo] = {}
-        for point in sorted(found, key=lambda p: p.name):
-            info = registry._load_one(pm, point)
-            if info is not None:
-                loaded[point.name] = info
+        for i, (point, info) in enumerate(infos):
+            if i in off:
+                registry.plugins.append(replace(info, disabled=True))
+            elif registry._load_one(pm, point, info):
+                loaded[_key(info)] = info
         for kind in KINDS:
             hook = getattr(pm.hook, f"register_{kind}")
             for impl in hook.get_hookimpls():
                 registry._call(kind, impl.function, loaded[impl.plugin_name])
         return registry
 
+    def _to_disable(self, infos: list[PluginInfo], names: Iterable[str]) -> set[int]:
+        """The indices of `infos` that `names` disable (see the module docstring)."""
+        off: set[int] = set()
+        for name in dict.fromkeys(names):
+            dist, sep, point = name.partition(":")
+            hits = [i for i, p in enumerate(infos)
+                    if (sep and _canonical(p.distribution) == _canonical(dist) and p.name == point)
+                    or (not sep and (p.name == name or _canonical(p.distribution) == _canonical(name)))]
+            providers = {infos[i].distribution for i in hits}
+            if not hits:
+                known = {p.name for p in infos} | {p.distribution for p in infos}
+                self.warn(f"cannot disable {name!r}: no plugin entry point or distribution has that name"
+                          f"{close_matches(name, known)}; ignored")
+            elif len(providers) > 1:
+                listed = ", ".join(infos[i].label() for i in hits)
+                raise HarnessError(
+                    f"cannot disable {name!r}: it names entry points of {len(providers)} distributions: {listed}; "
+                    f"name one as DISTRIBUTION:ENTRY_POINT (e.g. {infos[hits[-1]].distribution}:{infos[hits[-1]].name}) "
+                    "or name a distribution"
+                )
+            off.update(hits)
+        return off
+
     def _problem(self, info: PluginInfo, message: str) -> None:
-        text = f"plugin {info.name!r} ({info.distribution} {info.version}) {message}"
+        text = f"plugin {info.label()} {message}"
         if self.strict:
             raise HarnessError(text)
         self.warn(text + " — skipped")
 
-    def _load_one(self, pm: pluggy.PluginManager, point: EntryPoint) -> PluginInfo | None:
-        dist = getattr(point, "dist", None)
-        info = PluginInfo(
-            name=point.name,
-            distribution=dist.name if dist is not None else "?",
-            version=dist.version if dist is not None else "?",
-            module=point.value,
-        )
+    def _load_one(self, pm: pluggy.PluginManager, point: EntryPoint, info: PluginInfo) -> bool:
         try:
             module: ModuleType = point.load()
-            pm.register(module, name=point.name)
+            pm.register(module, name=_key(info))
         except Exception as exc:  # a third party's import can fail any way at all
             reason = f"{type(exc).__name__}: {exc}".strip()
-            self.plugins.append(PluginInfo(**{**info.__dict__, "error": reason}))
+            self.plugins.append(replace(info, error=reason))
             self._problem(info, f"failed to load: {reason}")
-            return None
+            return False
         self.plugins.append(info)
-        return info
+        return True
 
     def _call(self, kind: str, function: Callable[..., Any], info: PluginInfo) -> None:
+        singular = _SINGULAR[kind]
+
         def register(obj: Any) -> None:
-            why = _malformed(kind, obj)
-            if why is not None:
-                self._problem(info, f"registered a malformed {_SINGULAR[kind]}: {why}")
+            verdict = check(kind, singular, obj)
+            name = verdict.name
+            if verdict.problems:
+                reason = "; ".join(verdict.problems)
+                self.reports.append(Report(info, "skipped", kind, name, reason))
+                what = singular if name is None else f"{singular} {name!r}"
+                self._problem(info, f"registered a malformed {what}: {reason}")
                 return
-            existing = self.entries[kind].get(obj.name)
-            if existing is not None:
-                raise HarnessError(
-                    f"{_SINGULAR[kind]} {obj.name!r} is registered by two plugins: "
-                    f"{existing.plugin.name!r} ({existing.plugin.distribution}) and "
-                    f"{info.name!r} ({info.distribution})"
-                )
-            self.entries[kind][obj.name] = Entry(kind, obj.name, obj, info)
+            for note in verdict.notes:
+                self.reports.append(Report(info, "note", kind, name, note))
+                self.warn(f"plugin {info.label()} {singular} {name!r}: {note} — noted")
+            self._add(Entry(kind, name, obj, info))
 
         try:
             function(register=register)
         except HarnessError:
             raise
         except Exception as exc:
-            self._problem(info, f"failed in register_{kind}: {type(exc).__name__}: {exc}")
+            reason = f"{type(exc).__name__}: {exc}"
+            self.reports.append(Report(info, "failed", kind, None, reason))
+            self._problem(info, f"failed in register_{kind}: {reason}")
+
+    def _add(self, entry: Entry) -> None:
+        """Add a checked entry; a second one of its kind and name makes a conflict."""
+        existing = self.entries[entry.kind].get(entry.name)
+        if existing is None:
+            self.entries[entry.kind][entry.name] = entry
+            return
+        if existing.plugin == entry.plugin and existing.obj is entry.obj:
+            return  # registered twice by one plugin: the same entry
+        providers = self.conflicts.setdefault((entry.kind, entry.name), [existing])
+        providers.append(entry)
+        message = f"{self._conflict((entry.kind, entry.name))}: using it is an error until one is disabled"
+        if self.strict:
+            raise HarnessError(message)
+        self.warn(message)
+
+    def _conflict(self, key: tuple[str, str]) -> str:
+        providers = self.conflicts[key]
+        who = ", ".join(e.plugin.label() for e in providers)
+        return f"{_SINGULAR[key[0]]} {key[1]!r} is registered by {len(providers)} plugins: {who}"
 
     def add(self, kind: str, obj: Any, plugin: PluginInfo) -> None:
         """Register `obj` directly (e.g. a decoder a task file defines), as a plugin would."""
-        why = _malformed(kind, obj)
-        if why is not None:
-            raise HarnessError(f"cannot add {_SINGULAR[kind]}: {why}")
+        verdict = check(kind, _SINGULAR[kind], obj)
+        if verdict.problems:
+            raise HarnessError(f"cannot add {_SINGULAR[kind]}: {'; '.join(verdict.problems)}")
         existing = self.entries[kind].get(obj.name)
         if existing is not None and existing.obj != obj:
             raise HarnessError(f"{_SINGULAR[kind]} {obj.name!r} is already registered by plugin {existing.plugin.name!r}")
@@ -171,20 +262,65 @@ class Registry:
     def names(self, kind: str) -> list[str]:
         return sorted(self.entries[kind])
 
+    def providers(self, kind: str, name: str) -> list[Entry]:
+        """Every entry registered as `name`: one, or all the providers of a conflict."""
+        return self.conflicts.get((kind, name), [self.entries[kind][name]])
+
     def entry(self, kind: str, name: str) -> Entry:
-        """The entry registered as `name`, or a one-line error with the close matches."""
+        """The entry registered as `name`, or a one-line error: with the close matches for an
+        unknown name, naming the providers for a conflict."""
+        if (kind, name) in self.conflicts:
+            raise HarnessError(f"{self._conflict((kind, name))}; disable one with --disable-plugin NAME "
+                               f"(or {DISABLE_ENV}), NAME an entry point or distribution")
         try:
-            return self.entries[kind][name]
+            found = self.entries[kind][name]
         except KeyError:
             raise unknown_name(_SINGULAR[kind], name, self.entries[kind]) from None
+        if self.used is not None:
+            self.used.append(found)
+        return found
 
     def get(self, kind: str, name: str) -> Any:
         return self.entry(kind, name).obj
+
+    def recording(self) -> "Registry":
+        """A view of this registry (sharing its entries) that records every entry looked up
+        through it in `used`, for `provenance`."""
+        return replace(self, used=[])
+
+    def provenance(self, **roles: str) -> dict[str, Any]:
+        """A result document's `provenance`: for each role given (``plant=NAME``, ``learner=``,
+        ``task=``, ``optimizer=``) its entry's provider, and in `uses` every other entry looked up
+        through this view (in lookup order, each once)."""
+        direct = {role: self.entry(ROLES[role], name) for role, name in roles.items()}
+        seen = {(e.kind, e.name) for e in direct.values()}
+        uses = []
+        for e in self.used or ():
+            if (e.kind, e.name) not in seen:
+                seen.add((e.kind, e.name))
+                uses.append(e.provenance())
+        return {**{role: e.provenance() for role, e in direct.items()}, "uses": uses}
 
     def versions(self) -> list[dict[str, str]]:
         """Every loaded plugin's name, distribution and version, for result documents."""
         return [
             {"name": p.name, "distribution": p.distribution, "version": p.version}
             for p in self.plugins
-            if p.error is None
+            if p.error is None and not p.disabled
         ]
+
+
+def _dist_name(point: EntryPoint) -> str:
+    dist = getattr(point, "dist", None)
+    return dist.name if dist is not None else "?"
+
+
+def _info(point: EntryPoint) -> PluginInfo:
+    dist = getattr(point, "dist", None)
+    return PluginInfo(name=point.name, distribution=_dist_name(point),
+                      version=dist.version if dist is not None else "?", module=point.value)
+
+
+def _key(info: PluginInfo) -> str:
+    """The plugin's name in pluggy: unique even when two distributions use one entry-point name."""
+    return f"{info.distribution}:{info.name}"

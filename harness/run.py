@@ -204,6 +204,7 @@ def execute(
 
     `on_trial(trial, trials_to_success)` is called after every trial (for progress displays).
     """
+    registry = registry.recording()  # what the run looks up, for its provenance
     s = setup(spec, registry)
     budget = spec.budget
     started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -261,6 +262,7 @@ def execute(
         "command": list(command),
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
+        "provenance": registry.provenance(plant=spec.plant, learner=spec.learner),
         **defining,
         "stop_reason": stop_reason,
         "trials": [t.record() for t in trials],

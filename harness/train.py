@@ -76,6 +76,7 @@ def run_id(defining: dict[str, Any]) -> str:
 
 def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, Any]:
     """Run `spec` and return its result document (schema `harness/schemas/train-v1.json`)."""
+    registry = registry.recording()  # what the run looks up, for its provenance
     task, optimizer, net, objective, budget = prepare(spec, registry)
     defining = identity(spec, task, optimizer, net, objective, budget)
     w0 = net.initial_weights(np.random.default_rng(np.random.SeedSequence(spec.seed)))
@@ -91,6 +92,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str]) -> dict[str, 
         "command": list(command),
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
+        "provenance": registry.provenance(task=spec.task, optimizer=spec.optimizer),
         **defining,
         "stop_reason": result.stop_reason,
         "iterations": result.iterations,
