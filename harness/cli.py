@@ -114,7 +114,7 @@ def list_command(
         return
     table = Table("name", "kind", "plugin", "version", "description")
     for r in rows:
-        description = f"CONFLICT (two plugins, see `poleharness plugins`): {r['description']}" if r.get("conflict") else r["description"]
+        description = f"CONFLICT (see `poleharness plugins`): {r['description']}" if r.get("conflict") else r["description"]
         table.add_row(r["name"], r["kind"][:-1], f"{r['plugin']} ({r['distribution']})", r["version"], description)
     out_console.print(table)
 

@@ -239,7 +239,8 @@ class Registry:
             return  # registered twice by one plugin: the same entry
         providers = self.conflicts.setdefault((entry.kind, entry.name), [existing])
         providers.append(entry)
-        message = f"{self._conflict((entry.kind, entry.name))}: using it is an error until one is disabled"
+        message = (f"{self._conflict((entry.kind, entry.name))}; "
+                   "using it is an error until one is disabled (--disable-plugin NAME)")
         if self.strict:
             raise HarnessError(message)
         self.warn(message)
