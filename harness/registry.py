@@ -148,7 +148,7 @@ class Registry:
         pm = pluggy.PluginManager(hookspecs.PROJECT)
         pm.add_hookspecs(hookspecs)
         found = entry_points(group=hookspecs.PROJECT) if points is None else points
-        infos = [(point, _info(point)) for point in sorted(found, key=lambda p: (p.name, _dist_name(p)))]
+        infos = sorted(((point, _info(point)) for point in found), key=lambda pair: (pair[1].name, pair[1].distribution))
         off = registry._to_disable([info for _point, info in infos], names)
         loaded: dict[str, PluginInfo] = {}
         for i, (point, info) in enumerate(infos):
@@ -311,15 +311,11 @@ class Registry:
         ]
 
 
-def _dist_name(point: EntryPoint) -> str:
-    dist = getattr(point, "dist", None)
-    return dist.name if dist is not None else "?"
-
-
 def _info(point: EntryPoint) -> PluginInfo:
     dist = getattr(point, "dist", None)
-    return PluginInfo(name=point.name, distribution=_dist_name(point),
-                      version=dist.version if dist is not None else "?", module=point.value)
+    metadata = dist.metadata if dist is not None else {}  # parsed once: each access reads the file
+    return PluginInfo(name=point.name, distribution=metadata.get("Name", "?"), version=metadata.get("Version", "?"),
+                      module=point.value)
 
 
 def _key(info: PluginInfo) -> str:
