@@ -168,7 +168,7 @@ def plugins_command(as_json: bool = typer.Option(False, "--json", help="Print JS
     """Show the plugins: distributions, versions and status (ok; disabled; failed, with why; the
     entries skipped and why; name conflicts with every provider; notes). Works even under
     --strict-plugins: it reports problems rather than stopping at the first."""
-    rows = _plugin_rows(_registry(strict=False))
+    rows = _registry(strict=False).plugin_rows()
     if as_json:
         _print_json(rows)
         return
@@ -176,28 +176,6 @@ def plugins_command(as_json: bool = typer.Option(False, "--json", help="Print JS
     for p in rows:
         table.add_row(p["name"], p["distribution"], p["version"], p["module"], _status(p))
     out_console.print(table)
-
-
-def _plugin_rows(registry: Registry) -> list[dict[str, Any]]:
-    """One row per plugin: its PluginInfo, the entries it had `skipped` (`name` null when it had
-    none), its register hooks that raised (`failed_hooks`), its `conflicts` (with every provider)
-    and `notes`."""
-    rows = []
-    for info in registry.plugins:
-        mine = [r for r in registry.reports if r.plugin == info]
-        conflicts = [
-            {"kind": kind, "name": name, "providers": [{"plugin": e.plugin.name, "distribution": e.plugin.distribution,
-                                                         "version": e.plugin.version} for e in entries]}
-            for (kind, name), entries in registry.conflicts.items() if any(e.plugin == info for e in entries)
-        ]
-        rows.append({
-            **info.__dict__,
-            "skipped": [{"kind": r.kind, "name": r.name, "reason": r.message} for r in mine if r.status == "skipped"],
-            "failed_hooks": [{"hook": f"register_{r.kind}", "error": r.message} for r in mine if r.status == "failed"],
-            "conflicts": conflicts,
-            "notes": [{"kind": r.kind, "name": r.name, "note": r.message} for r in mine if r.status == "note"],
-        })
-    return rows
 
 
 def _status(row: dict[str, Any]) -> str:

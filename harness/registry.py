@@ -302,6 +302,28 @@ class Registry:
                 uses.append(e.provenance())
         return {**{role: e.provenance() for role, e in direct.items()}, "uses": uses}
 
+    def plugin_rows(self) -> list[dict[str, Any]]:
+        """One row per plugin (``poleharness plugins --json``): its PluginInfo, the entries it had
+        `skipped` (`name` null when it had none), its register hooks that raised (`failed_hooks`),
+        its `conflicts` (with every provider) and `notes`."""
+        rows = []
+        for info in self.plugins:
+            mine = [r for r in self.reports if r.plugin == info]
+            conflicts = [
+                {"kind": kind, "name": name, "providers": [
+                    {"plugin": e.plugin.name, "distribution": e.plugin.distribution, "version": e.plugin.version}
+                    for e in entries]}
+                for (kind, name), entries in self.conflicts.items() if any(e.plugin == info for e in entries)
+            ]
+            rows.append({
+                **info.__dict__,
+                "skipped": [{"kind": r.kind, "name": r.name, "reason": r.message} for r in mine if r.status == "skipped"],
+                "failed_hooks": [{"hook": f"register_{r.kind}", "error": r.message} for r in mine if r.status == "failed"],
+                "conflicts": conflicts,
+                "notes": [{"kind": r.kind, "name": r.name, "note": r.message} for r in mine if r.status == "note"],
+            })
+        return rows
+
     def versions(self) -> list[dict[str, str]]:
         """Every loaded plugin's name, distribution and version, for result documents."""
         return [
