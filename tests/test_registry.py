@@ -359,8 +359,9 @@ def test_the_environment_variable_disables_too_and_an_unknown_name_is_a_warning(
     assert run.err.splitlines() == ["poleharness: cannot disable 'impostr': no plugin entry point or distribution has "
                                     "that name (did you mean 'impostor' or 'impostor-dist' or 'simpole'?); ignored"]
     monkeypatch.setenv("POLEHARNESS_DISABLE_PLUGINS", "")
-    assert cli("--disable-plugin", "impostor", "--disable-plugin", "no-such", *RUN, "--plant", "barto",
-               "--out", str(tmp_path)).code == 0
+    strict = cli("--strict-plugins", "--disable-plugin", "impostor", "--disable-plugin", "no-such", *RUN,
+                 "--plant", "barto", "--out", str(tmp_path))
+    assert strict.code == 0 and strict.err.startswith("poleharness: cannot disable 'no-such'")
 
 
 def test_a_name_that_names_entry_points_of_two_distributions_is_an_error_listing_them(site, cli, monkeypatch):
@@ -376,13 +377,13 @@ def test_a_name_that_names_entry_points_of_two_distributions_is_an_error_listing
     assert registry.entry("plants", "barto").plugin.distribution == "poleharness"
 
 
-def test_bench_workers_load_without_the_disabled_plugins(impostor, tmp_path):
-    from poleharness.bench import _init
+def test_bench_workers_load_without_the_disabled_plugins(impostor, monkeypatch):
     import poleharness.bench as bench
 
+    monkeypatch.setattr(bench, "_worker_registry", None)
     registry = Registry.load(strict=True, disable=["impostor"])
     assert registry.disabled == ("impostor",)
-    _init(registry.strict, registry.disabled)
+    bench._init(registry.strict, registry.disabled)  # what each worker process runs first
     assert bench._worker_registry.entry("plants", "barto").plugin.distribution == "poleharness"
 
 
