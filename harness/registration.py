@@ -32,6 +32,7 @@ from functools import cache
 from typing import Any
 
 from poleharness.decoder import Decoder
+from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.params import Param
 from poleharness.plant import Plant, SimulatedPlant, Start
@@ -79,9 +80,10 @@ def _parameters(kind: str, name: str, params: Any) -> list[str]:
     for p in params:
         try:
             p.validate(p.default, f"{kind} {name!r}")
-        except Exception as exc:  # a HarnessError, or a Param whose own fields are malformed
-            problems.append(f"has an invalid default: {exc}" if str(exc).startswith("bad value")
-                            else f"has a malformed parameter {p.name!r}: {type(exc).__name__}: {exc}")
+        except HarnessError as exc:
+            problems.append(f"has an invalid default: {exc}")
+        except Exception as exc:  # a Param whose own fields are malformed (e.g. an unknown kind)
+            problems.append(f"has a malformed parameter {p.name!r}: {type(exc).__name__}: {exc}")
     return problems
 
 

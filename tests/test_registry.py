@@ -173,6 +173,39 @@ class Odd(Learner):
 def register_learners(register):
     register(Odd)
 """,
+    "live plant": """
+from poleharness import hookimpl
+from poleharness.plant import Plant, Start
+
+class Odd(Plant):
+    name = "odd"
+    description = "a live plant that offers no session"
+    parameters = ()
+    state_names = ("theta", "theta_dot", "x", "x_dot")
+    starts = {"rest": Start("rest", "at rest", (0.0,) * 4)}
+
+@hookimpl
+def register_plants(register):
+    register(Odd)
+""",
+    "duck learner": """
+from poleharness import hookimpl
+
+class Odd:
+    name = "odd"
+    description = "acts, but never starts a trial or learns"
+    parameters = ()
+    default_start = "random"
+    default_max_steps = 100
+    default_max_trials = 10
+
+    def act(self, state):
+        return 0.0
+
+@hookimpl
+def register_learners(register):
+    register(Odd)
+""",
     "optimizer": """
 from poleharness import hookimpl
 from poleharness.optimizer import Optimizer
@@ -223,10 +256,14 @@ MALFORMED_ENTRIES = [
      "names parameter 'g' twice"),
     ("plants", _plant_source("parameters = Barto.parameters + (Param('gain', -1.0, 'a gain', low=0.0),)"),
      "has an invalid default: bad value -1.0 for parameter 'gain' of plant 'odd': must be >= 0.0"),
+    ("plants", _plant_source("parameters = Barto.parameters + (Param('k', 3, 'a Param of no known kind', kind=list),)"),
+     "has a malformed parameter 'k': KeyError: <class 'list'>"),
     ("plants", _plant_source("step_one = None"), "does not provide step_one()"),
     ("learners", OTHER_KINDS["learner"],
      "has neither act() (an online learner, poleharness.learner.OnlineLearner) nor propose() and tell() "
      "(a policy-search learner, PolicySearchLearner)"),
+    ("plants", OTHER_KINDS["live plant"], "does not provide session()"),
+    ("learners", OTHER_KINDS["duck learner"], "is an online learner (it has act()) without start_trial(), learn()"),
     ("optimizers", OTHER_KINDS["optimizer"], "does not provide iterate() (Optimizer.minimize drives it)"),
     ("tasks", OTHER_KINDS["task"], "does not provide data()"),
 ]
