@@ -68,6 +68,14 @@ class PlantSession(Protocol):
         (or raise TrialAborted)."""
 
 
+class _FirstStart:
+    """The default of `Plant.default_start`: the first name in the plant's `starts` (None if none)."""
+
+    def __get__(self, obj: object, owner: type) -> str | None:
+        starts = getattr(owner, "starts", None)
+        return next(iter(starts), None) if isinstance(starts, Mapping) else None
+
+
 class Plant:
     """A registered plant class. Instances are configured by `__init__(**overrides)`.
 
@@ -81,17 +89,11 @@ class Plant:
     parameters: ClassVar[tuple[Param, ...]]
     state_names: ClassVar[tuple[str, ...]]
     starts: ClassVar[Mapping[str, Start]]
-    default_start: ClassVar[str]
     #: (n, 2) open intervals per state variable; outside them (or NaN) the plant has collapsed.
     bounds: np.ndarray
-
-    def __init_subclass__(cls, **kwargs: Any) -> None:
-        super().__init_subclass__(**kwargs)
-        starts = getattr(cls, "starts", None)
-        if "default_start" in cls.__dict__ or not isinstance(starts, Mapping) or not starts:
-            return
-        if getattr(cls, "default_start", None) not in starts:
-            cls.default_start = next(iter(starts))
+    #: The start state (a name in `starts`) for a run that names none its plant has; unless a
+    #: plant sets it, the first of its `starts`.
+    default_start: ClassVar[str] = _FirstStart()  # type: ignore[assignment]
 
     def __init__(self, **overrides: Any) -> None:
         self.params = resolve(self.parameters, overrides, f"plant {self.name!r}")

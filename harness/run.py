@@ -331,6 +331,7 @@ def execute(
     `on_error(failure)` with the `PluginFailure` that ended the run, if one did (its `record` is
     the document's `error`, its `error` the original exception).
     """
+    registry = registry.recording()  # what the run looks up, for its provenance
     s = setup(spec, registry)
     audit = FlopAudit(s.flops)  # the harness's own check after every trial (flops moved other than by charging)
     budget = spec.budget
@@ -417,6 +418,7 @@ def execute(
         "command": list(command),
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
+        "provenance": registry.provenance(plant=spec.plant, learner=spec.learner),
         **defining,
         "stop_reason": stop_reason,
         "trials": [t.record() for t in trials],

@@ -122,6 +122,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
     """Run `spec` and return its result document (schema `harness/schemas/train-v1.json`); a
     failure of the optimizer or the task's extras is recorded in it (stop_reason "error") and
     handed to `on_error` (its `error` the original exception, for a traceback)."""
+    registry = registry.recording()  # what the run looks up, for its provenance
     task, optimizer, net, objective, budget = prepare(spec, registry)
     defining = identity(spec, task, optimizer, net, objective, budget)
     w0 = net.initial_weights(np.random.default_rng(np.random.SeedSequence(spec.seed)))
@@ -157,6 +158,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
         "command": list(command),
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
+        "provenance": registry.provenance(task=spec.task, optimizer=spec.optimizer),
         **defining,
         "stop_reason": "error" if failure is not None else result.stop_reason,
         **({"error": failure.record} if failure is not None else {}),
