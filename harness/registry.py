@@ -215,9 +215,9 @@ class Registry:
                 what = singular if name is None else f"{singular} {name!r}"
                 self._problem(info, f"registered a malformed {what}: {reason}")
                 return
-            for note in verdict.notes:
-                self.reports.append(Report(info, "note", kind, name, note))
-                self.warn(f"plugin {info.label()} {singular} {name!r}: {note} — noted")
+            # A note is legal: `poleharness plugins` shows it, and a run that meets it says so itself
+            # (e.g. the slow step-by-step path), so loading stays quiet.
+            self.reports += [Report(info, "note", kind, name, note) for note in verdict.notes]
             self._add(Entry(kind, name, obj, info))
 
         try:

@@ -119,7 +119,7 @@ def run_id(defining: dict[str, Any]) -> str:
 
 def train(spec: TrainSpec, registry: Registry, command: list[str],
           on_error: Callable[[PluginFailure], None] | None = None) -> dict[str, Any]:
-    """Run `spec` and return its result document (schema `harness/schemas/train-v1.json`); a
+    """Run `spec` and return its result document (schema `harness/schemas/train-v2.json`); a
     failure of the optimizer or the task's extras is recorded in it (stop_reason "error") and
     handed to `on_error` (its `error` the original exception, for a traceback)."""
     registry = registry.recording()  # what the run looks up, for its provenance

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.errors import HarnessError
+from poleharness.registration import check
 from poleharness.plugins.plants.barto import Barto, Geva, accelerations
 
 finite = st.floats(-3.0, 3.0, allow_nan=False)
@@ -172,10 +173,13 @@ def test_default_start_is_the_first_start_unless_set():
         default_start = "a"
 
     class Other(Chosen):
-        starts = {"c": Start("c", "three")}
+        """Inherits a default start it no longer has: an error at registration, never replaced silently."""
+        name, description, starts = "other", "a plant whose starts replace its parent's", {"c": Start("c", "three")}
 
-    assert (Barto.default_start, Two.default_start, Chosen.default_start, Other.default_start) == ("barto", "b", "a", "c")
+    assert (Barto.default_start, Two.default_start, Chosen.default_start, Other.default_start) == ("barto", "b", "a", "a")
     assert LiveBarto.default_start == "upright"
+    problems = check("plants", "plant", Other).problems
+    assert "has no default start: default_start 'a' is not one of its starts (c)" in problems
 
 
 def test_a_plain_python_step_one_steps_as_the_compiled_one_and_is_not_compiled():

@@ -298,16 +298,16 @@ def test_plugins_table_says_which_entry_was_skipped_and_why(site):
     assert barto.rstrip(" │").endswith("│ ok")
 
 
-def test_a_plain_python_step_one_is_noted_in_one_line_not_skipped(site, cli):
+def test_a_plain_python_step_one_is_noted_not_skipped(site, cli):
     source = _plant_source("step_one = cartpole_step.py_func")
     install_fake_plugin(site, "slow-dist", "1.2", {"slow": "slow_plant"}, {"slow_plant": source})
     warnings: list[str] = []
     registry = Registry.load(strict=True, warn=warnings.append)
-    assert warnings == ["plugin 'slow' (slow-dist 1.2) plant 'odd': step_one is plain Python (not numba-compiled): "
-                        "runs on it take the slow step-by-step path — noted"]
+    assert warnings == []  # legal: loading stays quiet; a run on it notes the slow path itself
     assert registry.entry("plants", "odd").plugin.distribution == "slow-dist"
     row = next(r for r in cli("plugins", "--json").json() if r["name"] == "slow")
-    assert row["skipped"] == [] and [n["name"] for n in row["notes"]] == ["odd"]
+    assert row["skipped"] == [] and row["notes"] == [{"kind": "plants", "name": "odd", "note": (
+        "step_one is plain Python (not numba-compiled): runs on it take the slow step-by-step path")}]
 
 
 def test_a_register_hook_that_raises_is_shown_by_plugins(site, cli):
