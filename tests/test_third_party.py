@@ -9,6 +9,7 @@ its distribution and version, and the project's own environment must not know it
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
 import shutil
@@ -25,6 +26,7 @@ DIST, VERSION = "poleharness-ice", "0.3.0"
 ENTRIES = {("plants", "ice"), ("plants", "ice-rig"), ("learners", "ice-ase"), ("learners", "one-plus-one"),
            ("optimizers", "backtrack"), ("tasks", "saddle"), ("decoders", "ice81")}
 PROVIDER = {"name": "ice", "distribution": DIST, "version": VERSION}
+BUILTIN_VERSION = importlib.metadata.version("poleharness")
 #: A bench folder mixing built-in and plugin entries, in a training and a control suite.
 SUITES = {
     "mixed-training.toml": """
@@ -106,13 +108,15 @@ def _cli(python: Path, work: Path, *args: str | Path) -> subprocess.CompletedPro
 
 
 def _names_provider(document: dict) -> None:
-    """A result document names the example's distribution and version (`plugins`; `provenance`
-    too, where the harness writes it)."""
+    """A result document lists the example's plugin, and its `provenance` names, for every entry
+    the run used, the distribution that provided it: the example's (and its version) for the
+    example's entries, poleharness for the built-ins."""
     assert PROVIDER in document["plugins"]
-    provenance = document.get("provenance")
-    if provenance is not None:
-        ours = [v for k, v in provenance.items() if k != "uses"] + provenance.get("uses", [])
-        assert any((p["distribution"], p["version"]) == (DIST, VERSION) for p in ours), provenance
+    provenance = document["provenance"]
+    used = [v for k, v in provenance.items() if k != "uses"] + provenance["uses"]
+    for p in used:
+        ours = (p["kind"], p["name"]) in ENTRIES
+        assert (p["distribution"], p["version"]) == ((DIST, VERSION) if ours else ("poleharness", BUILTIN_VERSION)), p
 
 
 def test_every_entry_is_listed_with_its_distribution(ice_venv: tuple[Path, Path]) -> None:
@@ -198,8 +202,12 @@ def test_bench_mixes_builtin_and_plugin_entries(ice_venv: tuple[Path, Path]) -> 
         ("sin", "gd"), ("sin", "backtrack"), ("saddle", "gd"), ("saddle", "backtrack")}
     control = (out / "control-summary.csv").read_text().splitlines()
     assert sorted(row.split(",")[3] for row in control[1:]) == ["ase-ace", "ice-ase", "one-plus-one"]
-    for path in sorted((out / "runs").glob("*.json")):
-        _names_provider(json.loads(path.read_text()))
+    documents = [json.loads(path.read_text()) for path in sorted((out / "runs").glob("*.json"))]
+    for document in documents:
+        _names_provider(document)
+    named = {(p["kind"], p["name"]) for d in documents for k, p in d["provenance"].items() if k != "uses"}
+    assert {("tasks", "saddle"), ("optimizers", "backtrack"), ("learners", "ice-ase"), ("learners", "one-plus-one"),
+            ("tasks", "sin"), ("optimizers", "gd"), ("learners", "ase-ace")} <= named
 
 
 def test_check_plugin_passes_on_the_example(ice_venv: tuple[Path, Path]) -> None:
