@@ -57,7 +57,14 @@ class Param:
 
     def validate(self, value: Any, owner: str) -> Any:
         """Check a value's type and range; return it (ints widened to float where floats are due)."""
-        where = f"parameter {self.name!r} of {owner}"
+        return self.check(value, f"parameter {self.name!r} of {owner}")
+
+    def check(self, value: Any, where: str) -> Any:
+        """`validate` with the value's place named by `where` (e.g. "--runs", "key 'seeds'").
+
+        No coercion: a string is not a number or a boolean, 2.7 is not an integer; numbers must be
+        finite. Only an int is widened, to float, where a float is due.
+        """
         if value is None and self.optional:
             return None
         if self.kind is float and isinstance(value, int) and not isinstance(value, bool):
@@ -77,13 +84,24 @@ class Param:
             raise HarnessError(
                 f"bad value {value!r} for {where}: must be one of {', '.join(self.choices)}"
             )
-        return value
+        return str(value) if self.kind is str else value
+
+
+class Verbatim(str):
+    """A string given as a typed value (from a task file): checked as it is, never parsed as
+    command-line text, so `bang = "no"` is not false and `delta = "0.5"` is not a number."""
+
+
+def verbatim(values: Mapping[str, Any]) -> dict[str, Any]:
+    """`values` (a task file's table of parameters) with every string marked `Verbatim`."""
+    return {k: Verbatim(v) if isinstance(v, str) else v for k, v in values.items()}
 
 
 def resolve(
     specs: Sequence[Param], overrides: Mapping[str, Any], owner: str
 ) -> Mapping[str, Any]:
-    """Defaults overridden by `overrides` (strings are parsed), as a read-only mapping.
+    """Defaults overridden by `overrides` (strings are parsed as command-line text, except
+    `Verbatim` ones), as a read-only mapping.
 
     Unknown names are rejected with the close matches, so a typo never silently does nothing.
     """
@@ -93,7 +111,8 @@ def resolve(
         if name not in by_name:
             raise unknown_name(f"parameter of {owner}", name, by_name)
         spec = by_name[name]
-        values[name] = spec.parse(raw, owner) if isinstance(raw, str) else spec.validate(raw, owner)
+        text = isinstance(raw, str) and not isinstance(raw, Verbatim)
+        values[name] = spec.parse(raw, owner) if text else spec.validate(raw, owner)
     return MappingProxyType(values)
 
 
@@ -109,3 +128,37 @@ def parse_assignments(items: Iterable[str], flag: str) -> dict[str, str]:
             raise HarnessError(f"{flag} {name} given twice")
         out[name] = value.strip()
     return out
+
+
+# Sizes that allocate in proportion (counts, never seed values) are bounded, so that a typo
+# cannot exhaust the memory; every bound is named in its error message.
+#: Runs of one command (`--runs`), seeds of one suite configuration (`seeds`, `bench --seeds`).
+MAX_SEEDS = 10_000
+#: Hidden nodes of a trained network (`--hidden`, a suite's `hidden`).
+MAX_HIDDEN = 1_000
+#: Training patterns a task may generate (its `patterns`, `points`, 3 x `per_class`).
+MAX_PATTERNS = 1_000_000
+#: Runs one suite file may expand to (networks x tasks x optimizers x seeds, or variants x seeds).
+MAX_JOBS = 100_000
+#: Weights of a network whose full Hessian `check derivatives` forms (n_w^2 numbers, 128 MB at 4000).
+MAX_HESSIAN_WEIGHTS = 4_000
+#: Rows `trajectory` records (each kept in memory until the CSV is written).
+MAX_TRAJECTORY_STEPS = 1_000_000
+
+#: The command line's numeric options that no other check covers, declared once (`check_options`).
+OPTIONS: Mapping[str, Param] = MappingProxyType({
+    p.name: p for p in (
+        Param("runs", 1, "seeds run by one command", kind=int, low=1, high=MAX_SEEDS),
+        Param("seeds", None, "seeds per suite configuration", kind=int, low=1, high=MAX_SEEDS, optional=True),
+        Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN),
+        Param("steps", 1, "trajectory rows", kind=int, low=1, high=MAX_TRAJECTORY_STEPS),
+        Param("max_flops", None, "flop budget", low=0.0, low_open=True, optional=True),
+    )
+})
+
+
+def check_options(**values: Any) -> None:
+    """Check command-line values against `OPTIONS` (`check_options(runs=runs, hidden=hidden)`):
+    one line naming the flag, e.g. "bad value 0 for --runs: must be >= 1"."""
+    for name, value in values.items():
+        OPTIONS[name].check(value, f"--{name.replace('_', '-')}")

@@ -9,6 +9,8 @@ A training suite file:
     optimizers = ["gdmom", {name = "gdmom", label = "gdmom0.1", params = {alpha = 0.1}}]
     seeds = 5                                    # runs per configuration (default 5)
     max_flops = 1e6                              # optional; each task's default otherwise
+    max_wall_s = 60                              # optional wall-time budget per run, s
+    max_iterations = 1000                        # optional iteration budget per run
     [[network]]                                  # network variants (default: the thesis's default)
     label = "default"
     hidden = 5
@@ -47,29 +49,167 @@ A control suite file:
     x_m = [-0.8, 0.8]
     x_dot_m = [-0.5, 0.5]
 
+Every key is declared once below (`TRAINING`, `CONTROL`: its type and range) and a file is checked
+against that schema before any job is made: no coercion (`stop_on_success = "no"` and
+`hidden = 2.7` are errors, not true and 2), finite numbers, bounded counts (`poleharness.params`'
+MAX_* limits), no empty lists; an error is one line naming the file and the key. The parameter
+tables' values are checked by the plugin's own parameters, strings as they are (`Verbatim`).
 Every configuration expands to plain specs (`TrainSpec` or `RunSpec`), labelled for the summary
 and the figures.
 """
 
 from __future__ import annotations
 
+import math
 import tomllib
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
+from poleharness.params import MAX_HIDDEN, MAX_JOBS, MAX_SEEDS, Param, verbatim
 from poleharness.run import RunSpec
 from poleharness.train import TrainSpec
 
-SUITE_KEYS = {"kind", "description", "tasks", "optimizers", "seeds", "max_flops", "network",
-              "task_params", "max_flops_by_task"}
-CONTROL_KEYS = {"kind", "description", "plant", "learner", "label", "seeds", "max_trials", "max_steps", "start",
-                "max_flops", "max_wall_s", "params", "plant_params", "decoders", "stop_on_success", "variant"}
-VARIANT_KEYS = {"label", "learner", "params", "seeds"}
-NETWORK_KEYS = {"label", "hidden", "activation", "connectivity"}
 DEFAULT_SEEDS = 5
+
+
+def _where(path: str) -> str:
+    return f"key {path!r}"
+
+
+@dataclass(frozen=True)
+class Value:
+    """A key holding one TOML value: a `Param` gives its type and range."""
+
+    param: Param
+
+    def check(self, value: Any, path: str) -> Any:
+        return self.param.check(value, _where(path))
+
+
+@dataclass(frozen=True)
+class Scalar:
+    """Any single TOML value (string, number, boolean): a plugin parameter, checked later by the
+    plugin's own `Param`."""
+
+    def check(self, value: Any, path: str) -> Any:
+        if isinstance(value, (list, dict)):
+            raise HarnessError(f"bad value {value!r} for {_where(path)}: expected a string, number or boolean")
+        if isinstance(value, float) and not math.isfinite(value):
+            raise HarnessError(f"bad value {value!r} for {_where(path)}: must be finite")
+        return value
+
+
+@dataclass(frozen=True)
+class ListOf:
+    """A non-empty list (`[[table]]` arrays too), every item checked by `item`."""
+
+    item: Any
+    doc: str
+
+    def check(self, value: Any, path: str) -> list:
+        if not isinstance(value, list):
+            raise HarnessError(f"bad value {value!r} for {_where(path)}: expected a list of {self.doc}")
+        if not value:
+            raise HarnessError(f"{_where(path)} must be a non-empty list of {self.doc}")
+        return [self.item.check(v, f"{path}[{i}]") for i, v in enumerate(value)]
+
+
+@dataclass(frozen=True)
+class TableOf:
+    """A table with any keys (names), every value checked by `value`."""
+
+    value: Any
+    doc: str
+
+    def check(self, value: Any, path: str) -> dict:
+        if not isinstance(value, dict):
+            raise HarnessError(f"bad value {value!r} for {_where(path)}: expected a table of {self.doc}")
+        return {k: self.value.check(v, f"{path}.{k}") for k, v in value.items()}
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table with the declared keys only; `required` must be present."""
+
+    keys: Mapping[str, Any]
+    required: tuple[str, ...] = ()
+    alternative: Any = None  # also accepted in place of the table (e.g. an optimizer's bare name)
+
+    def check(self, value: Any, path: str) -> Any:
+        if self.alternative is not None and not isinstance(value, dict):
+            try:
+                return self.alternative.check(value, path)
+            except HarnessError:
+                raise HarnessError(f"bad value {value!r} for {_where(path)}: expected a name or a table "
+                                   f"with {', '.join(self.keys)}") from None
+        if not isinstance(value, dict):
+            raise HarnessError(f"bad value {value!r} for {_where(path)}: expected a table")
+        unknown = set(value) - set(self.keys)
+        if unknown:
+            inside = f" in {_where(path)}" if path else ""
+            raise HarnessError(f"unknown key(s) {', '.join(sorted(unknown))}{inside}; allowed: {', '.join(sorted(self.keys))}")
+        for key in self.required:
+            if key not in value:
+                raise HarnessError(f"missing {_where(f'{path}.{key}' if path else key)}")
+        return {k: self.keys[k].check(v, f"{path}.{k}" if path else k) for k, v in value.items()}
+
+
+def _text(name: str, doc: str, choices: tuple[str, ...] | None = None) -> Value:
+    return Value(Param(name, None, doc, kind=str, choices=choices))
+
+
+_NAMES = ListOf(_text("name", "a name"), "names")
+_PARAMS = TableOf(Scalar(), "parameter values")
+_SEEDS = Value(Param("seeds", DEFAULT_SEEDS, "runs per configuration", kind=int, low=1, high=MAX_SEEDS))
+_FLOPS = Value(Param("max_flops", None, "flop budget per run", low=0.0, low_open=True))
+_WALL = Value(Param("max_wall_s", None, "wall-time budget per run, s", low=0.0, low_open=True))
+_COMMON = {"description": _text("description", "what the suite is"), "seeds": _SEEDS, "max_flops": _FLOPS,
+           "max_wall_s": _WALL}
+_EDGES = ListOf(Value(Param("edge", None, "a box edge", kind=float)), "numbers")
+
+#: The keys of a training suite file (see the module docstring).
+TRAINING = Table({
+    "kind": _text("kind", "the suite's kind", ("training",)),
+    **_COMMON,
+    "tasks": _NAMES,
+    "optimizers": ListOf(Table({"name": _text("name", "optimizer"), "label": _text("label", "label"), "params": _PARAMS},
+                               required=("name",), alternative=_text("name", "optimizer")), "optimizers"),
+    "max_iterations": Value(Param("max_iterations", None, "iteration budget per run", kind=int, low=1)),
+    "network": ListOf(Table({
+        "label": _text("label", "the variant's label"),
+        "hidden": Value(Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN)),
+        "activation": _text("activation", "hidden node type"),
+        "connectivity": _text("connectivity", "layered or full"),
+    }), "network tables"),
+    "task_params": TableOf(_PARAMS, "tables of task parameters"),
+    "max_flops_by_task": TableOf(_FLOPS, "flop budgets"),
+}, required=("tasks", "optimizers"))
+
+#: The keys of a control suite file (see the module docstring).
+CONTROL = Table({
+    "kind": _text("kind", "the suite's kind", ("control",)),
+    **_COMMON,
+    "plant": _text("plant", "plant name"),
+    "learner": _text("learner", "learner name"),
+    "label": _text("label", "the learner's label"),
+    "max_trials": Value(Param("max_trials", 500, "trials per run", kind=int, low=1)),
+    "max_steps": Value(Param("max_steps", 100_000, "steps that make a trial a success", kind=int, low=1)),
+    "start": _text("start", "start state"),
+    "params": _PARAMS,
+    "plant_params": _PARAMS,
+    "decoders": TableOf(Table({unit: _EDGES for unit in ("theta_deg", "theta_dot_deg", "x_m", "x_dot_m")},
+                              required=("theta_deg", "theta_dot_deg", "x_m", "x_dot_m")), "decoder tables"),
+    "stop_on_success": Value(Param("stop_on_success", True, "stop at the first success", kind=bool)),
+    "variant": ListOf(Table({"label": _text("label", "the variant's label"), "learner": _text("learner", "learner name"),
+                             "params": _PARAMS, "seeds": _SEEDS}), "variant tables"),
+}, required=("plant",))
+
+#: Budgets a training suite may set that this version's TrainSpec may not have yet.
+_TRAIN_SPEC_FIELDS = {f.name for f in fields(TrainSpec)}
 
 
 @dataclass(frozen=True)
@@ -87,97 +227,87 @@ def _fail(path: Path, message: str) -> HarnessError:
     return HarnessError(f"{path}: {message}")
 
 
-def _optimizers(path: Path, items: Any) -> list[tuple[str, str, dict]]:
-    if not isinstance(items, list) or not items:
-        raise _fail(path, "'optimizers' must be a non-empty list")
-    out = []
-    for item in items:
-        if isinstance(item, str):
-            out.append((item, item, {}))
-        elif isinstance(item, dict) and isinstance(item.get("name"), str) and set(item) <= {"name", "label", "params"}:
-            out.append((item["name"], str(item.get("label", item["name"])), dict(item.get("params", {}))))
-        else:
-            raise _fail(path, f"an optimizer must be a name or a table with name, label, params; got {item!r}")
-    labels = [label for _, label, _ in out]
-    if len(set(labels)) != len(labels):
-        raise _fail(path, f"optimizer labels repeat: {labels}")
-    return out
+def _count(path: Path, jobs: int, what: str) -> None:
+    if jobs > MAX_JOBS:
+        raise _fail(path, f"{jobs:,} runs ({what}) exceed the limit of {MAX_JOBS:,} runs per suite file")
 
 
 def load(path: Path, seeds_override: int | None = None) -> list[Job]:
     """The jobs of one suite file (with `seeds_override` seeds if given); a malformed file is a
-    one-line error naming it."""
+    one-line error naming it (and the key)."""
+    if seeds_override is not None:
+        _SEEDS.param.check(seeds_override, "--seeds")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
         raise _fail(path, f"cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise _fail(path, f"not valid TOML: {exc}") from None
-    if data.get("kind") == "control":
-        return _control(path, data, seeds_override)
-    if data.get("kind") != "training":
+    schema = {"training": TRAINING, "control": CONTROL}.get(data.get("kind"))  # type: ignore[arg-type]
+    if schema is None:
         raise _fail(path, f"kind must be \"training\" or \"control\", got {data.get('kind')!r}")
-    unknown = set(data) - SUITE_KEYS
-    if unknown:
-        raise _fail(path, f"unknown key(s) {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(SUITE_KEYS))}")
-    tasks = data.get("tasks")
-    if not isinstance(tasks, list) or not tasks or not all(isinstance(t, str) for t in tasks):
-        raise _fail(path, "'tasks' must be a non-empty list of task names")
+    try:
+        data = schema.check(data, "")
+    except HarnessError as exc:
+        raise _fail(path, str(exc)) from None
+    if data["kind"] == "control":
+        return _control(path, data, seeds_override)
+    return _training(path, data, seeds_override)
+
+
+def _training(path: Path, data: dict[str, Any], seeds_override: int | None) -> list[Job]:
+    tasks, networks = data["tasks"], data.get("network", [{"label": "default"}])
+    optimizers = [(o, o, {}) if isinstance(o, str) else (o["name"], o.get("label", o["name"]), verbatim(o.get("params", {})))
+                  for o in data["optimizers"]]
+    labels = [label for _, label, _ in optimizers]
+    if len(set(labels)) != len(labels):
+        raise _fail(path, f"optimizer labels repeat: {labels}")
     seeds = seeds_override if seeds_override is not None else data.get("seeds", DEFAULT_SEEDS)
-    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
-        raise _fail(path, f"'seeds' must be a positive integer, got {seeds!r}")
-    networks = data.get("network", [{"label": "default"}])
-    if not isinstance(networks, list) or not all(isinstance(n, dict) and set(n) <= NETWORK_KEYS for n in networks):
-        raise _fail(path, f"each [[network]] may set only {', '.join(sorted(NETWORK_KEYS))}")
-    task_params = data.get("task_params", {})
-    by_task = data.get("max_flops_by_task", {})
+    _count(path, len(networks) * len(tasks) * len(optimizers) * seeds, "networks x tasks x optimizers x seeds")
+    extra = {}
+    for key in ("max_wall_s", "max_iterations"):
+        if key in data:
+            if key not in _TRAIN_SPEC_FIELDS:
+                raise _fail(path, f"key {key!r}: this version's training runs have no such budget")
+            extra[key] = data[key]
+    task_params, by_task = data.get("task_params", {}), data.get("max_flops_by_task", {})
     jobs = []
     for net in networks:
-        variant = str(net.get("label", "default"))
+        variant = net.get("label", "default")
         for task in tasks:
             budget = by_task.get(task, data.get("max_flops"))
-            for name, label, params in _optimizers(path, data.get("optimizers")):
+            for name, label, params in optimizers:
                 for seed in range(seeds):
                     spec = TrainSpec(
-                        task=task, optimizer=name, seed=seed, hidden=int(net.get("hidden", 5)),
-                        activation=str(net.get("activation", "tanh")), connectivity=net.get("connectivity"),
-                        max_flops=budget, task_params=dict(task_params.get(task, {})), optimizer_params=params,
+                        task=task, optimizer=name, seed=seed, hidden=net.get("hidden", 5),
+                        activation=net.get("activation", "tanh"), connectivity=net.get("connectivity"),
+                        max_flops=budget, task_params=verbatim(task_params.get(task, {})), optimizer_params=params,
+                        **extra,
                     )
                     jobs.append(Job(path.stem, variant, label, spec))
     return jobs
 
 
 def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> list[Job]:
-    unknown = set(data) - CONTROL_KEYS
-    if unknown:
-        raise _fail(path, f"unknown key(s) {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(CONTROL_KEYS))}")
-    for key in ("params", "plant_params", "decoders"):
-        if not isinstance(data.get(key, {}), dict):
-            raise _fail(path, f"[{key}] must be a table")
-    try:
-        budget = Budget(data.get("max_trials", 500), data.get("max_steps", 100_000), data.get("max_flops"),
-                        data.get("max_wall_s"))
-    except HarnessError as exc:
-        raise _fail(path, str(exc).replace("--max-", "max_").replace("-", "_")) from None
+    budget = Budget(data.get("max_trials", 500), data.get("max_steps", 100_000), data.get("max_flops"),
+                    data.get("max_wall_s"))
     variants = data.get("variant", [{}])
-    if not isinstance(variants, list) or not all(isinstance(v, dict) and set(v) <= VARIANT_KEYS for v in variants):
-        raise _fail(path, f"each [[variant]] may set only {', '.join(sorted(VARIANT_KEYS))}")
+    counts = [seeds_override if seeds_override is not None else v.get("seeds", data.get("seeds", DEFAULT_SEEDS))
+              for v in variants]
+    _count(path, sum(counts), "variants x seeds")
     jobs = []
-    for variant in variants:
+    for variant, seeds in zip(variants, counts):
         learner = variant.get("learner", data.get("learner"))
-        if not isinstance(data.get("plant"), str) or not isinstance(learner, str):
-            raise _fail(path, "'plant' and 'learner' must be names")
-        seeds = seeds_override if seeds_override is not None else variant.get("seeds", data.get("seeds", DEFAULT_SEEDS))
-        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
-            raise _fail(path, f"'seeds' must be a positive integer, got {seeds!r}")
-        params = {**data.get("params", {}), **variant.get("params", {})}
-        label = str(variant.get("label", data.get("label", learner)))
+        if learner is None:
+            raise _fail(path, "missing key 'learner' (at the top, or in every [[variant]])")
+        params = verbatim({**data.get("params", {}), **variant.get("params", {})})
+        label = variant.get("label", data.get("label", learner))
         jobs += [
             Job(path.stem, "default", label, RunSpec(
                 plant=data["plant"], learner=learner, budget=budget, seed=seed, start=data.get("start"),
-                plant_params=dict(data.get("plant_params", {})), learner_params=params,
+                plant_params=verbatim(data.get("plant_params", {})), learner_params=params,
                 decoders={k: dict(v) for k, v in data.get("decoders", {}).items()},
-                stop_on_success=bool(data.get("stop_on_success", True)),
+                stop_on_success=data.get("stop_on_success", True),
             ))
             for seed in range(seeds)
         ]

@@ -152,7 +152,7 @@ def test_bench_is_resumable_and_summarises(cli, tmp_path):
         ("kind = 'training'\ntasks = ['sin']\noptimizers = ['scg']\ncolour = 1", "unknown key(s) colour"),
         ("kind = 'other'\ntasks = ['sin']", "kind must be \"training\" or \"control\""),
         ("kind = 'control'\ntasks = ['sin']", "unknown key(s) tasks"),
-        ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nmax_steps = 0", "max_steps must be positive"),
+        ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nmax_steps = 0", "bad value 0 for key 'max_steps': must be >= 1"),
         ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\n[params]\nk_x = 'a'", "bad value 'a' for parameter 'k_x'"),
         ("kind = = 'training'", "not valid TOML"),
         ("kind = 'training'\ntasks = ['sin']\noptimizers = ['nope']", "unknown optimizer 'nope'"),
