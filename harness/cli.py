@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, Optional
@@ -22,7 +24,7 @@ from rich.table import Table
 import poleharness
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError, close_matches
-from poleharness.params import parse_assignments
+from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.registry import KINDS, STRICT_ENV, Registry
 from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
@@ -201,8 +203,7 @@ def run_command(
     as_json: bool = typer.Option(False, "--json", help="Print the result document (or, with --runs > 1, the summary) as JSON."),
 ) -> None:
     """Run a learner on a plant: trials until a success or a budget runs out; write JSON and CSV."""
-    if runs < 1:
-        raise HarnessError(f"--runs must be positive, got {runs}")
+    check_options(runs=runs)
     registry = _registry()
     learner_cls = registry.get("learners", learner)
     budget = Budget(learner_cls.default_max_trials if max_trials is None else max_trials,
@@ -304,6 +305,9 @@ def trajectory_command(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary of what was written."),
 ) -> None:
     """Record one trial step by step as CSV (no row for the start state; a collapse row is last)."""
+    check_options(steps=steps)
+    if out.is_dir():
+        raise HarnessError(f"--out {str(out)!r} is a folder: trajectory writes one CSV file, e.g. --out {str(out / 'trajectory.csv')!r}")
     spec = _spec(plant, learner, seed, start, Budget(1, max(steps, 1)), param, plant_param)
     s, rows = trajectory(spec, _registry(), steps)
     ensure_out_dir(out.parent if str(out.parent) else Path("."))
@@ -334,8 +338,7 @@ def train_command(
     as_json: bool = typer.Option(False, "--json", help="Print the result document (or, with --runs > 1, the summary) as JSON."),
 ) -> None:
     """Train a network on a task with one optimizer under a flop budget; write JSON and CSV."""
-    if runs < 1:
-        raise HarnessError(f"--runs must be positive, got {runs}")
+    check_options(runs=runs, hidden=hidden, max_flops=max_flops)
     registry = _registry()
     specs = [
         TrainSpec(task, optimizer, seed + k, hidden, activation, connectivity, output, max_flops,
@@ -425,12 +428,29 @@ def report_command(
     figures 3.9-3.22) and flops against CPU seconds (figure 3.6)."""
     from poleharness.report import report
 
-    ensure_out_dir(out)
-    written = report(results_dir, out)
+    with _new_out_dir(out):
+        written = report(results_dir, out)
     if as_json:
         _print_json([str(p) for p in written])
     else:
         _say(out_console, f"wrote {len(written)} figures to {out}")
+
+
+@contextmanager
+def _new_out_dir(out: Path) -> Iterator[Path]:
+    """`ensure_out_dir(out)` for a command that validates its input while it works: the folders
+    made here are removed again if it fails before writing into them."""
+    made = [p for p in (out, *out.parents) if not p.exists()]
+    ensure_out_dir(out)
+    try:
+        yield out
+    except BaseException:
+        for folder in made:  # innermost first; stops at the first that is not empty
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
 
 
 check_app = typer.Typer(help="Checks for plugin authors.", no_args_is_help=True)
@@ -449,9 +469,13 @@ def check_derivatives_command(
 ) -> None:
     """Backprop's gradient and R-backprop's Hv against central differences (netlab's gradchek and
     hesschek): the largest relative errors, at random weights N(0, 1) and a random direction."""
+    check_options(hidden=hidden)
     registry = _registry()
     spec = TrainSpec(task, "gd", seed, hidden, activation, connectivity, task_params=parse_assignments(task_param, "--task-param"))
     _task, _opt, net, objective, _budget = prepare(TrainSpec(**{**spec.__dict__, "max_flops": 1e300}), registry)
+    if net.n_weights > MAX_HESSIAN_WEIGHTS:
+        raise HarnessError(f"check derivatives forms the full Hessian: at most {MAX_HESSIAN_WEIGHTS:,} weights, and the "
+                           f"{net.n_in}-{net.n_hidden}-{net.n_out} network has {net.n_weights:,} (use fewer --hidden)")
     rng = np.random.default_rng(seed)
     result = check(objective, rng.normal(size=net.n_weights), rng.normal(size=net.n_weights))
     info = {"task": task, "network": f"{net.n_in}-{net.n_hidden}-{net.n_out} {net.activation} {net.connectivity}",

@@ -138,6 +138,8 @@ MAX_SEEDS = 10_000
 MAX_HIDDEN = 1_000
 #: Training patterns a task may generate (its `patterns`, `points`, 3 x `per_class`).
 MAX_PATTERNS = 1_000_000
+#: Node values (patterns x (inputs + hidden + outputs)) one forward pass holds: 80 MB an array.
+MAX_NODE_VALUES = 10_000_000
 #: Runs one suite file may expand to (networks x tasks x optimizers x seeds, or variants x seeds).
 MAX_JOBS = 100_000
 #: Weights of a network whose full Hessian `check derivatives` forms (n_w^2 numbers, 128 MB at 4000).
@@ -152,7 +154,8 @@ OPTIONS: Mapping[str, Param] = MappingProxyType({
         Param("seeds", None, "seeds per suite configuration", kind=int, low=1, high=MAX_SEEDS, optional=True),
         Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN),
         Param("steps", 1, "trajectory rows", kind=int, low=1, high=MAX_TRAJECTORY_STEPS),
-        Param("max_flops", None, "flop budget", low=0.0, low_open=True, optional=True),
+        # finite here; positive (and enough for one evaluation) is the training run's own check
+        Param("max_flops", None, "flop budget", optional=True),
     )
 })
 

@@ -19,7 +19,7 @@ from poleharness.errors import HarnessError
 from poleharness.nn.losses import OUTPUT_OF
 from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
-from poleharness.params import Param, resolve
+from poleharness.params import MAX_NODE_VALUES, Param, resolve
 
 
 class TrainingTask:
@@ -55,7 +55,14 @@ class TrainingTask:
         if output is not None and output != wanted:
             kind = "classification" if self.loss == "logprob" else "regression"
             raise HarnessError(f"task {self.name!r} is a {kind} task: it needs {wanted} outputs, not {output}")
-        return Network(self.n_in, hidden, self.n_out, activation, wanted, connectivity or self.default_connectivity)
+        net = Network(self.n_in, hidden, self.n_out, activation, wanted, connectivity or self.default_connectivity)
+        values = self.x.shape[0] * (net.n_in + net.n_hidden + net.n_out)
+        if values > MAX_NODE_VALUES:
+            raise HarnessError(
+                f"task {self.name!r}: {self.x.shape[0]:,} patterns on a {net.n_in}-{net.n_hidden}-{net.n_out} network "
+                f"hold {values:,} node values a pass, more than the limit of {MAX_NODE_VALUES:,}"
+            )
+        return net
 
     def objective(self, net: Network, flops: FlopCounter) -> Objective:
         return Objective(net, self.x, self.t, self.loss, flops=flops)

@@ -105,7 +105,7 @@ BAD = [
     (["run", "--learner", "linear", "--plant", "barto", "--max-steps", "-5"], "error: --max-steps must be positive, got -5"),
     (["run", "--learner", "linear", "--plant", "barto", "--max-flops", "0"], "error: --max-flops must be positive, got 0"),
     (["run", "--learner", "linear", "--plant", "barto", "--max-wall-s", "-1"], "error: --max-wall-s must be positive"),
-    (["run", "--learner", "linear", "--plant", "barto", "--runs", "0"], "error: --runs must be positive, got 0"),
+    (["run", "--learner", "linear", "--plant", "barto", "--runs", "0"], "error: bad value 0 for --runs: must be >= 1"),
     (["run", "--learner", "linear", "--plant", "barto", "--seed", "-1"], "error: --seed must be a non-negative integer"),
     (["run", "--learner", "linear", "--plant", "barto", "--start", "upright"], "error: unknown start state of plant 'barto' 'upright'"),
     (["run", "--learner", "linear", "--plant", "barto", "--max-steps", "many"], "error: "),

@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit, prange
 
 from poleharness import hookimpl
+from poleharness.errors import HarnessError
 from poleharness.params import Param
 from poleharness.plant import SimulatedPlant, Start
 
@@ -105,15 +106,20 @@ _STARTS = MappingProxyType(
 
 
 def _parameters(m: float, mu_p: float, mu_r: float) -> tuple[Param, ...]:
+    """The parameters, each in a physically sensible range that keeps the equations finite
+    (combinations that still make a constant non-finite are refused by `CartPole.packed`)."""
     return (
-        Param("g", 9.81, "gravity, m/s^2 (table B.3)", low=0.0, low_open=True),
-        Param("M", 1.0, "trolley mass, kg (table B.3)", low=0.0, low_open=True),
-        Param("m", m, "pendulum mass, kg (table B.3; see the module note on 0.1 kg)", low=0.0, low_open=True),
-        Param("l", 0.5, "pivot to pendulum centre of mass, m (table B.3)", low=0.0, low_open=True),
-        Param("I", None, "pendulum moment of inertia about its centre, kg m^2; m l^2/3 unless given", low=0.0, optional=True),
-        Param("mu_p", mu_p, "pivot friction, kg m^2/s (table B.3)", low=0.0),
-        Param("mu_r", mu_r, "rolling friction, N (table B.3)", low=0.0),
-        Param("dt", 0.02, "Euler integration step, s (table B.3)", low=0.0, low_open=True),
+        Param("g", 9.81, "gravity, m/s^2 (table B.3); up to 100", low=0.0, low_open=True, high=100.0),
+        Param("M", 1.0, "trolley mass, kg (table B.3); up to 1000", low=0.0, low_open=True, high=1000.0),
+        Param("m", m, "pendulum mass, kg (table B.3; see the module note on 0.1 kg); up to 1000", low=0.0,
+              low_open=True, high=1000.0),
+        Param("l", 0.5, "pivot to pendulum centre of mass, m (table B.3); up to 100", low=0.0, low_open=True,
+              high=100.0),
+        Param("I", None, "pendulum moment of inertia about its centre, kg m^2; m l^2/3 unless given; up to 1e7",
+              low=0.0, high=1e7, optional=True),
+        Param("mu_p", mu_p, "pivot friction, kg m^2/s (table B.3); up to 1e4", low=0.0, high=1e4),
+        Param("mu_r", mu_r, "rolling friction, N (table B.3); up to 1e4", low=0.0, high=1e4),
+        Param("dt", 0.02, "Euler integration step, s (table B.3); at most 1 s", low=0.0, low_open=True, high=1.0),
         Param("friction", "thesis", "friction model: thesis (eqs B.23-B.24) or florian (Florian 2007)", kind=str, choices=tuple(_FRICTION)),
     )
 
@@ -139,14 +145,38 @@ class CartPole(SimulatedPlant):
         return given if given is not None else self.params["m"] * self.params["l"] ** 2 / 3.0
 
     def packed(self) -> np.ndarray:
-        """The parameter vector of `accelerations`: the parameters, then constants derived once."""
+        """The parameter vector of `accelerations`: the parameters, then constants derived once.
+
+        Parameters that make a derived constant non-finite (l = 1e-300: l (I/(m l^2) + 1) is 0/0),
+        or the denominator of theta_ddot zero for some angle (a mass ratio that rounds
+        m/(M+m) to 1, or Florian friction too strong for the pendulum's inertia), are refused
+        with one line naming them: the compiled step would divide by zero.
+        """
         q = self.params
-        g, M, m, l, inertia = q["g"], q["M"], q["m"], q["l"], self.inertia
-        total, ml = M + m, m * l
+        florian = _FRICTION[q["friction"]] == FLORIAN
+        g, M, m, l, mu_p, mu_r = (np.float64(q[k]) for k in ("g", "M", "m", "l", "mu_p", "mu_r"))
+        with np.errstate(all="ignore"):
+            inertia = np.float64(q["I"]) if q["I"] is not None else m * l * l / 3.0
+            total, ml = M + m, m * l
+            derived = {  # constant: (value, the parameters it is made of)
+                "1/(M+m)": (1.0 / total, "M m"), "m l": (ml, "m l"), "mu_p/(m l)": (mu_p / ml, "mu_p m l"),
+                "l (I/(m l^2) + 1)": (l * (inertia / (ml * l) + 1.0), "l I m"), "m/(M+m)": (m / total, "M m"),
+                "mu_r/((M+m) g)": (mu_r / (total * g), "mu_r M m g"), "(M+m) g": (total * g, "M m g"),
+            }
+            l_inertia, m_frac, mu_c = (derived[k][0] for k in ("l (I/(m l^2) + 1)", "m/(M+m)", "mu_r/((M+m) g)"))
+            # |cos (cos + mu_c sin)| <= 1 + mu_c / 2, and cos^2 <= 1 for the thesis's model
+            denominator = l_inertia - l * m_frac * (1.0 + mu_c / 2.0 if florian else 1.0)
+        bad = [(f"{name} non-finite", used) for name, (value, used) in derived.items() if not np.isfinite(value)]
+        if not bad and not denominator > 0.0:
+            bad = [("the denominator of theta_ddot zero at some angle", "M m l I" + (" mu_r g" if florian else ""))]
+        if bad:
+            what, used = bad[0]
+            given = ", ".join(f"{k}={q[k]:g}" if q[k] is not None else f"{k}=m l^2/3" for k in used.split())
+            raise HarnessError(f"plant {self.name!r}: {given} make {what} in eqs B.23-B.24; "
+                               f"choose less extreme values")
         return np.array(
-            [g, M, m, l, inertia, q["mu_p"], q["mu_r"], q["dt"], _FRICTION[q["friction"]],
-             1.0 / total, ml, q["mu_p"] / ml, l * (inertia / (ml * l) + 1.0), m / total,
-             q["mu_r"] / (total * g), total * g],
+            [g, M, m, l, inertia, mu_p, mu_r, q["dt"], _FRICTION[q["friction"]],
+             1.0 / total, ml, mu_p / ml, l_inertia, m_frac, mu_c, total * g],
             dtype=np.float64,
         )
 

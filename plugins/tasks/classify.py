@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from poleharness import hookimpl
-from poleharness.params import Param
+from poleharness.params import MAX_PATTERNS, Param
 from poleharness.task import TrainingTask
 
 MEANS = np.array([[0.0, 0.0], [2.0, 0.0], [0.0, 2.0]])
@@ -34,7 +34,7 @@ class Classify(TrainingTask):
     default_connectivity = "full"
     default_max_flops = 1e8
     parameters = (
-        Param("per_class", 100, "points drawn from each class", kind=int, low=1),
+        Param("per_class", 100, "points drawn from each class", kind=int, low=1, high=MAX_PATTERNS // 3),
         Param("data_seed", 0, "seed of the sample", kind=int, low=0),
     )
 

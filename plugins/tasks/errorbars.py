@@ -20,7 +20,7 @@ from poleharness.budget import FlopCounter
 from poleharness.nn.derivatives import error_bars
 from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
-from poleharness.params import Param
+from poleharness.params import MAX_PATTERNS, Param
 from poleharness.task import TrainingTask
 
 
@@ -31,11 +31,13 @@ class ErrorBars(TrainingTask):
     description = __doc__
     default_max_flops = 1e7
     parameters = (
-        Param("points", 40, "samples, spread evenly over [-3, -gap] and [gap, 3]", kind=int, low=2),
+        Param("points", 40, "samples, spread evenly over [-3, -gap] and [gap, 3]", kind=int, low=2, high=MAX_PATTERNS),
         Param("gap", 1.0, "half-width of the gap around 0 with no data", low=0.0, high=3.0, high_open=True),
-        Param("noise", 0.05, "standard deviation of the target noise", low=0.0),
-        Param("alpha", 0.01, "weight-decay coefficient of the misfit (eq 3.6)", low=0.0, low_open=True),
-        Param("reach", 5.0, "error bars are evaluated on [-reach, reach]", low=3.0, low_open=True),
+        # noise^2 underflows to 0 below ~1e-154 (beta = 1/0), and the misfit's scale beta grows as
+        # 1/noise^2: from 1e-4 (beta <= 1e8) the misfit, its Hessian and the error bars stay finite.
+        Param("noise", 0.05, "standard deviation of the target noise; beta = 1/noise^2 (eq 3.6)", low=1e-4, high=10.0),
+        Param("alpha", 0.01, "weight-decay coefficient of the misfit (eq 3.6)", low=0.0, low_open=True, high=1e6),
+        Param("reach", 5.0, "error bars are evaluated on [-reach, reach]", low=3.0, low_open=True, high=100.0),
         Param("data_seed", 0, "seed of the noise", kind=int, low=0),
     )
 
@@ -48,8 +50,7 @@ class ErrorBars(TrainingTask):
 
     @property
     def beta(self) -> float:
-        noise = self.params["noise"]
-        return 1.0 / noise**2 if noise > 0 else 1.0
+        return 1.0 / self.params["noise"] ** 2
 
     def objective(self, net: Network, flops: FlopCounter) -> Objective:
         return Objective(net, self.x, self.t, "sse", alpha=self.params["alpha"], beta=self.beta, flops=flops)

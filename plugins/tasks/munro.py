@@ -103,7 +103,9 @@ class Munro(TrainingTask):
     name = "munro"
     description = __doc__
     parameters = (
-        Param("model_hidden", 5, "hidden nodes of network 2, the frozen sine network (figure 3.24)", kind=int, low=1),
+        # network 2 is fitted by scipy's BFGS when the task is made, outside the flop budget: kept small
+        Param("model_hidden", 5, "hidden nodes of network 2, the frozen sine network (figure 3.24); up to 50",
+              kind=int, low=1, high=50),
         Param("model_seed", 0, "seed of network 2's initial weights", kind=int, low=0),
     )
 

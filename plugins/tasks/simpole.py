@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from poleharness import hookimpl
-from poleharness.params import Param
+from poleharness.params import MAX_PATTERNS, Param
 from poleharness.task import TrainingTask
 from poleharness.plugins.plants.barto import Barto
 
@@ -25,12 +25,12 @@ class SimPole(TrainingTask):
     name = "simpole"
     description = __doc__
     parameters = (
-        Param("patterns", 270, "number of state/force samples", kind=int, low=1),
-        Param("theta_max_deg", 12.0, "theta drawn from U(-max, max), degrees", low=0.0, low_open=True),
-        Param("theta_dot_max", 2.0, "theta_dot from U(-max, max), rad/s", low=0.0, low_open=True),
-        Param("x_max", 2.4, "x from U(-max, max), m", low=0.0, low_open=True),
-        Param("x_dot_max", 2.0, "x_dot from U(-max, max), m/s", low=0.0, low_open=True),
-        Param("force_max", 10.0, "force from U(-max, max), N", low=0.0, low_open=True),
+        Param("patterns", 270, "number of state/force samples", kind=int, low=1, high=MAX_PATTERNS),
+        Param("theta_max_deg", 12.0, "theta drawn from U(-max, max), degrees; up to 180", low=0.0, low_open=True, high=180.0),
+        Param("theta_dot_max", 2.0, "theta_dot from U(-max, max), rad/s; up to 100", low=0.0, low_open=True, high=100.0),
+        Param("x_max", 2.4, "x from U(-max, max), m; up to 100", low=0.0, low_open=True, high=100.0),
+        Param("x_dot_max", 2.0, "x_dot from U(-max, max), m/s; up to 100", low=0.0, low_open=True, high=100.0),
+        Param("force_max", 10.0, "force from U(-max, max), N; up to 1000", low=0.0, low_open=True, high=1000.0),
         Param("data_seed", 0, "seed of the sample", kind=int, low=0),
     )
 
