@@ -147,12 +147,15 @@ MAX_HESSIAN_WEIGHTS = 4_000
 #: Rows `trajectory` records (each kept in memory until the CSV is written).
 MAX_TRAJECTORY_STEPS = 1_000_000
 
+#: Hidden nodes of a trained network, on the command line and in task files.
+HIDDEN = Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN)
+
 #: The command line's numeric options that no other check covers, declared once (`check_options`).
 OPTIONS: Mapping[str, Param] = MappingProxyType({
     p.name: p for p in (
         Param("runs", 1, "seeds run by one command", kind=int, low=1, high=MAX_SEEDS),
         Param("seeds", None, "seeds per suite configuration", kind=int, low=1, high=MAX_SEEDS, optional=True),
-        Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN),
+        HIDDEN,
         Param("steps", 1, "trajectory rows", kind=int, low=1, high=MAX_TRAJECTORY_STEPS),
         # finite here; positive (and enough for one evaluation) is the training run's own check
         Param("max_flops", None, "flop budget", optional=True),

@@ -69,7 +69,7 @@ from typing import Any
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.params import MAX_HIDDEN, MAX_JOBS, MAX_SEEDS, Param, verbatim
+from poleharness.params import HIDDEN, MAX_JOBS, MAX_SEEDS, Param, verbatim
 from poleharness.run import RunSpec
 from poleharness.train import TrainSpec
 
@@ -181,7 +181,7 @@ TRAINING = Table({
     "max_iterations": Value(Param("max_iterations", None, "iteration budget per run", kind=int, low=1)),
     "network": ListOf(Table({
         "label": _text("label", "the variant's label"),
-        "hidden": Value(Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN)),
+        "hidden": Value(HIDDEN),
         "activation": _text("activation", "hidden node type"),
         "connectivity": _text("connectivity", "layered or full"),
     }), "network tables"),

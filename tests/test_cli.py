@@ -111,7 +111,7 @@ BAD = [
     (["run", "--learner", "linear", "--plant", "barto", "--max-steps", "many"], "error: "),
     (["run", "--learner", "linear"], "error: Missing option '--plant'"),
     (["run", "--learner", "linear", "--plant", "barto", "--bogus"], "error: No such option: --bogus"),
-    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "0", "--out", "x.csv"], "error: --steps must be a positive integer"),
+    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "0", "--out", "x.csv"], "error: bad value 0 for --steps: must be >= 1"),
     (["run", "--learner", "ase-ace", "--plant", "barto", "--param", "decoder=barto163"], "error: unknown decoder 'barto163' (did you mean 'barto162'"),
     (["run", "--learner", "ase-ace", "--plant", "barto", "--param", "delta=1.5"], "error: bad value 1.5 for parameter 'delta' of learner 'ase-ace'"),
     (["run", "--learner", "q-boxes", "--plant", "barto", "--param", "beta=fast"], "error: bad value 'fast' for parameter 'beta' of learner 'q-boxes': expected a number"),

@@ -86,7 +86,7 @@ BAD = [
     (["train", "--task", "classify", "--optimizer", "scg", "--output", "linear"],
      "error: task 'classify' is a classification task: it needs softmax outputs, not linear"),
     (["train", "--task", "sin", "--optimizer", "scg", "--activation", "relu"], "error: unknown activation 'relu'"),
-    (["train", "--task", "sin", "--optimizer", "scg", "--hidden", "0"], "error: a network needs a positive whole number of hidden nodes"),
+    (["train", "--task", "sin", "--optimizer", "scg", "--hidden", "0"], "error: bad value 0 for --hidden: must be >= 1"),
     (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=-3"], "error: bad value -3 for parameter 'patterns' of task 'simpole'"),
     (["train", "--task", "sin", "--optimizer", "gdmom", "--param", "alpha=1.5"], "error: bad value 1.5 for parameter 'alpha' of optimizer 'gdmom': must be < 1.0"),
     (["train", "--task", "sin", "--optimizer", "scg", "--max-flops", "-1"], "error: --max-flops must be positive"),
