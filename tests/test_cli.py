@@ -165,3 +165,195 @@ def test_show_describes_parameters(cli):
     assert "friction" in cli("show", "plant", "barto").out
     r = cli("show", "plant", "bartoo")
     assert r.code == 2 and r.err.startswith("error: unknown plant 'bartoo' (did you mean 'barto'")
+
+
+# Issue 9, item 1 and its list: every input checked against its declared type and range before
+# any work or file; one line naming the problem (and the bound), exit 2.
+SIN = ["train", "--task", "sin", "--optimizer", "scg"]
+BARTO = ["run", "--learner", "linear", "--plant", "barto"]
+EDGES = [
+    (SIN + ["--max-flops", "inf"], "error: bad value inf for --max-flops: must be finite"),
+    (SIN + ["--runs", "10001"], "error: bad value 10001 for --runs: must be <= 10000"),
+    (SIN + ["--hidden", "1001"], "error: bad value 1001 for --hidden: must be <= 1000"),
+    (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=1000001"],
+     "error: bad value 1000001 for parameter 'patterns' of task 'simpole': must be <= 1000000"),
+    (["train", "--task", "simpole", "--optimizer", "scg", "--hidden", "1000", "--task-param", "patterns=100000"],
+     "error: task 'simpole': 100,000 patterns on a 5-1000-4 network hold 100,900,000 node values a pass, more than the limit of 10,000,000"),
+    (["train", "--task", "classify", "--optimizer", "scg", "--task-param", "per_class=400000"],
+     "error: bad value 400000 for parameter 'per_class' of task 'classify': must be <= 333333"),
+    (["train", "--task", "errorbars", "--optimizer", "scg", "--task-param", "noise=1e-300"],
+     "error: bad value 1e-300 for parameter 'noise' of task 'errorbars': must be >= 0.0001"),
+    (["train", "--task", "errorbars", "--optimizer", "scg", "--task-param", "reach=1e308"],
+     "error: bad value 1e+308 for parameter 'reach' of task 'errorbars': must be <= 100.0"),
+    (["train", "--task", "munro", "--optimizer", "scg", "--task-param", "model_hidden=1000"],
+     "error: bad value 1000 for parameter 'model_hidden' of task 'munro': must be <= 50"),
+    (BARTO + ["--runs", "100000"], "error: bad value 100000 for --runs: must be <= 10000"),
+    (BARTO + ["--plant-param", "l=1e-300"],
+     "error: plant 'barto': l=1e-300, I=m l^2/3, m=0.1 make l (I/(m l^2) + 1) non-finite in eqs B.23-B.24"),
+    (BARTO + ["--plant-param", "m=1e308", "--plant-param", "l=1e308"],
+     "error: bad value 1e+308 for parameter 'm' of plant 'barto': must be <= 1000.0"),
+    (BARTO + ["--plant-param", "dt=1e9"], "error: bad value 1000000000.0 for parameter 'dt' of plant 'barto': must be <= 1.0"),
+    (BARTO + ["--plant-param", "g=1e-320"],
+     "error: plant 'barto': mu_r=0.0005, M=1, m=0.1, g=9.99989e-321 make mu_r/((M+m) g) non-finite"),
+    (BARTO + ["--plant-param", "M=1e-300", "--plant-param", "m=1000", "--plant-param", "I=0"],
+     "error: plant 'barto': M=1e-300, m=1000, l=0.5, I=0 make the denominator of theta_ddot zero at some angle"),
+    (BARTO + ["--plant-param", "friction=florian", "--plant-param", "mu_r=1e4", "--plant-param", "M=0.001",
+              "--plant-param", "m=0.001"], "error: plant 'barto': M=0.001, m=0.001, l=0.5, I=m l^2/3, mu_r=10000, g=9.81 "
+     "make the denominator of theta_ddot zero at some angle"),
+    (["check", "derivatives", "--hidden", "1000000"], "error: bad value 1000000 for --hidden: must be <= 1000"),
+    (["check", "derivatives", "--task", "simpole", "--hidden", "1000"],
+     "error: check derivatives forms the full Hessian: at most 4,000 weights, and the 5-1000-4 network has 10,004"),
+    (["bench", "tasks/training", "--seeds", "100000000"], "error: bad value 100000000 for --seeds: must be <= 10000"),
+    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "1000001"],
+     "error: bad value 1000001 for --steps: must be <= 1000000"),
+]
+
+
+@pytest.mark.parametrize("args, message", EDGES, ids=[" ".join(a[-2:]) for a, _ in EDGES])
+def test_out_of_range_input_gives_one_line_before_any_file(cli, tmp_path, args, message):
+    out = tmp_path / "o" / ("t.csv" if args[0] == "trajectory" else "")
+    r = cli(*args, "--out", str(out)) if args[0] != "check" else cli(*args)
+    assert r.code == 2 and r.err.startswith(message), r.err
+    assert r.err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("target", ["dir", "."])
+def test_trajectory_out_must_be_a_file(cli, tmp_path, monkeypatch, target):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "dir").mkdir()
+    r = cli("trajectory", "--plant", "barto", "--learner", "linear", "--steps", "5", "--out", target)
+    assert r.code == 2 and r.err == f"error: --out '{target}' is a folder: trajectory writes one CSV file, e.g. --out '{target}/trajectory.csv'\n".replace("./", "")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir"] and not any((tmp_path / "dir").iterdir())
+
+
+def test_report_that_fails_leaves_no_out_folder(cli, tmp_path):
+    (tmp_path / "empty").mkdir()
+    for results in (tmp_path / "missing", tmp_path / "empty"):
+        r = cli("report", str(results), "--out", str(tmp_path / "fig" / "deep"))
+        assert r.code == 2 and r.err.count("\n") == 1 and not (tmp_path / "fig").exists(), r.err
+
+
+@pytest.mark.parametrize("args", [BARTO + ["--plant-param", "mu_r=-1"], SIN + ["--param", "nope=1"],
+                                  ["trajectory", "--plant", "barto", "--learner", "nope", "--steps", "5"]])
+def test_a_command_that_fails_validation_creates_no_out(cli, tmp_path, args):
+    out = tmp_path / "a" / "b" / ("t.csv" if args[0] == "trajectory" else "")
+    r = cli(*args, "--out", str(out))
+    assert r.code == 2 and r.err.count("\n") == 1 and not (tmp_path / "a").exists(), r.err
+
+
+def test_plant_parameter_ranges_are_documented(cli):
+    params = {p["name"]: p for p in cli("show", "plant", "barto", "--json").json()["parameters"]}
+    assert params["dt"]["allowed"] == "(0, 1]" and "at most 1 s" in params["dt"]["doc"]
+    assert params["l"]["allowed"] == "(0, 100]" and params["m"]["allowed"] == "(0, 1000]"
+    assert params["mu_r"]["allowed"] == "[0, 10000]" and params["I"]["allowed"] == "[0, 1e+07]"
+
+
+def test_a_wider_third_party_range_is_still_refused_where_the_equations_divide_by_zero():
+    from dataclasses import replace
+
+    from poleharness.errors import HarnessError
+    from poleharness.plugins.plants.barto import Barto
+
+    class Wide(Barto):
+        name = "wide"
+        parameters = tuple(replace(p, high=None) for p in Barto.parameters)
+
+    assert Wide(m=1e6).packed()[2] == 1e6
+    with pytest.raises(HarnessError, match=r"^plant 'wide': m=1e\+308, l=1e\+308 make m l non-finite"):
+        Wide(m=1e308, l=1e308)
+
+
+TRAINING = 'kind = "training"\ntasks = ["sin"]\noptimizers = ["scg"]\nseeds = 1\nmax_flops = 3e4\n'
+CONTROL = 'kind = "control"\nplant = "barto"\nlearner = "linear"\nseeds = 1\nmax_trials = 1\nmax_steps = 10\n'
+TASK_FILES = [
+    (TRAINING.replace("max_flops = 3e4", 'max_flops = "lots"'), "bad value 'lots' for key 'max_flops': expected a number"),
+    (TRAINING.replace("max_flops = 3e4", "max_flops = inf"), "bad value inf for key 'max_flops': must be finite"),
+    (TRAINING + '[[network]]\nhidden = "five"\n', "bad value 'five' for key 'network[0].hidden': expected an integer"),
+    (TRAINING + "[[network]]\nhidden = 2.7\n", "bad value 2.7 for key 'network[0].hidden': expected an integer"),
+    (TRAINING + "[[network]]\nhidden = 5000\n", "bad value 5000 for key 'network[0].hidden': must be <= 1000"),
+    (TRAINING + "task_params = 5\n", "bad value 5 for key 'task_params': expected a table of tables of task parameters"),
+    (TRAINING + "task_params = {sin = 5}\n", "bad value 5 for key 'task_params.sin': expected a table of parameter values"),
+    (TRAINING + "max_flops_by_task = [1]\n", "bad value [1] for key 'max_flops_by_task': expected a table of flop budgets"),
+    (TRAINING + "max_flops_by_task = {sin = -1}\n", "bad value -1.0 for key 'max_flops_by_task.sin': must be > 0.0"),
+    (TRAINING + "network = []\n", "key 'network' must be a non-empty list of network tables"),
+    (TRAINING.replace('optimizers = ["scg"]', "optimizers = []"), "key 'optimizers' must be a non-empty list of optimizers"),
+    (TRAINING.replace('tasks = ["sin"]', "tasks = []"), "key 'tasks' must be a non-empty list of names"),
+    (TRAINING.replace('tasks = ["sin"]', "tasks = [5]"), "bad value 5 for key 'tasks[0]': expected a string"),
+    (TRAINING.replace('["scg"]', "[5]"), "bad value 5 for key 'optimizers[0]': expected a name or a table with name, label, params"),
+    (TRAINING.replace('["scg"]', '[{name = "scg", params = 5}]'), "bad value 5 for key 'optimizers[0].params': expected a table"),
+    (TRAINING.replace('["scg"]', '[{label = "x"}]'), "missing key 'optimizers[0].name'"),
+    (TRAINING.replace("seeds = 1", "seeds = 10001"), "bad value 10001 for key 'seeds': must be <= 10000"),
+    (TRAINING.replace("seeds = 1", "seeds = true"), "bad value True for key 'seeds': expected an integer"),
+    (TRAINING.replace('tasks = ["sin"]', 'tasks = ["sin", "abs", "xor"]').replace('optimizers = ["scg"]', 'optimizers = ["scg", "qp", "gd", "rprop"]').replace("seeds = 1", "seeds = 10000"),
+     "120,000 runs (networks x tasks x optimizers x seeds) exceed the limit of 100,000 runs per suite file"),
+    (TRAINING.replace("tasks", "task"), "unknown key(s) task; allowed:"),
+    (TRAINING + "[[network]]\nwidth = 3\n", "unknown key(s) width in key 'network[0]'; allowed: activation, connectivity, hidden, label"),
+    (TRAINING.replace('tasks = ["sin"]\n', ""), "missing key 'tasks'"),
+    (CONTROL + 'stop_on_success = "no"\n', "bad value 'no' for key 'stop_on_success': expected true or false"),
+    (CONTROL + "params = 5\n", "bad value 5 for key 'params': expected a table of parameter values"),
+    (CONTROL + "start = 5\n", "bad value 5 for key 'start': expected a string"),
+    (CONTROL + "[params]\nk_theta = [1]\n", "bad value [1] for key 'params.k_theta': expected a string, number or boolean"),
+    (CONTROL + "[plant_params]\ndt = nan\n", "bad value nan for key 'plant_params.dt': must be finite"),
+    (CONTROL.replace("max_steps = 10", "max_steps = 2.5"), "bad value 2.5 for key 'max_steps': expected an integer"),
+    (CONTROL.replace("max_trials = 1", "max_trials = 0"), "bad value 0 for key 'max_trials': must be >= 1"),
+    (CONTROL + "max_wall_s = inf\n", "bad value inf for key 'max_wall_s': must be finite"),
+    (CONTROL + "variant = []\n", "key 'variant' must be a non-empty list of variant tables"),
+    (CONTROL + "[[variant]]\nseeds = 0\n", "bad value 0 for key 'variant[0].seeds': must be >= 1"),
+    (CONTROL + "[decoders.mine]\ntheta_deg = [0]\n", "missing key 'decoders.mine.theta_dot_deg'"),
+    (CONTROL + '[decoders.mine]\ntheta_deg = ["a"]\ntheta_dot_deg = [0]\nx_m = [0]\nx_dot_m = [0]\n',
+     "bad value 'a' for key 'decoders.mine.theta_deg[0]': expected a number"),
+    (CONTROL.replace('learner = "linear"\n', ""), "missing key 'learner' (at the top, or in every [[variant]])"),
+]
+
+
+@pytest.mark.parametrize("text, message", TASK_FILES, ids=[m[:40] for _, m in TASK_FILES])
+def test_task_file_errors_name_the_file_and_the_key(cli, tmp_path, text, message):
+    suite = tmp_path / "bad.toml"
+    suite.write_text(text)
+    r = cli("bench", str(suite), "--out", str(tmp_path / "o"), "--jobs", "1")
+    assert r.code == 2 and r.err.startswith(f"error: {suite}: {message}"), r.err
+    assert r.err.count("\n") == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("learner, table, name, value, message", [
+    ("ase-ace", "params", "reset_ace_traces", '"no"',
+     "bad value 'no' for parameter 'reset_ace_traces' of learner 'ase-ace': expected true or false"),
+    ("linear", "params", "bang", '"0.5"', "bad value '0.5' for parameter 'bang' of learner 'linear': expected a number"),
+    ("linear", "plant_params", "dt", '"0.01"', "bad value '0.01' for parameter 'dt' of plant 'barto': expected a number"),
+])
+def test_task_file_strings_are_not_parsed_as_command_line_text(cli, tmp_path, learner, table, name, value, message):
+    suite = tmp_path / "s.toml"
+    suite.write_text(CONTROL.replace('"linear"', f'"{learner}"') + f"[{table}]\n{name} = {value}\n")
+    r = cli("bench", str(suite), "--out", str(tmp_path / "o"), "--jobs", "1")
+    assert r.code == 2 and message in r.err and r.err.count("\n") == 1, r.err
+
+
+def test_task_file_values_of_the_right_type_run(tmp_path):
+    from poleharness.suite import load
+
+    suite = tmp_path / "s.toml"
+    suite.write_text(CONTROL + "stop_on_success = false\n[params]\nbang = true\nk_theta = -19\n[plant_params]\nfriction = \"florian\"\n")
+    (job,) = load(suite)
+    assert job.spec.stop_on_success is False and job.spec.learner_params == {"bang": True, "k_theta": -19}
+    assert job.spec.plant_params == {"friction": "florian"}
+
+
+def test_training_suites_accept_wall_and_iteration_budgets(tmp_path):
+    from dataclasses import fields
+
+    from poleharness.errors import HarnessError
+    from poleharness.suite import load
+    from poleharness.train import TrainSpec
+
+    suite = tmp_path / "s.toml"
+    suite.write_text(TRAINING + "max_wall_s = 60\nmax_iterations = 100\n")
+    if {"max_wall_s", "max_iterations"} <= {f.name for f in fields(TrainSpec)}:
+        (job,) = load(suite)
+        assert (job.spec.max_wall_s, job.spec.max_iterations) == (60.0, 100)
+    else:  # not silently ignored while the training runs lack these budgets
+        with pytest.raises(HarnessError, match="key 'max_wall_s': this version's training runs have no such budget"):
+            load(suite)
+    suite.write_text(TRAINING + "max_iterations = 1.5\n")
+    with pytest.raises(HarnessError, match=r"bad value 1.5 for key 'max_iterations': expected an integer"):
+        load(suite)
