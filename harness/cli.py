@@ -203,7 +203,7 @@ def run_command(
     as_json: bool = typer.Option(False, "--json", help="Print the result document (or, with --runs > 1, the summary) as JSON."),
 ) -> None:
     """Run a learner on a plant: trials until a success or a budget runs out; write JSON and CSV."""
-    check_options(runs=runs)
+    check_options(runs=runs, max_steps=max_steps)
     registry = _registry()
     learner_cls = registry.get("learners", learner)
     budget = Budget(learner_cls.default_max_trials if max_trials is None else max_trials,

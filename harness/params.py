@@ -147,6 +147,12 @@ MAX_HESSIAN_WEIGHTS = 4_000
 #: Rows `trajectory` records (each kept in memory until the CSV is written).
 MAX_TRAJECTORY_STEPS = 1_000_000
 
+#: Steps of one trial: the compiled trial kernels count them in 64-bit integers (1e15 steps of
+#: 0.02 s are 600 years).
+MAX_STEPS = 10**15
+#: A trial's steps (`--max-steps`, a control suite's `max_steps`).
+STEPS = Param("max_steps", None, "steps that make a trial a success", kind=int, low=1, high=MAX_STEPS, optional=True)
+
 #: Hidden nodes of a trained network, on the command line and in task files.
 HIDDEN = Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN)
 
@@ -156,6 +162,7 @@ OPTIONS: Mapping[str, Param] = MappingProxyType({
         Param("runs", 1, "seeds run by one command", kind=int, low=1, high=MAX_SEEDS),
         Param("seeds", None, "seeds per suite configuration", kind=int, low=1, high=MAX_SEEDS, optional=True),
         HIDDEN,
+        STEPS,
         Param("steps", 1, "trajectory rows", kind=int, low=1, high=MAX_TRAJECTORY_STEPS),
         # finite here; positive (and enough for one evaluation) is the training run's own check
         Param("max_flops", None, "flop budget", optional=True),

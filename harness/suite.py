@@ -69,7 +69,7 @@ from typing import Any
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.params import HIDDEN, MAX_JOBS, MAX_SEEDS, Param, verbatim
+from poleharness.params import HIDDEN, MAX_JOBS, STEPS, MAX_SEEDS, Param, verbatim
 from poleharness.run import RunSpec
 from poleharness.train import TrainSpec
 
@@ -197,7 +197,7 @@ CONTROL = Table({
     "learner": _text("learner", "learner name"),
     "label": _text("label", "the learner's label"),
     "max_trials": Value(Param("max_trials", 500, "trials per run", kind=int, low=1)),
-    "max_steps": Value(Param("max_steps", 100_000, "steps that make a trial a success", kind=int, low=1)),
+    "max_steps": Value(STEPS),
     "start": _text("start", "start state"),
     "params": _PARAMS,
     "plant_params": _PARAMS,

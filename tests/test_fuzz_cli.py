@@ -65,7 +65,8 @@ OPTIMIZERS = ["gd", "gdmom", "gdmomB", "deltabardelta", "rprop", "qp", "hscgrbp"
               "bfgslinmin", "dfplnsrch", "dfplinmin", "scipy-bfgs", "scipy-cg", "scipy-lbfgsb", "scgg", ""]
 STARTS = ["barto", "perturbed-barto", "geva", "random", "upright", ""]
 LEARNER_PARAMS = ["k_theta", "k_x", "bang", "b", "decoder", "delta", "alpha", "beta", "epsilon", "noise", "scale",
-                  "regulator", "hidden", "block", "popsize", "train_optimizer", "search_optimizer", "nope", "1x", ""]
+                  "regulator", "hidden", "block", "popsize", "train_optimizer", "search_optimizer", "predictor_hidden",
+                  "ei_samples", "max_points", "initial_sd", "nope", "1x", ""]
 PLANT_PARAMS = ["g", "M", "m", "l", "I", "mu_p", "mu_r", "dt", "friction", "mass", ""]
 TASK_PARAMS = ["patterns", "per_class", "points", "noise", "gap", "alpha", "reach", "model_hidden", "model_seed",
                "data_seed", "theta_max_deg", "force_max", "nope"]
@@ -116,7 +117,8 @@ def forced(name: str, values: st.SearchStrategy[str]) -> st.SearchStrategy[list[
     return flag(name, values)
 
 
-BUDGET_RUN = [forced("--max-trials", number(INTS_SMALL)), forced("--max-steps", number(["1", "10", "300"])),
+BUDGET_RUN = [forced("--max-trials", number(INTS_SMALL)),
+              forced("--max-steps", number(["1", "10", "300"], INTS_BAD + [str(10**20), str(10**15)])),
               forced("--max-flops", number(["1e3", "1e5", "3e5"], FLOATS_BAD)),
               forced("--max-wall-s", number(["5"], FLOATS_BAD))]
 TRAIN_FLOPS = forced("--max-flops", number(["1", "1e3", "3e4", "1e5"], FLOATS_BAD))
