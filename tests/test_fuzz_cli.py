@@ -33,7 +33,7 @@ LONG = "POLEHARNESS_FUZZ_EXAMPLES" in os.environ
 #: Seconds one case may take; the budgets below keep a valid case far shorter.
 #: A file to append every case to (argv, exit code, stderr), for reading what the fuzzer did.
 LOG = os.environ.get("POLEHARNESS_FUZZ_LOG")
-TIME_LIMIT_S = int(os.environ.get("POLEHARNESS_FUZZ_TIME_LIMIT_S", "60"))
+TIME_LIMIT_S = int(os.environ.get("POLEHARNESS_FUZZ_TIME_LIMIT_S", "30"))
 
 
 #: Failures the fuzzer finds in other helpers' files while they are being changed (issue 9): each is
@@ -42,6 +42,9 @@ TIME_LIMIT_S = int(os.environ.get("POLEHARNESS_FUZZ_TIME_LIMIT_S", "60"))
 KNOWN = {
     "trajectory with a policy-search learner (run.py, shapes)":
         lambda argv, problem: argv[0] == "trajectory" and "no attribute 'start_trial'" in problem,
+    "learner sizes not bounded (plugins/learners predictor_hidden, cma-es popsize; learner.py hidden)":
+        lambda argv, problem: problem.startswith(("no result within", "traceback: MemoryError")) and any(
+            a.startswith(("predictor_hidden=", "popsize=", "hidden=")) for a in argv),
     "bench makes --out before it checks its jobs (cli.py bench, bench.py plan; bench)":
         lambda argv, problem: argv[0] == "bench" and problem.startswith("--out ") and "created by a command" in problem,
 }
