@@ -144,8 +144,9 @@ MAX_NODE_VALUES = 10_000_000
 MAX_JOBS = 100_000
 #: Weights of a network whose full Hessian `check derivatives` forms (n_w^2 numbers, 128 MB at 4000).
 MAX_HESSIAN_WEIGHTS = 4_000
-#: Rows `trajectory` records (each kept in memory until the CSV is written).
-MAX_TRAJECTORY_STEPS = 1_000_000
+#: Rows `trajectory` records (kept in memory until the CSV is written: about 180 MB at 200,000,
+#: twice the thesis's 100,000-step trial).
+MAX_TRAJECTORY_STEPS = 200_000
 
 #: Steps of one trial: the compiled trial kernels count them in 64-bit integers (1e15 steps of
 #: 0.02 s are 600 years).
@@ -160,7 +161,6 @@ HIDDEN = Param("hidden", 5, "hidden nodes", kind=int, low=1, high=MAX_HIDDEN)
 OPTIONS: Mapping[str, Param] = MappingProxyType({
     p.name: p for p in (
         Param("runs", 1, "seeds run by one command", kind=int, low=1, high=MAX_SEEDS),
-        Param("seeds", None, "seeds per suite configuration", kind=int, low=1, high=MAX_SEEDS, optional=True),
         HIDDEN,
         STEPS,
         Param("steps", 1, "trajectory rows", kind=int, low=1, high=MAX_TRAJECTORY_STEPS),

@@ -205,8 +205,8 @@ EDGES = [
     (["check", "derivatives", "--task", "simpole", "--hidden", "1000"],
      "error: check derivatives forms the full Hessian: at most 4,000 weights, and the 5-1000-4 network has 10,004"),
     (["bench", "tasks/training", "--seeds", "100000000"], "error: bad value 100000000 for --seeds: must be <= 10000"),
-    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "1000001"],
-     "error: bad value 1000001 for --steps: must be <= 1000000"),
+    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "200001"],
+     "error: bad value 200001 for --steps: must be <= 200000"),
 ]
 
 
