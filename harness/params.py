@@ -72,7 +72,7 @@ class Param:
         if not isinstance(value, self.kind) or (self.kind is not bool and isinstance(value, bool)):
             raise HarnessError(f"bad value {value!r} for {where}: expected {_KIND_WORDS[self.kind]}")
         if self.kind in (float, int):
-            if not math.isfinite(value):
+            if self.kind is float and not math.isfinite(value):  # ints are finite (and may exceed floats)
                 raise HarnessError(f"bad value {value!r} for {where}: must be finite")
             if self.low is not None and (value < self.low or (self.low_open and value == self.low)):
                 op = ">" if self.low_open else ">="
@@ -142,7 +142,8 @@ MAX_PATTERNS = 1_000_000
 MAX_NODE_VALUES = 10_000_000
 #: Runs one suite file may expand to (networks x tasks x optimizers x seeds, or variants x seeds).
 MAX_JOBS = 100_000
-#: Weights of a network whose full Hessian `check derivatives` forms (n_w^2 numbers, 128 MB at 4000).
+#: Weights of a network whose full Hessian `check derivatives` forms (n_w^2 numbers: at 4000, a few
+#: copies of 128 MB, about 0.7 GB in all).
 MAX_HESSIAN_WEIGHTS = 4_000
 #: Rows `trajectory` records (kept in memory until the CSV is written: about 180 MB at 200,000,
 #: twice the thesis's 100,000-step trial).

@@ -188,6 +188,8 @@ EDGES = [
     (["train", "--task", "munro", "--optimizer", "scg", "--task-param", "model_hidden=1000"],
      "error: bad value 1000 for parameter 'model_hidden' of task 'munro': must be <= 50"),
     (BARTO + ["--runs", "100000"], "error: bad value 100000 for --runs: must be <= 10000"),
+    (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=1" + "0" * 400],
+     "error: bad value 1" + "0" * 400 + " for parameter 'patterns' of task 'simpole': must be <= 1000000"),
     (BARTO + ["--max-steps", str(10**20)], "error: bad value 100000000000000000000 for --max-steps: must be <= 1000000000000000"),
     (BARTO + ["--plant-param", "l=1e-300"],
      "error: plant 'barto': l=1e-300, I=m l^2/3, m=0.1 make l (I/(m l^2) + 1) non-finite in eqs B.23-B.24"),

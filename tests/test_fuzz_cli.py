@@ -75,7 +75,7 @@ TASK_PARAMS = ["patterns", "per_class", "points", "noise", "gap", "alpha", "reac
                "data_seed", "theta_max_deg", "force_max", "nope"]
 OPT_PARAMS = ["alpha", "beta", "mu", "eta", "sigma", "lambda", "nope"]
 VALUES = ["0", "1", "-1", "0.5", "2.7", "-19", "1e-300", "1e308", "1e9", "inf", "nan", "abc", "", "true", "no",
-          "none", "florian", "thesis", "barto162", "mlp", "linear", "3", "5", "50", "1000", "1000000"]
+          "none", "florian", "thesis", "barto162", "mlp", "linear", "3", "5", "50", "1000", "1000000", "1" + "0" * 400]
 ACTIVATIONS = ["tanh", "logsig", "relu", ""]
 CONNECTIVITIES = ["layered", "full", "dense"]
 RUN_OUTS = ["out", "o/deep", ".", "blocker/sub", "existing"]
