@@ -74,6 +74,8 @@ from poleharness.run import RunSpec
 from poleharness.train import TrainSpec
 
 DEFAULT_SEEDS = 5
+#: A task file is a page of settings; anything far larger is not one (and is not read into memory).
+MAX_TASK_FILE_BYTES = 1_000_000
 
 
 def _where(path: str) -> str:
@@ -238,14 +240,17 @@ def load(path: Path, seeds_override: int | None = None) -> list[Job]:
     if seeds_override is not None:
         _SEEDS.param.check(seeds_override, "--seeds")
     try:
+        if path.stat().st_size > MAX_TASK_FILE_BYTES:
+            raise _fail(path, f"larger than the limit of {MAX_TASK_FILE_BYTES:,} bytes for a task file")
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError) as exc:
         raise _fail(path, f"cannot read: {exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise _fail(path, f"not valid TOML: {exc}") from None
-    schema = {"training": TRAINING, "control": CONTROL}.get(data.get("kind"))  # type: ignore[arg-type]
+    kind = data.get("kind")
+    schema = {"training": TRAINING, "control": CONTROL}.get(kind) if isinstance(kind, str) else None
     if schema is None:
-        raise _fail(path, f"kind must be \"training\" or \"control\", got {data.get('kind')!r}")
+        raise _fail(path, f"kind must be \"training\" or \"control\", got {kind!r}")
     try:
         data = schema.check(data, "")
     except HarnessError as exc:

@@ -291,6 +291,8 @@ TASK_FILES = [
     (TRAINING.replace('tasks = ["sin"]', 'tasks = ["sin", "abs", "xor"]').replace('optimizers = ["scg"]', 'optimizers = ["scg", "qp", "gd", "rprop"]').replace("seeds = 1", "seeds = 10000"),
      "120,000 runs (networks x tasks x optimizers x seeds) exceed the limit of 100,000 runs per suite file"),
     (TRAINING.replace("tasks", "task"), "unknown key(s) task; allowed:"),
+    ('kind = ["training"]\n', "kind must be \"training\" or \"control\", got ['training']"),
+    ("# " + "x" * 1_000_000 + "\n", "larger than the limit of 1,000,000 bytes for a task file"),
     (TRAINING + "[[network]]\nwidth = 3\n", "unknown key(s) width in key 'network[0]'; allowed: activation, connectivity, hidden, label"),
     (TRAINING.replace('tasks = ["sin"]\n', ""), "missing key 'tasks'"),
     (CONTROL + 'stop_on_success = "no"\n', "bad value 'no' for key 'stop_on_success': expected true or false"),

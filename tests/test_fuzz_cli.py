@@ -238,7 +238,7 @@ CONTROL_KEYS = {
 
 @st.composite
 def task_file(draw) -> str:
-    kind = draw(mostly(st.sampled_from(["training", "control"]), st.sampled_from(["other", 5])))
+    kind = draw(mostly(st.sampled_from(["training", "control"]), st.one_of(st.just("other"), _WRONG)))
     keys = TRAINING_KEYS if kind != "control" else CONTROL_KEYS
     required = ["plant", "learner"] if kind == "control" else ["tasks", "optimizers"]
     required = draw(mostly(st.just(required), st.lists(st.sampled_from(required), unique=True)))
