@@ -6,8 +6,11 @@ exit 0 with its files written, or exit 2 with exactly one line on stderr — nev
 exception (a traceback), never exit 1 (built-in entries only), never a hang, never a file outside
 the `--out` given (or the user cache folder), and no `--out` left behind by a command that failed.
 
-The default run is a few hundred cases; `POLEHARNESS_FUZZ_EXAMPLES=5000` runs more, and then
-collects every failure instead of stopping at the first, printing the counts at the end.
+The default run is a few hundred cases (derandomized: the same every time); with
+`POLEHARNESS_FUZZ_EXAMPLES=5000` it runs that many random cases and collects every failure instead
+of stopping at the first, printing the counts (and, with `POLEHARNESS_FUZZ_REPORT=FILE`, writing
+them as JSON). Failures found in files other helpers are changing are listed in `KNOWN`: counted,
+not failed on.
 """
 
 from __future__ import annotations
@@ -30,9 +33,9 @@ from poleharness.cli import main
 
 EXAMPLES = int(os.environ.get("POLEHARNESS_FUZZ_EXAMPLES", "300"))
 LONG = "POLEHARNESS_FUZZ_EXAMPLES" in os.environ
-#: Seconds one case may take; the budgets below keep a valid case far shorter.
 #: A file to append every case to (argv, exit code, stderr), for reading what the fuzzer did.
 LOG = os.environ.get("POLEHARNESS_FUZZ_LOG")
+#: Seconds one case may take; the budgets below keep a valid case far shorter.
 TIME_LIMIT_S = int(os.environ.get("POLEHARNESS_FUZZ_TIME_LIMIT_S", "30"))
 
 
@@ -115,16 +118,12 @@ def flag(name: str, values: st.SearchStrategy[str]) -> st.SearchStrategy[list[st
     return values.map(lambda v: [name, v])
 
 
-def forced(name: str, values: st.SearchStrategy[str]) -> st.SearchStrategy[list[str]]:
-    """A budget flag that is always given (valid values are tiny)."""
-    return flag(name, values)
-
-
-BUDGET_RUN = [forced("--max-trials", number(INTS_SMALL)),
-              forced("--max-steps", number(["1", "10", "300"], INTS_BAD + [str(10**20), str(10**15)])),
-              forced("--max-flops", number(["1e3", "1e5", "3e5"], FLOATS_BAD)),
-              forced("--max-wall-s", number(["5"], FLOATS_BAD))]
-TRAIN_FLOPS = forced("--max-flops", number(["1", "1e3", "3e4", "1e5"], FLOATS_BAD))
+# Budget flags are always given, and their valid values are tiny: every valid case is short.
+BUDGET_RUN = [flag("--max-trials", number(INTS_SMALL)),
+              flag("--max-steps", number(["1", "10", "300"], INTS_BAD + [str(10**20), str(10**15)])),
+              flag("--max-flops", number(["1e3", "1e5", "3e5"], FLOATS_BAD)),
+              flag("--max-wall-s", number(["5"], FLOATS_BAD))]
+TRAIN_FLOPS = flag("--max-flops", number(["1", "1e3", "3e4", "1e5"], FLOATS_BAD))
 
 CLI_CASES = {
     "list": st.tuples(st.sampled_from([None, "plants", "learners", "optimizers", "tasks", "decoders", "plantz"]),
@@ -257,7 +256,7 @@ def task_file(draw) -> str:
 BENCH = st.tuples(task_file(), mostly(st.just("suite.toml"), pick(["missing.toml", "emptydir", "."])),
                   options(("--seeds", number(["1", "2"], INTS_BAD + ["100000000"])),
                           ),
-                  forced("--jobs", number(["1"], ["0", "-1", "abc"])),
+                  flag("--jobs", number(["1"], ["0", "-1", "abc"])),
                   flag("--out", pick(RUN_OUTS)), st.sampled_from([[], ["--json"]]))
 CASES = st.sampled_from([*sorted(CLI_CASES), "bench", "bench"]).flatmap(
     lambda k: CLI_CASES[k].map(lambda a: ("cli", a, None)) if k != "bench"
