@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from poleharness.budget import FlopCounter
-from poleharness.params import Param, resolve
+from poleharness.params import MAX_HIDDEN, Param, resolve
 from poleharness.plant import Plant, SimulatedPlant
 from poleharness.regulator import Regulator
 
@@ -90,7 +90,7 @@ class OnlineLearner(Learner):
 REGULATOR_PARAMS = (
     Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1) or mlp",
           kind=str, choices=("linear", "mlp")),
-    Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1),
+    Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1, high=MAX_HIDDEN),
 )
 
 

@@ -142,6 +142,9 @@ MAX_PATTERNS = 1_000_000
 MAX_NODE_VALUES = 10_000_000
 #: Runs one suite file may expand to (networks x tasks x optimizers x seeds, or variants x seeds).
 MAX_JOBS = 100_000
+#: Candidates one generation of a population-based search evaluates (cma-es's `popsize`), and
+#: the points a Gaussian process fits or EI samples (bayesopt): each is held in memory.
+MAX_POPULATION = 100_000
 #: Weights of a network whose full Hessian `check derivatives` forms (n_w^2 numbers: at 4000, a few
 #: copies of 128 MB, about 0.7 GB in all).
 MAX_HESSIAN_WEIGHTS = 4_000

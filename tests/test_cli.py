@@ -362,3 +362,16 @@ def test_training_suites_accept_wall_and_iteration_budgets(tmp_path):
     suite.write_text(TRAINING + "max_iterations = 1.5\n")
     with pytest.raises(HarnessError, match=r"bad value 1.5 for key 'max_iterations': expected an integer"):
         load(suite)
+
+
+@pytest.mark.parametrize("learner, param, bound", [
+    ("cma-es", "popsize=1000000000", "must be <= 100000"),
+    ("predictor", "predictor_hidden=100000000", "must be <= 1000"),
+    ("random-search", "hidden=100000000", "must be <= 1000"),
+    ("bayesopt", "max_points=100000000", "must be <= 100000"),
+])
+def test_learner_sizes_that_allocate_are_bounded(cli, tmp_path, learner, param, bound):
+    out = tmp_path / "out"
+    r = cli("run", "--learner", learner, "--plant", "barto", "--param", param, "--out", str(out))
+    assert r.code == 2 and r.err.count("\n") == 1 and r.err.rstrip().endswith(bound), r.err
+    assert not out.exists()

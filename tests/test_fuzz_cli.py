@@ -43,11 +43,6 @@ TIME_LIMIT_S = int(os.environ.get("POLEHARNESS_FUZZ_TIME_LIMIT_S", "30"))
 #: counted and printed, not failed on, so that this test guards everything else; the reproducer is in
 #: the report, and the entry goes once the fix is merged. name -> matches(argv, problem)
 KNOWN = {
-    "trajectory with a policy-search learner (run.py, shapes)":
-        lambda argv, problem: argv[0] == "trajectory" and "no attribute 'start_trial'" in problem,
-    "learner sizes not bounded (plugins/learners predictor_hidden, cma-es popsize; learner.py hidden)":
-        lambda argv, problem: problem.startswith(("no result within", "traceback: MemoryError")) and any(
-            a.startswith(("predictor_hidden=", "popsize=", "hidden=")) for a in argv),
     "bench makes --out before it checks its jobs (cli.py bench, bench.py plan; bench)":
         lambda argv, problem: argv[0] == "bench" and problem.startswith("--out ") and "created by a command" in problem,
 }

@@ -58,7 +58,7 @@ from scipy.special import ndtr
 from poleharness import hookimpl
 from poleharness.budget import FlopCounter
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from poleharness.params import Param
+from poleharness.params import MAX_POPULATION, Param
 from poleharness.plugins.learners.simplex import initial_simplex
 
 
@@ -166,13 +166,17 @@ class BayesOpt(PolicySearchLearner):
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("box", 30.0, "EI is maximised over [-box, box]^n", low=1.0),
-        Param("max_points", 100, "most points the GP fits: the best half and the most recent", kind=int, low=2),
+        Param("max_points", 100, "most points the GP fits: the best half and the most recent", kind=int, low=2,
+              high=MAX_POPULATION),
         Param("xi", 0.01, "EI's improvement margin, in normalised log-duration units", low=0.0),
-        Param("fit_restarts", 1, "random restarts of the likelihood maximisation per trial", kind=int, low=0),
+        Param("fit_restarts", 1, "random restarts of the likelihood maximisation per trial", kind=int, low=0,
+              high=MAX_POPULATION),
         Param("ei_samples", 1000, "random points in the box where EI is evaluated to choose starts", kind=int,
-              low=1),
-        Param("ei_starts", 5, "EI maximisation starts at the best of the random points", kind=int, low=0),
-        Param("ei_best_starts", 5, "EI maximisation starts at the best points fitted", kind=int, low=1),
+              low=1, high=MAX_POPULATION),
+        Param("ei_starts", 5, "EI maximisation starts at the best of the random points", kind=int, low=0,
+              high=MAX_POPULATION),
+        Param("ei_best_starts", 5, "EI maximisation starts at the best points fitted", kind=int, low=1,
+              high=MAX_POPULATION),
         Param("max_evals", 50, "evaluations allowed to each L-BFGS-B run", kind=int, low=1),
     )
 

@@ -59,7 +59,7 @@ import numpy as np
 
 from poleharness import hookimpl
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from poleharness.params import Param
+from poleharness.params import MAX_POPULATION, Param
 
 
 def ask_flops(n: int, popsize: int) -> int:
@@ -81,7 +81,7 @@ class CmaEs(PolicySearchLearner):
         Param("sigma0", 10.0, "initial step size (10: the scale of random search, section 6.3.1)", low=0.0,
               low_open=True),
         Param("popsize", None, "population size (None: pycma's default 4 + floor(3 ln n))", kind=int, low=2,
-              optional=True),
+              high=MAX_POPULATION, optional=True),
         Param("max_abs", 1e6, "proposals are clipped to [-max_abs, max_abs] (a safeguard)", low=0.0, low_open=True),
     )
 

@@ -64,7 +64,7 @@ from poleharness.nn.derivatives import input_derivatives
 from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
-from poleharness.params import Param
+from poleharness.params import MAX_HIDDEN, Param
 from poleharness.plugins.learners.simplex import initial_simplex
 
 
@@ -162,7 +162,7 @@ class RegularisedQuality(PredictedQuality):
 #: The parameters of the predictor, shared (some replaced) by `predictor-eb`.
 PARAMETERS = REGULATOR_PARAMS + (
     Param("predictor_hidden", 5, "log-sigmoid hidden nodes of the predictor network (6.5: 5, giving 36 "
-          "weights for the linear regulator)", kind=int, low=1),
+          "weights for the linear regulator)", kind=int, low=1, high=MAX_HIDDEN),
     Param("gamma", 5e-4, "regularisation of the predicted quality, q~ = q - gamma/2 |p|^2 (eq 6.5)", low=0.0),
     Param("noise_sd", 1.0, "initial standard deviation of the noise added to the recorded log durations "
           "before the start of a search is chosen (log units)", low=0.0),
