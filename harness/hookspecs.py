@@ -5,7 +5,11 @@ A plugin is a module named by an entry point in the group ``poleharness``. Each 
 registered is checked at once (`poleharness.registration`: names, descriptions, a `parameters`
 tuple of `poleharness.params.Param` whose defaults validate, the methods of its kind); an entry
 that fails is reported by plugin and entry name and skipped. Two plugins registering one name
-make that name unusable until one is disabled (``--disable-plugin NAME``).
+make that name unusable until one is disabled (``--disable-plugin NAME``). The author's guide,
+``docs/plugins.md``, says for every kind what to subclass, every attribute and method, what must be
+compiled and how flops are charged; ``poleharness check plugin DIST_OR_ENTRY`` checks a plugin's
+entries against it (determinism, compiled against step-by-step paths, flop charges and budgets,
+non-finite values, parameters).
 """
 
 from __future__ import annotations
@@ -29,15 +33,19 @@ def register_plants(register: Callable[[object], None]) -> None:
 
 @hookspec
 def register_learners(register: Callable[[object], None]) -> None:
-    """Register learner classes: subclasses of `poleharness.learner.OnlineLearner` (`act`,
-    optionally `start_trial`, `learn`, `trial_kernel`) or of `PolicySearchLearner` (`propose`,
-    `tell`)."""
+    """Register learner classes, constructed as `cls(plant, rng, flops, registry, **overrides)`:
+    subclasses of `poleharness.learner.OnlineLearner` (`act`, optionally `start_trial`, `learn`, a
+    compiled `trial_kernel` whose `flops_per_step` the harness charges) or of `PolicySearchLearner`
+    (`propose`, `tell`, `converged`). Randomness only from `rng`; own arithmetic charged to `flops`
+    with `charge()`, never by touching the counter."""
 
 
 @hookspec
 def register_optimizers(register: Callable[[object], None]) -> None:
     """Register network optimizer classes: subclasses of `poleharness.optimizer.Optimizer` that
-    write `iterate()` (its `minimize()` drives it and enforces the budget)."""
+    write `iterate(objective, w0)`, a generator yielding `(w, f)` after the first evaluation and
+    each iteration (its `minimize()` drives it and enforces the budgets); vector arithmetic is
+    charged to `objective.flops` with `charge()`."""
 
 
 @hookspec
