@@ -291,3 +291,37 @@ def test_seal_keeps_marks_of_a_document_read_back(document, tmp_path):
     json_path, _ = write_run(bad, tmp_path)
     again = seal(read(json_path))
     assert again["nonfinite"] == {"/metrics/best_duration_s": "inf"} and again["digest"] == json.loads(json_path.read_text())["digest"]
+
+
+_json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-3, 3) | st.floats(-2, 2) | st.sampled_from(["", "x", "error", "flops"]),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.sampled_from(["name", "kind", "x"]), inner, max_size=3),
+    max_leaves=6)
+
+
+@given(data=st.data())
+def test_the_fast_validator_agrees_with_jsonschema(document, training, data):
+    """results.validate takes jsonschema-rs's word for a valid document; mutated documents (a
+    field replaced, removed or added anywhere) must get the same verdict from both validators."""
+    from poleharness.results import _fast_validator, _validator
+
+    original = data.draw(st.sampled_from([document, training]))
+    doc = copy.deepcopy(original)
+    node, path = doc, []
+    while isinstance(node, (dict, list)) and node and data.draw(st.booleans()):
+        key = data.draw(st.sampled_from(sorted(node) if isinstance(node, dict) else range(len(node))))
+        if not isinstance(node[key], (dict, list)):
+            break
+        node, path = node[key], [*path, key]
+    action = data.draw(st.sampled_from(["replace", "remove", "add"]))
+    if isinstance(node, dict) and node:
+        key = data.draw(st.sampled_from(sorted(node)))
+        if action == "remove":
+            del node[key]
+        else:
+            node[key if action == "replace" else "extra"] = data.draw(_json_values)
+    elif isinstance(node, list) and node:
+        node[data.draw(st.integers(0, len(node) - 1))] = data.draw(_json_values)
+    kind, version = original["schema"], original["schema_version"]
+    slow = _validator(kind, version).is_valid(doc)
+    assert _fast_validator(kind, version).is_valid(doc) == slow, (path, action)
