@@ -1,22 +1,57 @@
 """`poleharness bench`: run every job of the suite files, resumably, and summarise.
 
-Each run is written to `OUT/runs/` under a name holding its run id (a hash of what defines it);
-a run whose valid result is already there is not redone, so an interrupted bench continues
-where it stopped and suites that share runs share their results. `OUT/summary.csv` has one row
-per training job (suite, task, network variant, optimizer label, seed and the metrics), and
-`OUT/control-summary.csv` one row per control job (suite, plant, learner label, seed, metrics).
+What a bench folder `OUT` holds:
+
+- `runs/<stem>.json` and `.csv`: one result per run, under a name holding its run id (a hash of
+  what defines the run). Suites that share a run share its result.
+- `runs/<stem>.failed`: the record of a job that failed (its error, traceback, when, which
+  process) — not a result document, so no reader takes it for one; removed once the job succeeds.
+- `claims/<run id>.claim`: the runs being computed right now (see `poleharness.claims`), so two
+  bench processes on one `OUT` compute each run once: a run another live process has claimed is
+  waited for, then its result is used.
+- `summaries/<suite>.csv` (training), `<suite>.control.csv` (control) and `<suite>.failures.csv`,
+  kept per suite file; `summary.csv`, `control-summary.csv` and `failures.csv` are their union
+  over every suite ever benched into `OUT`. A training row has the suite, task, network variant,
+  optimizer label, seed and the metrics; a control row the suite, plant, learner label, seed and
+  the metrics; a failure row the job and its error.
+
+Resuming. A run is reused when its result is there, valid, of the same run id and of the same
+resume key: a hash of the run id, the distributions and versions of the entries the run uses
+(its provenance; before result documents record one, the job's plant and learner or task and
+optimizer) and a fingerprint of the harness's own code. A result whose key differs was computed
+by other code, and is rerun (or kept, with `reuse_stale`). A failed job is retried.
+
+Containment. A job whose run raises, ends with stop_reason "error" or takes its worker process
+down is recorded as failed; every other job still runs and is written. Worker processes die
+with the bench process, however it ends (`kill -9` included).
 """
 
 from __future__ import annotations
 
+import csv
+import ctypes
+import hashlib
+import importlib.util
+import json
 import multiprocessing
 import os
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+import re
+import signal
+import sys
+import threading
+import time
+import traceback
+from collections import Counter, deque
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from functools import cache
 from pathlib import Path
 from typing import Any
 
+from poleharness.claims import HOST, Claims, Owner, locked
 from poleharness.errors import HarnessError
 from poleharness.registry import Registry
 from poleharness.results import atomic_write, csv_text, read, run_stem, write_run
@@ -30,41 +65,154 @@ CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials",
 SUMMARY_HEADER = ("suite", "task", "variant", "optimizer", "optimizer_name", "seed", "final_error", "objective",
                   "flops", "max_flops", "iterations", "f", "grad", "f_and_grad", "hvp", "wall_s", "cpu_s",
                   "stop_reason", "run_id", "file")
+FAILURE_HEADER = ("suite", "variant", "subject", "label", "name", "seed", "error", "message", "provider", "run_id",
+                  "record")
+PROVIDER_KEYS = ("kind", "name", "plugin", "distribution", "version")
+#: How often (s) a bench waiting for runs another process claimed looks again.
+POLL_S = 0.2
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 _worker_registry: Registry | None = None
 
 
 @dataclass(frozen=True)
 class Planned:
+    """A job checked and named: its run id, result file, and the key it is resumed by."""
+
     job: Job
     run_id: str
     path: Path
+    resume_key: str
+    providers: tuple[dict[str, str], ...] = field(compare=False)
+
+    @property
+    def failure_path(self) -> Path:
+        return self.path.with_suffix(".failed")
+
+    @property
+    def subject(self) -> str:
+        """The task (training) or the plant (control)."""
+        return self.job.spec.task if isinstance(self.job.spec, TrainSpec) else self.job.spec.plant
+
+    def describe(self) -> str:
+        return f"{self.job.suite}: {self.subject} {self.job.optimizer_label} seed {self.job.spec.seed}"
+
+
+@dataclass(frozen=True)
+class Failure:
+    """A failed job and its error: `type` and `message`, and, when the run's document named it,
+    the entry's `kind`, `entry`, `plugin`, `distribution` and `version`."""
+
+    planned: Planned
+    error: dict[str, Any]
+
+    def line(self, out: Path) -> str:
+        first = str(self.error.get("message", "")).strip().splitlines()
+        record = self.planned.failure_path.relative_to(out)
+        return f"{self.planned.describe()}: {self.error.get('type', 'error')}: {first[0] if first else ''} ({record})"
+
+
+@dataclass
+class BenchResult:
+    """What a bench did. `ran` counts runs computed now and written; `stale` those of them rerun
+    because their providers or the harness changed; `retried` those that had failed before."""
+
+    summaries: list[Path]
+    runs: int
+    ran: int = 0
+    reused: int = 0
+    stale: int = 0
+    stale_reused: int = 0
+    retried: int = 0
+    by_other: int = 0
+    failures: list[Failure] = field(default_factory=list)
+
+    @property
+    def summary(self) -> Path | None:
+        return self.summaries[0] if self.summaries else None
+
+
+@cache
+def harness_fingerprint() -> str:
+    """A hash of the installed harness's own code: every .py file and schema of `poleharness`
+    and of its built-in plugins (`poleharness.plugins`), whatever the installation's layout.
+    Computed once per process."""
+    digest = hashlib.sha256()
+    seen: set[Path] = set()
+    for label, package in (("plugins", "poleharness.plugins"), ("core", "poleharness")):
+        spec = importlib.util.find_spec(package)  # finds, without importing, the built-in plugins
+        for root in map(Path, spec.submodule_search_locations or ()):
+            for path in sorted([*root.rglob("*.py"), *root.glob("schemas/*.json")]):
+                real = path.resolve()
+                if real not in seen:
+                    seen.add(real)
+                    digest.update(f"{label}/{path.relative_to(root).as_posix()}\0".encode())
+                    digest.update(real.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def _provider(registry: Registry, kind: str, name: str) -> dict[str, str]:
+    """Who provides entry `name` of `kind` now (distribution "(missing)" when nobody does)."""
+    try:
+        entry = registry.entry(kind, name)
+    except HarnessError:
+        return {"kind": kind, "name": name, "plugin": "", "distribution": "(missing)", "version": ""}
+    p = entry.plugin
+    return {"kind": kind, "name": name, "plugin": p.name, "distribution": p.distribution, "version": p.version}
+
+
+def _recorded(document: dict[str, Any]) -> list[dict[str, str]] | None:
+    """The providers a document's provenance records (its direct roles and `uses`), or None
+    for a document without provenance."""
+    provenance = document.get("provenance")
+    if not isinstance(provenance, dict):
+        return None
+    items = [v for k, v in provenance.items() if k != "uses"] + list(provenance.get("uses") or [])
+    return [{k: str(item.get(k, "")) for k in PROVIDER_KEYS} for item in items if isinstance(item, dict)]
+
+
+def resume_key(rid: str, providers: Iterable[dict[str, str]]) -> str:
+    """The key bench resumes by: the run id, the providers' distributions and versions, and the
+    harness's fingerprint (the run id alone is version-free, so results of versions compare)."""
+    canon = json.dumps({"run_id": rid, "providers": sorted({json.dumps(p, sort_keys=True) for p in providers}),
+                        "harness": harness_fingerprint()}, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canon.encode()).hexdigest()[:32]
 
 
 def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
     """Check every job (names, parameters, budgets) and name its result file, before any work."""
     planned = []
     for job in jobs:
-        if isinstance(job.spec, TrainSpec):
-            task, optimizer, net, objective, budget = prepare(job.spec, registry)
-            rid = run_id(identity(job.spec, task, optimizer, net, objective, budget))
-            names = {"task": {"name": job.spec.task}, "optimizer": {"name": job.spec.optimizer}}
+        spec = job.spec
+        if isinstance(spec, TrainSpec):
+            task, optimizer, net, objective, budget = prepare(spec, registry)
+            rid = run_id(identity(spec, task, optimizer, net, objective, budget))
+            names = {"task": {"name": spec.task}, "optimizer": {"name": spec.optimizer}}
+            direct = (("tasks", spec.task), ("optimizers", spec.optimizer))
         else:
-            rid = spec_id(run_identity(setup(job.spec, registry)))
-            names = {"plant": {"name": job.spec.plant}, "learner": {"name": job.spec.learner}}
-        stem = run_stem({**names, "seed": job.spec.seed, "run_id": rid})
-        planned.append(Planned(job, rid, out / "runs" / f"{stem}.json"))
+            rid = spec_id(run_identity(setup(spec, registry)))
+            names = {"plant": {"name": spec.plant}, "learner": {"name": spec.learner}}
+            direct = (("plants", spec.plant), ("learners", spec.learner))
+        providers = tuple(_provider(registry, kind, name) for kind, name in direct)
+        stem = run_stem({**names, "seed": spec.seed, "run_id": rid})
+        planned.append(Planned(job, rid, out / "runs" / f"{stem}.json", resume_key(rid, providers), providers))
     return planned
 
 
-def _done(p: Planned) -> dict[str, Any] | None:
+def _stored(p: Planned, registry: Registry) -> tuple[str, dict[str, Any] | None]:
+    """The state of a job's stored result: ("missing", None), ("stale", doc) or ("fresh", doc)."""
     if not p.path.exists():
-        return None
+        return "missing", None
     try:
         document = read(p.path)
     except HarnessError:
-        return None  # a damaged result is redone
-    return document if document.get("run_id") == p.run_id else None
+        return "missing", None  # a damaged result is redone
+    if document.get("run_id") != p.run_id:
+        return "missing", None
+    recorded = _recorded(document)
+    expected = p.resume_key if recorded is None else resume_key(
+        p.run_id, [_provider(registry, r["kind"], r["name"]) for r in recorded])
+    return ("fresh" if document.get("resume_key") == expected else "stale"), document
 
 
 def _run(job: Job, registry: Registry, command: list[str]) -> dict[str, Any]:
@@ -79,75 +227,323 @@ def _work(args: tuple[Job, list[str]]) -> dict[str, Any]:
     return _run(job, _worker_registry, command)
 
 
-def _init(strict: bool) -> None:
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _die_with(parent: int) -> None:
+    """End this worker as soon as its parent ends, however it ends: Linux's
+    PR_SET_PDEATHSIG (SIGKILL), elsewhere a thread watching the parent's pid."""
+    if sys.platform.startswith("linux"):
+        try:
+            armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL) == 0
+        except (OSError, AttributeError):
+            armed = False
+        if armed:
+            if os.getppid() != parent:  # the parent died before the signal was armed
+                os._exit(1)
+            return
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="poleharness-parent-watch").start()
+
+
+def _init(strict: bool, parent: int) -> None:
     global _worker_registry
+    _die_with(parent)
     _worker_registry = Registry.load(strict=strict, warn=lambda _m: None)
+
+
+class _Inline:
+    """Runs each job at once in this process (one worker: no process to spawn)."""
+
+    def __init__(self, registry: Registry) -> None:
+        self.registry = registry
+
+    def submit(self, job: Job, command: list[str]) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(_run(job, self.registry, command))
+        except Exception as exc:  # a plugin can raise anything: the job failed, not the bench
+            future.set_exception(exc)
+        return future
+
+    def shutdown(self) -> None:
+        pass
+
+
+class _Pool:
+    """Worker processes (spawned: fork is unsafe once OpenMP threads exist) that die with us."""
+
+    def __init__(self, workers: int, strict: bool) -> None:
+        context = multiprocessing.get_context("spawn")
+        self.pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init, initargs=(strict, os.getpid()))
+
+    def submit(self, job: Job, command: list[str]) -> Future:
+        return self.pool.submit(_work, (job, command))
+
+    def shutdown(self) -> None:
+        self.pool.shutdown(cancel_futures=True)
+
+
+def _error(exc: BaseException) -> dict[str, Any]:
+    return {"type": type(exc).__name__, "message": str(exc) or repr(exc)}
+
+
+class _Runner:
+    """Runs the jobs not done: claims each before it starts, keeps `workers` in flight, writes
+    each result as it arrives, records failures, and waits for jobs another process holds."""
+
+    def __init__(self, registry: Registry, out: Path, command: list[str], workers: int, result: BenchResult,
+                 on_done: Callable[[Planned, str], None], say: Callable[[str], None]) -> None:
+        self.registry, self.out, self.command, self.workers = registry, out, command, workers
+        self.result, self.on_done, self.say = result, on_done, say
+        self.claims = Claims(out)
+        self.results: dict[str, dict[str, Any]] = {}
+        self.failures: dict[str, Failure] = {}
+        self.started = time.time()
+
+    def _executor(self) -> _Inline | _Pool:
+        return _Inline(self.registry) if self.workers == 1 else _Pool(self.workers, self.registry.strict)
+
+    def run(self, todo: list[Planned]) -> None:
+        pending, solo = deque(todo), deque()  # solo: suspects of a worker's death, run one at a time
+        waiting: dict[str, tuple[Planned, Owner]] = {}
+        announced: set[Owner] = set()
+        inflight: dict[Future, Planned] = {}
+        executor: _Inline | _Pool | None = None
+        try:
+            while pending or solo or waiting or inflight:
+                queue, limit = (solo, 1) if solo else (pending, self.workers)
+                while queue and len(inflight) < limit:
+                    p = queue.popleft()
+                    if self._start(p, waiting):
+                        executor = executor or self._executor()
+                        inflight[executor.submit(p.job, self.command)] = p
+                if inflight:
+                    done, _ = wait(list(inflight), timeout=POLL_S if waiting else None, return_when=FIRST_COMPLETED)
+                    if self._collect(done, inflight, solo, limit == 1):
+                        assert executor is not None
+                        executor.shutdown()
+                        executor = None
+                elif waiting:
+                    self._announce(waiting, announced)
+                    time.sleep(POLL_S)
+                for key, (p, _owner) in list(waiting.items()):
+                    if self.claims.owner(key) is None:  # released, or its process is gone: look again
+                        del waiting[key]
+                        pending.append(p)
+        finally:
+            if executor is not None:
+                executor.shutdown()
+            self.claims.release_all()
+
+    def _announce(self, waiting: dict[str, tuple[Planned, Owner]], announced: set[Owner]) -> None:
+        by_owner = Counter(owner for _p, owner in waiting.values())
+        for owner, count in by_owner.items():
+            if owner not in announced:
+                announced.add(owner)
+                self.say(f"{count} job{'s' if count > 1 else ''} claimed by another bench process ({owner}), waiting")
+
+    def _start(self, p: Planned, waiting: dict[str, tuple[Planned, Owner]]) -> bool:
+        """Claim `p`; True when this process is to run it now."""
+        owner = self.claims.take(p.run_id)
+        if owner is not None:
+            waiting[p.run_id] = (p, owner)
+            return False
+        status, document = _stored(p, self.registry)
+        if status == "fresh":  # another process computed it since we looked
+            assert document is not None
+            self.results[p.run_id] = document
+            self.result.by_other += 1
+            self._settle(p, "other")
+            return False
+        record = _read_record(p.failure_path)
+        if record is not None and record.get("at", 0) > self.started and (record.get("pid"), record.get("host")) != (
+                os.getpid(), HOST):  # another process ran it meanwhile, and it failed there
+            self.failures[p.run_id] = Failure(p, record.get("error") or {})
+            self._settle(p, "failed")
+            return False
+        return True
+
+    def _collect(self, done: Iterable[Future], inflight: dict[Future, Planned], solo: deque, alone: bool) -> bool:
+        """Handle finished futures; True when the worker pool broke (its jobs are then retried
+        one at a time, and a job that takes a worker down on its own is a failure)."""
+        broken = []
+        for future in done:
+            p = inflight.pop(future)
+            try:
+                document = future.result()
+            except BrokenProcessPool:
+                broken.append(p)
+            except Exception as exc:
+                self._failed(p, _error(exc), "".join(traceback.format_exception(exc)))
+            else:
+                self._finished(p, document)
+        if not broken:
+            return False
+        suspects = broken + list(inflight.values())
+        inflight.clear()
+        if alone or len(suspects) == 1:
+            for p in suspects:
+                self._failed(p, {"type": "WorkerDied", "message": "the worker process running this job died"}, "")
+        else:
+            solo.extend(suspects)
+        return True
+
+    def _finished(self, p: Planned, document: dict[str, Any]) -> None:
+        if document.get("stop_reason") == "error":
+            self._failed(p, dict(document.get("error") or {"type": "error", "message": "the run ended in an error"}), "")
+            return
+        recorded = _recorded(document)
+        document = {**document, "resume_key": p.resume_key if recorded is None else resume_key(p.run_id, recorded)}
+        try:
+            write_run(document, self.out / "runs")
+        except (HarnessError, ValueError) as exc:  # not a valid document: the job failed, not the bench
+            self._failed(p, {"type": "InvalidResult", "message": str(exc)}, "")
+            return
+        p.failure_path.unlink(missing_ok=True)
+        self.results[p.run_id] = document
+        self.result.ran += 1
+        self._settle(p, "ran")
+
+    def _failed(self, p: Planned, error: dict[str, Any], trace: str) -> None:
+        now = time.time()
+        record = {"run_id": p.run_id, "resume_key": p.resume_key, "job": p.describe(), "error": error,
+                  "traceback": trace, "pid": os.getpid(), "host": HOST, "at": now,
+                  "at_utc": datetime.fromtimestamp(now, timezone.utc).isoformat(timespec="seconds")}
+        atomic_write(p.failure_path, json.dumps(record, indent=2, default=str) + "\n")
+        self.failures[p.run_id] = Failure(p, error)
+        self._settle(p, "failed")
+
+    def _settle(self, p: Planned, status: str) -> None:
+        self.claims.release(p.run_id)
+        self.on_done(p, status)
+
+
+def _read_record(path: Path) -> dict[str, Any] | None:
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) else None
+
+
+def run_planned(
+    planned: list[Planned], registry: Registry, out: Path, command: list[str], workers: int | None = None,
+    on_done: Callable[[Planned, str], None] | None = None, say: Callable[[str], None] | None = None,
+    reuse_stale: bool = False,
+) -> BenchResult:
+    """Run the planned jobs not yet done into `out` and write the summaries.
+
+    `on_done(planned, status)` is called once per distinct run, status "reused", "ran", "other"
+    (computed by another bench process meanwhile) or "failed"; `say` receives what this
+    process is doing when it is not obvious (waiting for another process's jobs)."""
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    first: dict[str, Planned] = {}
+    for p in planned:  # suites that share a run compute it once
+        first.setdefault(p.run_id, p)
+    unique = list(first.values())
+    result = BenchResult([], len(unique))
+    runner = _Runner(registry, out, command, 1, result, on_done or (lambda _p, _s: None), say or (lambda _m: None))
+    runner.claims.clean()
+    todo = []
+    for p in unique:
+        status, document = _stored(p, registry)
+        if status == "fresh" or (status == "stale" and reuse_stale):
+            assert document is not None
+            runner.results[p.run_id] = document
+            result.reused += 1
+            result.stale_reused += status == "stale"
+            runner.on_done(p, "reused")
+        else:
+            todo.append(p)
+            result.stale += status == "stale"
+            result.retried += p.failure_path.exists()
+    runner.workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    runner.run(todo)
+    result.failures = [runner.failures[p.run_id] for p in unique if p.run_id in runner.failures]
+    result.summaries = write_summaries(out, planned, runner.results, runner.failures)
+    return result
 
 
 def bench(
     jobs: list[Job], registry: Registry, out: Path, command: list[str], workers: int | None = None,
-    on_done: Callable[[Planned, dict[str, Any], bool], None] | None = None,
-) -> tuple[Path, int, int]:
-    """Run the jobs not yet done; returns (summary path, runs done now, runs reused)."""
-    planned = plan(jobs, registry, out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    results: dict[str, dict[str, Any]] = {}
-    todo: dict[str, Planned] = {}
+    on_done: Callable[[Planned, str], None] | None = None, say: Callable[[str], None] | None = None,
+    reuse_stale: bool = False,
+) -> BenchResult:
+    """Plan the jobs (every one checked before any work) and run those not yet done."""
+    return run_planned(plan(jobs, registry, out), registry, out, command, workers, on_done, say, reuse_stale)
+
+
+def _slug(suite: str) -> str:
+    """A suite's summary file name: its name with anything but letters, digits, - and _ replaced."""
+    return re.sub(r"[^A-Za-z0-9_-]+", "-", suite).strip("-") or "suite"
+
+
+def _row(out: Path, p: Planned, d: dict[str, Any]) -> tuple[Any, ...]:
+    m, spec, job = d["metrics"], p.job.spec, p.job
+    file = str(p.path.relative_to(out))
+    if isinstance(spec, TrainSpec):
+        e = d["evaluations"]
+        return (job.suite, spec.task, job.variant, job.optimizer_label, spec.optimizer, spec.seed,
+                repr(m["final_error"]), repr(m["objective"]), m["flops"], d["budget"]["max_flops"], d["iterations"],
+                e["f"], e["grad"], e["f_and_grad"], e["hvp"], f"{m['wall_s']:.6f}", f"{m['cpu_s']:.6f}",
+                d["stop_reason"], p.run_id, file)
+    return (job.suite, spec.plant, job.optimizer_label, spec.learner, spec.seed, m["trials"],
+            "" if m["trials_to_success"] is None else m["trials_to_success"], repr(m["best_duration_s"]),
+            m["total_steps"], m["flops"], f"{m['wall_s']:.6f}", d["stop_reason"], p.run_id, file)
+
+
+def _failure_row(out: Path, f: Failure) -> tuple[Any, ...]:
+    p, e = f.planned, f.error
+    name = p.job.spec.optimizer if isinstance(p.job.spec, TrainSpec) else p.job.spec.learner
+    provider = " ".join(str(e[k]) for k in ("entry", "distribution", "version") if e.get(k))
+    message = (str(e.get("message", "")).strip().splitlines() or [""])[0]
+    return (p.job.suite, p.job.variant, p.subject, p.job.optimizer_label, name, p.job.spec.seed, e.get("type", "error"),
+            message, provider, p.run_id, str(p.failure_path.relative_to(out)))
+
+
+COMBINED = (("summary.csv", SUMMARY_HEADER), ("control-summary.csv", CONTROL_HEADER), ("failures.csv", FAILURE_HEADER))
+
+
+def write_summaries(out: Path, planned: list[Planned], results: dict[str, dict[str, Any]],
+                    failures: dict[str, Failure]) -> list[Path]:
+    """Each suite's summaries in `out/summaries/` (replacing that suite's earlier ones), then the
+    combined summary.csv, control-summary.csv and failures.csv over every suite there; returns
+    the combined files written (failures.csv is removed when no suite has a failure)."""
+    folder = out / "summaries"
+    suites: dict[str, dict[str, tuple[tuple[str, ...], list]]] = {}
     for p in planned:
-        if p.run_id in results or p.run_id in todo:
+        files = suites.setdefault(_slug(p.job.suite), {})
+        if p.run_id in failures:
+            name, header, row = ".failures.csv", FAILURE_HEADER, _failure_row(out, failures[p.run_id])
+        elif p.run_id in results:
+            training = isinstance(p.job.spec, TrainSpec)
+            name, header = (".csv", SUMMARY_HEADER) if training else (".control.csv", CONTROL_HEADER)
+            row = _row(out, p, results[p.run_id])
+        else:
             continue
-        document = _done(p)
-        if document is not None:
-            results[p.run_id] = document
-            if on_done:
-                on_done(p, document, True)
-        else:
-            todo[p.run_id] = p
-    reused = len(results)
-    unique = list(todo.values())
-    workers = max(1, min(workers or os.cpu_count() or 1, len(unique) or 1))
-    if workers == 1:
-        outputs = (_run(p.job, registry, command) for p in unique)
-        pool = None
-    else:
-        context = multiprocessing.get_context("spawn")  # fork is unsafe once OpenMP threads exist
-        pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init, initargs=(registry.strict,))
-        outputs = pool.map(_work, [(p.job, command) for p in unique])
-    try:
-        for p, document in zip(unique, outputs):
-            write_run(document, out / "runs")
-            results[p.run_id] = document
-            if on_done:
-                on_done(p, document, False)
-    finally:
-        if pool is not None:
-            pool.shutdown(cancel_futures=True)
-    summary = _write_summary(out, planned, results)
-    return summary, len(unique), reused
-
-
-def _write_summary(out: Path, planned: list[Planned], results: dict[str, dict[str, Any]]) -> Path:
-    """summary.csv for the training jobs, control-summary.csv for the control jobs; returns the
-    first written."""
-    training, control = [], []
-    for p in planned:
-        d = results[p.run_id]
-        m = d["metrics"]
-        file = str(p.path.relative_to(out))
-        if isinstance(p.job.spec, TrainSpec):
-            e = d["evaluations"]
-            training.append((p.job.suite, p.job.spec.task, p.job.variant, p.job.optimizer_label, p.job.spec.optimizer,
-                             p.job.spec.seed, repr(m["final_error"]), repr(m["objective"]), m["flops"],
-                             d["budget"]["max_flops"], d["iterations"], e["f"], e["grad"], e["f_and_grad"], e["hvp"],
-                             f"{m['wall_s']:.6f}", f"{m['cpu_s']:.6f}", d["stop_reason"], p.run_id, file))
-        else:
-            control.append((p.job.suite, p.job.spec.plant, p.job.optimizer_label, p.job.spec.learner, p.job.spec.seed,
-                            m["trials"], "" if m["trials_to_success"] is None else m["trials_to_success"],
-                            repr(m["best_duration_s"]), m["total_steps"], m["flops"], f"{m['wall_s']:.6f}",
-                            d["stop_reason"], p.run_id, file))
-    written = []
-    if training:
-        written.append(atomic_write(out / "summary.csv", csv_text(SUMMARY_HEADER, training)))
-    if control:
-        written.append(atomic_write(out / "control-summary.csv", csv_text(CONTROL_HEADER, control)))
-    return written[0]
+        files.setdefault(name, (header, []))[1].append(row)
+    with locked(out):  # so that a concurrent bench's combined files include these suites
+        folder.mkdir(exist_ok=True)
+        for slug, files in suites.items():
+            for name in (".csv", ".control.csv", ".failures.csv"):
+                if name in files:
+                    atomic_write(folder / f"{slug}{name}", csv_text(*files[name]))
+                else:
+                    (folder / f"{slug}{name}").unlink(missing_ok=True)
+        combined: dict[tuple[str, ...], list[list[str]]] = {header: [] for _, header in COMBINED}
+        for path in sorted(folder.glob("*.csv")):
+            with path.open(newline="", encoding="utf-8") as handle:
+                reader = csv.reader(handle)
+                header = tuple(next(reader, ()))
+                if header in combined:
+                    combined[header].extend(reader)
+        written = []
+        for name, header in COMBINED:
+            if combined[header]:
+                written.append(atomic_write(out / name, csv_text(header, combined[header])))
+            elif header is FAILURE_HEADER:
+                (out / name).unlink(missing_ok=True)
+    return written

@@ -27,7 +27,7 @@ from poleharness.registry import KINDS, STRICT_ENV, Registry
 from poleharness.results import atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
 from poleharness.nn.derivatives import check
 from poleharness.run import RunSpec, execute, setup, trajectory
-from poleharness.bench import bench
+from poleharness.bench import plan, run_planned
 from poleharness.suite import discover, load
 from poleharness.train import TrainSpec, prepare, train
 from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
@@ -386,33 +386,59 @@ def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dic
 @app.command("bench")
 def bench_command(
     target: Path = typer.Argument(..., help="A task file (TOML) or a folder of them, e.g. tasks/training."),
-    out: Path = typer.Option(Path("out/bench"), "--out", help="Folder for runs/ and summary.csv."),
+    out: Path = typer.Option(Path("out/bench"), "--out", help="Folder for runs/, summaries/ and summary.csv."),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds per configuration, overriding the files' (default 5)."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Worker processes (default: one per core)."),
+    reuse_stale: bool = typer.Option(False, "--reuse-stale", help="Reuse finished runs even when their plugins' versions or the harness's code changed since."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary of what was run."),
 ) -> None:
-    """Run suites of training runs (resumable: finished runs are not redone); write summary.csv."""
+    """Run suites of training and control runs; resumable (finished runs are not redone, failed
+    ones are retried) and shareable (bench processes on one --out compute each run once).
+    Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1)."""
     if seeds is not None and seeds < 1:
         raise HarnessError(f"--seeds must be positive, got {seeds}")
     if jobs is not None and jobs < 1:
         raise HarnessError(f"--jobs must be positive, got {jobs}")
     all_jobs = [job for path in discover(target) for job in load(path, seeds)]
     registry = _registry()
+    planned = plan(all_jobs, registry, out)  # every job checked before --out is created
     ensure_out_dir(out)
     with _progress() as progress:
-        bar = progress.add_task("bench", total=len(all_jobs), status="")
+        bar = progress.add_task("bench", total=len({p.run_id for p in planned}), status="")
+        notes = {"reused": " (done before)", "other": " (done by another bench)", "failed": " FAILED", "ran": ""}
 
-        def on_done(planned, document, reused) -> None:
-            what = getattr(planned.job.spec, "task", None) or planned.job.spec.plant
-            progress.update(bar, advance=1, status=f"{what} {planned.job.optimizer_label} seed {planned.job.spec.seed}"
-                            f"{' (done before)' if reused else ''}")
+        def on_done(p, status: str) -> None:
+            progress.update(bar, advance=1, status=f"{p.subject} {p.job.optimizer_label} seed {p.job.spec.seed}{notes[status]}")
 
-        summary, ran, reused = bench(all_jobs, registry, out, _command(), jobs, on_done)
-    info = {"summary": str(summary), "jobs": len(all_jobs), "ran": ran, "reused": reused}
+        result = run_planned(planned, registry, out, _command(), jobs, on_done,
+                             lambda m: _say(err_console, f"bench: {m}"), reuse_stale)
+    failures_csv = out / "failures.csv"
+    info = {"summary": str(result.summary), "summaries": [str(p) for p in result.summaries], "jobs": len(all_jobs),
+            "runs": result.runs, "ran": result.ran, "reused": result.reused, "stale": result.stale,
+            "stale_reused": result.stale_reused, "retried": result.retried, "by_other": result.by_other,
+            "failed": len(result.failures),
+            "failures": [{"job": f.planned.describe(), "run_id": f.planned.run_id, "error": f.error,
+                          "record": str(f.planned.failure_path)} for f in result.failures]}
     if as_json:
         _print_json(info)
     else:
-        _say(out_console, f"{len(all_jobs)} jobs: {ran} run now, {reused} found done; summary: {summary}")
+        for failure in result.failures:
+            _say(err_console, f"failed: {failure.line(out)}")
+        parts = [f"{result.ran} run now", f"{result.reused} found done"]
+        if result.by_other:
+            parts.append(f"{result.by_other} done by another bench process")
+        if result.stale:
+            parts.append(f"{result.stale} rerun because their plugins' versions or the harness changed")
+        if result.stale_reused:
+            parts.append(f"{result.stale_reused} kept although their plugins or the harness changed (--reuse-stale)")
+        if result.retried:
+            parts.append(f"{result.retried} retried after failing before")
+        if result.failures:
+            parts.append(f"{len(result.failures)} FAILED (listed in {failures_csv})")
+        _say(out_console, f"{len(all_jobs)} jobs, {result.runs} distinct runs: {', '.join(parts)}; "
+             f"summaries: {', '.join(str(p) for p in result.summaries if p != failures_csv) or 'none'}")
+    if result.failures:
+        raise typer.Exit(1)
 
 
 @app.command("report")

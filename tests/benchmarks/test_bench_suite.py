@@ -23,8 +23,9 @@ def test_bench_tasks_training(benchmark, tmp_path_factory):
         out = tmp_path_factory.mktemp("bench")
         return out, bench(jobs, registry, out, ["poleharness", "bench", str(SUITES)])
 
-    out, (summary, ran, reused) = benchmark.pedantic(run, rounds=1, iterations=1)
-    rows = list(csv.DictReader(summary.open()))
-    assert len(rows) == len(jobs) and ran + reused <= len(jobs) and reused == 0
+    out, result = benchmark.pedantic(run, rounds=1, iterations=1)
+    rows = list(csv.DictReader(result.summary.open()))
+    ran, reused = result.ran, result.reused
+    assert len(rows) == len(jobs) and ran + reused <= len(jobs) and reused == 0 and not result.failures
     assert all(float(r["flops"]) <= float(r["max_flops"]) for r in rows)
     benchmark.extra_info.update(jobs=len(jobs), distinct_runs=ran)
