@@ -209,10 +209,16 @@ def _stored(p: Planned, registry: Registry) -> tuple[str, dict[str, Any] | None]
         return "missing", None  # a damaged result is redone
     if document.get("run_id") != p.run_id:
         return "missing", None
+    return ("fresh" if document.get("resume_key") == stored_key(p, document, registry) else "stale"), document
+
+
+def stored_key(p: Planned, document: dict[str, Any], registry: Registry) -> str:
+    """The resume key a stored result of `p` must hold to be reused: the one its providers, as
+    installed now, give (the entries its provenance names, or the job's direct entries)."""
     recorded = _recorded(document)
-    expected = p.resume_key if recorded is None else resume_key(
-        p.run_id, [_provider(registry, r["kind"], r["name"]) for r in recorded])
-    return ("fresh" if document.get("resume_key") == expected else "stale"), document
+    if recorded is None:
+        return p.resume_key
+    return resume_key(p.run_id, [_provider(registry, r["kind"], r["name"]) for r in recorded])
 
 
 def _run(job: Job, registry: Registry, command: list[str]) -> dict[str, Any]:
