@@ -129,7 +129,35 @@ class BenchResult:
 
     @property
     def summary(self) -> Path | None:
-        return self.summaries[0] if self.summaries else None
+        """The first summary written (summary.csv, else control-summary.csv), if any."""
+        return next((p for p in self.summaries if p.name != "failures.csv"), None)
+
+    def to_dict(self, jobs: int) -> dict[str, Any]:
+        """What the command prints with --json."""
+        return {
+            "summary": str(self.summary) if self.summary else None, "summaries": [str(p) for p in self.summaries],
+            "jobs": jobs, "runs": self.runs, "ran": self.ran, "reused": self.reused, "stale": self.stale,
+            "stale_reused": self.stale_reused, "retried": self.retried, "by_other": self.by_other,
+            "failed": len(self.failures),
+            "failures": [{"job": f.planned.describe(), "run_id": f.planned.run_id, "error": f.error,
+                          "record": str(f.planned.failure_path)} for f in self.failures],
+        }
+
+    def sentence(self, jobs: int, out: Path) -> str:
+        """The command's closing line."""
+        parts = [f"{self.ran} run now", f"{self.reused} found done"]
+        if self.by_other:
+            parts.append(f"{self.by_other} done by another bench process")
+        if self.stale:
+            parts.append(f"{self.stale} rerun because their plugins' versions or the harness changed")
+        if self.stale_reused:
+            parts.append(f"{self.stale_reused} kept although their plugins or the harness changed (--reuse-stale)")
+        if self.retried:
+            parts.append(f"{self.retried} retried after failing before")
+        if self.failures:
+            parts.append(f"{len(self.failures)} FAILED (listed in {out / 'failures.csv'})")
+        written = [str(p) for p in self.summaries if p.name != "failures.csv"]
+        return f"{jobs} jobs, {self.runs} distinct runs: {', '.join(parts)}; summaries: {', '.join(written) or 'none'}"
 
 
 @cache
@@ -365,9 +393,11 @@ class _Runner:
             self._settle(p, "other")
             return False
         record = _read_record(p.failure_path)
-        if record is not None and record.get("at", 0) > self.started and (record.get("pid"), record.get("host")) != (
+        at = record.get("at") if record is not None else None
+        if isinstance(at, (int, float)) and at > self.started and (record.get("pid"), record.get("host")) != (
                 os.getpid(), HOST):  # another process ran it meanwhile, and it failed there
-            self.failures[p.run_id] = Failure(p, record.get("error") or {})
+            error = record.get("error")
+            self.failures[p.run_id] = Failure(p, error if isinstance(error, dict) else {"type": "error", "message": str(error)})
             self._settle(p, "failed")
             return False
         return True

@@ -412,31 +412,12 @@ def bench_command(
 
         result = run_planned(planned, registry, out, _command(), jobs, on_done,
                              lambda m: _say(err_console, f"bench: {m}"), reuse_stale)
-    failures_csv = out / "failures.csv"
-    info = {"summary": str(result.summary), "summaries": [str(p) for p in result.summaries], "jobs": len(all_jobs),
-            "runs": result.runs, "ran": result.ran, "reused": result.reused, "stale": result.stale,
-            "stale_reused": result.stale_reused, "retried": result.retried, "by_other": result.by_other,
-            "failed": len(result.failures),
-            "failures": [{"job": f.planned.describe(), "run_id": f.planned.run_id, "error": f.error,
-                          "record": str(f.planned.failure_path)} for f in result.failures]}
+    for failure in result.failures:
+        _say(err_console, f"failed: {failure.line(out)}")
     if as_json:
-        _print_json(info)
+        _print_json(result.to_dict(len(all_jobs)))
     else:
-        for failure in result.failures:
-            _say(err_console, f"failed: {failure.line(out)}")
-        parts = [f"{result.ran} run now", f"{result.reused} found done"]
-        if result.by_other:
-            parts.append(f"{result.by_other} done by another bench process")
-        if result.stale:
-            parts.append(f"{result.stale} rerun because their plugins' versions or the harness changed")
-        if result.stale_reused:
-            parts.append(f"{result.stale_reused} kept although their plugins or the harness changed (--reuse-stale)")
-        if result.retried:
-            parts.append(f"{result.retried} retried after failing before")
-        if result.failures:
-            parts.append(f"{len(result.failures)} FAILED (listed in {failures_csv})")
-        _say(out_console, f"{len(all_jobs)} jobs, {result.runs} distinct runs: {', '.join(parts)}; "
-             f"summaries: {', '.join(str(p) for p in result.summaries if p != failures_csv) or 'none'}")
+        _say(out_console, result.sentence(len(all_jobs), out))
     if result.failures:
         raise typer.Exit(1)
 

@@ -390,3 +390,22 @@ def test_planned_jobs_name_their_files_and_keys(registry, tmp_path):
                                      "version": registry.entry("tasks", "sin").plugin.version},
                                     {"kind": "optimizers", "name": "gd", "plugin": "gd", "distribution": "poleharness",
                                      "version": registry.entry("optimizers", "gd").plugin.version})
+
+
+def test_a_job_another_live_process_claimed_is_waited_for_then_taken_over(registry, tmp_path):
+    import threading
+
+    planned = plan(load(write_suite(tmp_path, ["gd"], 2)), registry, tmp_path / "out")
+    claim = _claim(tmp_path / "out", planned[1].run_id, os.getppid())  # a live process: not stale
+    said: list[str] = []
+
+    def release_when_waited_for() -> None:  # the other process ends without finishing it
+        _until(lambda: said, 60, "the wait to be announced")
+        claim.unlink()
+
+    thread = threading.Thread(target=release_when_waited_for)
+    thread.start()
+    result = bench([p.job for p in planned], registry, tmp_path / "out", ["test"], workers=1, say=said.append)
+    thread.join()
+    assert said == [f"1 job claimed by another bench process (pid {os.getppid()}), waiting"]
+    assert (result.ran, result.by_other, result.failures) == (2, 0, [])
