@@ -328,12 +328,11 @@ class _Runner:
     """Runs the jobs not done: claims each before it starts, keeps `workers` in flight, writes
     each result as it arrives, records failures, and waits for jobs another process holds."""
 
-    def __init__(self, registry: Registry, out: Path, command: list[str], workers: int, result: BenchResult,
-                 on_done: Callable[[Planned, str], None], say: Callable[[str], None]) -> None:
-        self.registry, self.out, self.command, self.workers = registry, out, command, workers
-        self.result, self.on_done, self.say = result, on_done, say
-        self.claims = Claims(out)
-        self.results: dict[str, dict[str, Any]] = {}
+    def __init__(self, registry: Registry, out: Path, command: list[str], workers: int, claims: Claims,
+                 result: BenchResult, results: dict[str, dict[str, Any]], on_done: Callable[[Planned, str], None],
+                 say: Callable[[str], None]) -> None:
+        self.registry, self.out, self.command, self.workers, self.claims = registry, out, command, workers, claims
+        self.result, self.results, self.on_done, self.say = result, results, on_done, say
         self.failures: dict[str, Failure] = {}
         self.started = time.time()
 
@@ -351,9 +350,17 @@ class _Runner:
                 queue, limit = (solo, 1) if solo else (pending, self.workers)
                 while queue and len(inflight) < limit:
                     p = queue.popleft()
-                    if self._start(p, waiting):
-                        executor = executor or self._executor()
+                    if not self._start(p, waiting):
+                        continue
+                    executor = executor or self._executor()
+                    try:
                         inflight[executor.submit(p.job, self.command)] = p
+                    except BrokenProcessPool:  # a worker died since the last results: they will say whose job
+                        queue.appendleft(p)
+                        if not inflight:
+                            executor.shutdown()
+                            executor = None
+                        break
                 if inflight:
                     done, _ = wait(list(inflight), timeout=POLL_S if waiting else None, return_when=FIRST_COMPLETED)
                     if self._collect(done, inflight, solo, limit == 1):
@@ -481,25 +488,28 @@ def run_planned(
         first.setdefault(p.run_id, p)
     unique = list(first.values())
     result = BenchResult([], len(unique))
-    runner = _Runner(registry, out, command, 1, result, on_done or (lambda _p, _s: None), say or (lambda _m: None))
-    runner.claims.clean()
+    on_done = on_done or (lambda _p, _s: None)
+    claims = Claims(out)
+    claims.clean()
+    results: dict[str, dict[str, Any]] = {}
     todo = []
     for p in unique:
         status, document = _stored(p, registry)
         if status == "fresh" or (status == "stale" and reuse_stale):
             assert document is not None
-            runner.results[p.run_id] = document
+            results[p.run_id] = document
             result.reused += 1
             result.stale_reused += status == "stale"
-            runner.on_done(p, "reused")
+            on_done(p, "reused")
         else:
             todo.append(p)
             result.stale += status == "stale"
             result.retried += p.failure_path.exists()
-    runner.workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
+    runner = _Runner(registry, out, command, workers, claims, result, results, on_done, say or (lambda _m: None))
     runner.run(todo)
     result.failures = [runner.failures[p.run_id] for p in unique if p.run_id in runner.failures]
-    result.summaries = write_summaries(out, planned, runner.results, runner.failures)
+    result.summaries = write_summaries(out, planned, results, runner.failures)
     return result
 
 

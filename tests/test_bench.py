@@ -409,3 +409,59 @@ def test_a_job_another_live_process_claimed_is_waited_for_then_taken_over(regist
     thread.join()
     assert said == [f"1 job claimed by another bench process (pid {os.getppid()}), waiting"]
     assert (result.ran, result.by_other, result.failures) == (2, 0, [])
+
+
+def test_suites_that_share_a_run_compute_it_once(cli, tmp_path):
+    folder = tmp_path / "suites"
+    folder.mkdir()
+    for name in ("one", "two"):
+        write_suite(folder, ["gd"], 1, name)
+    info = cli("bench", str(folder), "--out", str(tmp_path / "out"), "--jobs", "2", "--json").json()
+    assert (info["jobs"], info["runs"], info["ran"]) == (2, 1, 1)
+    assert [(r["suite"], r["run_id"]) for r in rows(tmp_path / "out" / "summary.csv")] == [
+        ("one", info_id := rows(tmp_path / "out" / "summary.csv")[0]["run_id"]), ("two", info_id)]
+
+
+def test_a_worker_death_found_at_the_next_submit_is_contained(site, tmp_path, monkeypatch):
+    """The pool may only notice a dead worker when the next job is submitted (a race of the
+    real pool, made deterministic here): that job is innocent and runs later."""
+    import threading
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    import poleharness.bench as bench_module
+
+    registry = Registry.load(strict=True)
+
+    class Pool:  # runs jobs at once, except `die`, whose worker is found dead at the next submit (or in 0.5 s)
+        def __init__(self) -> None:
+            self.dying: Future | None = None
+            self.lock = threading.Lock()
+
+        def _notice(self) -> bool:
+            with self.lock:
+                if self.dying is not None and not self.dying.done():
+                    self.dying.set_exception(BrokenProcessPool("a worker died"))
+                return self.dying is not None
+
+        def submit(self, job, command) -> Future:
+            if self._notice():
+                raise BrokenProcessPool("the pool is not usable anymore")
+            future: Future = Future()
+            if job.spec.optimizer == "die":
+                self.dying = future
+                threading.Timer(0.5, self._notice).start()
+            else:
+                try:
+                    future.set_result(bench_module._run(job, registry, command))
+                except Exception as exc:
+                    future.set_exception(exc)
+            return future
+
+        def shutdown(self) -> None:
+            self._notice()
+
+    monkeypatch.setattr(bench_module._Runner, "_executor", lambda self: Pool())
+    result = bench(load(write_suite(tmp_path, ["die", "boom", "gd"], 1)), registry, tmp_path / "out", ["test"], workers=2)
+    assert result.ran == 1 and {f.planned.job.spec.optimizer: f.error["type"] for f in result.failures} == {
+        "die": "WorkerDied", "boom": "RuntimeError"}
