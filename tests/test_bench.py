@@ -169,19 +169,22 @@ def test_a_job_that_kills_its_worker_or_raises_in_one_is_contained(cli, site, tm
 def test_a_document_ending_in_error_is_a_failure_not_a_result(registry, tmp_path, monkeypatch):
     import poleharness.bench as bench_module
 
-    jobs = load(write_suite(tmp_path, ["gd", "scg"], 1))
     real = bench_module._run
     error = {"kind": "optimizer", "entry": "scg", "plugin": "scg", "distribution": "poleharness", "version": "0.1.0",
              "type": "ZeroDivisionError", "message": "division by zero"}
 
     def run(job, registry, command):
         document = real(job, registry, command)
+        if job.spec.optimizer == "rprop":
+            return {**document, "metrics": {}}  # not a valid document
         return {**document, "stop_reason": "error", "error": error} if job.spec.optimizer == "scg" else document
 
+    jobs = load(write_suite(tmp_path, ["gd", "scg", "rprop"], 1))
     monkeypatch.setattr(bench_module, "_run", run)
     result = bench(jobs, registry, tmp_path / "out", ["test"], workers=1)
-    assert result.ran == 1 and [f.error for f in result.failures] == [error]
-    (row,) = rows(tmp_path / "out" / "failures.csv")
+    assert result.ran == 1 and [f.error for f in result.failures][0] == error
+    assert result.failures[1].error["type"] == "InvalidResult" and "metrics" in result.failures[1].error["message"]
+    row = rows(tmp_path / "out" / "failures.csv")[0]
     assert (row["error"], row["message"], row["provider"]) == ("ZeroDivisionError", "division by zero", "scg poleharness 0.1.0")
     assert [p.name.split("-seed")[0] for p in (tmp_path / "out" / "runs").glob("*.json")] == ["sin-gd"]
 
@@ -251,6 +254,29 @@ def _children(pid: int) -> set[int]:
     return found
 
 
+def _workers(pid: int) -> set[int]:
+    """The pool's worker processes among the children of `pid` (not its resource tracker)."""
+    found = set()
+    for child in _children(pid):
+        try:
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                found.add(child)
+        except OSError:
+            pass
+    return found
+
+
+def _claimants(out: Path) -> set[int]:
+    """The pids holding claims in `out`."""
+    pids = set()
+    for path in (out / "claims").glob("*.claim"):
+        try:
+            pids.add(json.loads(path.read_text())["pid"])
+        except (OSError, ValueError, KeyError):
+            pass  # just released, or being written
+    return pids
+
+
 def _alive(pid: int) -> bool:
     try:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
@@ -284,7 +310,7 @@ def test_kill_9_of_bench_leaves_no_worker_and_no_partial_file_and_resumes(cli, s
     try:
         _until(lambda: list((out / "runs").glob("*.json")), 60, "a first result")
         hold.touch()  # the jobs now running last a minute, unless their worker dies
-        workers = _until(lambda: _children(process.pid) if len(_children(process.pid)) >= 2 else None, 10, "the workers")
+        workers = _until(lambda: _children(process.pid) if len(_workers(process.pid)) == 2 else None, 10, "the workers")
         time.sleep(0.6)  # the workers are inside their held jobs
     finally:
         process.kill()  # SIGKILL: no cleanup of any kind in the parent
@@ -309,8 +335,7 @@ def test_two_bench_processes_on_one_out_compute_each_job_once(site, tmp_path):
     env = {"PH_BARRIER": str(barrier), "PH_COUNTER": str(counter), "PH_SLEEP": "0.2"}
     processes = [_bench_process(suite, out, 1, tmp_path / f"bench{i}", **env) for i in range(2)]
     try:  # both have claimed a job (so they overlap) before any job may finish
-        _until(lambda: len({json.loads(p.read_text() or "{}").get("pid") for p in (out / "claims").glob("*.claim")}) == 2,
-               60, "both processes to claim a job")
+        _until(lambda: len(_claimants(out)) == 2, 60, "both processes to claim a job")
         barrier.touch()
         codes = [p.wait(timeout=120) for p in processes]
     finally:
