@@ -45,7 +45,7 @@ from collections import Counter, deque
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from functools import cache
 from pathlib import Path
@@ -84,6 +84,8 @@ class Planned:
     path: Path
     resume_key: str
     providers: tuple[dict[str, str], ...] = field(compare=False)
+    #: The error (and traceback) of a plugin's code that raised while the job was set up.
+    setup_error: tuple[dict[str, Any], str] | None = field(default=None, compare=False)
 
     @property
     def failure_path(self) -> Path:
@@ -208,22 +210,36 @@ def resume_key(rid: str, providers: Iterable[dict[str, str]]) -> str:
 
 
 def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
-    """Check every job (names, parameters, budgets) and name its result file, before any work."""
+    """Check every job (names, parameters, budgets) and name its result file, before any work.
+
+    A user's error raises HarnessError; a plugin's code that raises while a job is set up makes
+    that job fail (it is named by a hash of its spec, as it has no run id), not the bench."""
     planned = []
     for job in jobs:
         spec = job.spec
-        if isinstance(spec, TrainSpec):
-            task, optimizer, net, objective, budget = prepare(spec, registry)
-            rid = run_id(identity(spec, task, optimizer, net, objective, budget))
+        training = isinstance(spec, TrainSpec)
+        setup_error = None
+        try:
+            if training:
+                task, optimizer, net, objective, budget = prepare(spec, registry)
+                rid = run_id(identity(spec, task, optimizer, net, objective, budget))
+            else:
+                rid = spec_id(run_identity(setup(spec, registry)))
+        except HarnessError:
+            raise
+        except Exception as exc:
+            rid = spec_id({"spec": json.loads(json.dumps(asdict(spec), sort_keys=True, default=str))}, ("spec",))
+            setup_error = (_error(exc), "".join(traceback.format_exception(exc)))
+        if training:
             names = {"task": {"name": spec.task}, "optimizer": {"name": spec.optimizer}}
             direct = (("tasks", spec.task), ("optimizers", spec.optimizer))
         else:
-            rid = spec_id(run_identity(setup(spec, registry)))
             names = {"plant": {"name": spec.plant}, "learner": {"name": spec.learner}}
             direct = (("plants", spec.plant), ("learners", spec.learner))
         providers = tuple(_provider(registry, kind, name) for kind, name in direct)
         stem = run_stem({**names, "seed": spec.seed, "run_id": rid})
-        planned.append(Planned(job, rid, out / "runs" / f"{stem}.json", resume_key(rid, providers), providers))
+        planned.append(Planned(job, rid, out / "runs" / f"{stem}.json", resume_key(rid, providers), providers,
+                               setup_error))
     return planned
 
 
@@ -420,7 +436,7 @@ class _Runner:
             except BrokenProcessPool:
                 broken.append(p)
             except Exception as exc:
-                self._failed(p, _error(exc), "".join(traceback.format_exception(exc)))
+                self.failed(p, _error(exc), "".join(traceback.format_exception(exc)))
             else:
                 self._finished(p, document)
         if not broken:
@@ -429,28 +445,28 @@ class _Runner:
         inflight.clear()
         if alone or len(suspects) == 1:
             for p in suspects:
-                self._failed(p, {"type": "WorkerDied", "message": "the worker process running this job died"}, "")
+                self.failed(p, {"type": "WorkerDied", "message": "the worker process running this job died"}, "")
         else:
             solo.extend(suspects)
         return True
 
     def _finished(self, p: Planned, document: dict[str, Any]) -> None:
         if document.get("stop_reason") == "error":
-            self._failed(p, dict(document.get("error") or {"type": "error", "message": "the run ended in an error"}), "")
+            self.failed(p, dict(document.get("error") or {"type": "error", "message": "the run ended in an error"}), "")
             return
         recorded = _recorded(document)
         document = {**document, "resume_key": p.resume_key if recorded is None else resume_key(p.run_id, recorded)}
         try:
             write_run(document, self.out / "runs")
         except (HarnessError, ValueError) as exc:  # not a valid document: the job failed, not the bench
-            self._failed(p, {"type": "InvalidResult", "message": str(exc)}, "")
+            self.failed(p, {"type": "InvalidResult", "message": str(exc)}, "")
             return
         p.failure_path.unlink(missing_ok=True)
         self.results[p.run_id] = document
         self.result.ran += 1
         self._settle(p, "ran")
 
-    def _failed(self, p: Planned, error: dict[str, Any], trace: str) -> None:
+    def failed(self, p: Planned, error: dict[str, Any], trace: str) -> None:
         now = time.time()
         record = {"run_id": p.run_id, "resume_key": p.resume_key, "job": p.describe(), "error": error,
                   "traceback": trace, "pid": os.getpid(), "host": HOST, "at": now,
@@ -492,8 +508,12 @@ def run_planned(
     claims = Claims(out)
     claims.clean()
     results: dict[str, dict[str, Any]] = {}
-    todo = []
+    todo, broken = [], []
     for p in unique:
+        if p.setup_error is not None:
+            broken.append(p)
+            result.retried += p.failure_path.exists()
+            continue
         status, document = _stored(p, registry)
         if status == "fresh" or (status == "stale" and reuse_stale):
             assert document is not None
@@ -507,6 +527,8 @@ def run_planned(
             result.retried += p.failure_path.exists()
     workers = max(1, min(workers or os.cpu_count() or 1, len(todo) or 1))
     runner = _Runner(registry, out, command, workers, claims, result, results, on_done, say or (lambda _m: None))
+    for p in broken:
+        runner.failed(p, *p.setup_error)
     runner.run(todo)
     result.failures = [runner.failures[p.run_id] for p in unique if p.run_id in runner.failures]
     result.summaries = write_summaries(out, planned, results, runner.failures)

@@ -69,9 +69,16 @@ class Bumpy(GradientDescent):
     name = "bumpy"
     description = "gradient descent from a plugin whose version changes"
 
+class Fragile(GradientDescent):
+    name = "fragile"
+    description = "cannot even be configured"
+
+    def __init__(self, **overrides):
+        raise ValueError("bad init")
+
 @hookimpl
 def register_optimizers(register):
-    for cls in (Boom, Die, Slow, Bumpy):
+    for cls in (Boom, Die, Slow, Bumpy, Fragile):
         register(cls)
 """
 
@@ -154,6 +161,15 @@ def test_a_failing_job_first_is_contained_recorded_and_retried(cli, site, tmp_pa
     assert fixed.code == 0 and (info["ran"], info["reused"], info["retried"], info["failed"]) == (2, 2, 2, 0)
     assert not list((out / "runs").glob("*.failed")) and not (out / "failures.csv").exists()
     assert len(rows(out / "summary.csv")) == 4
+
+
+def test_a_plugin_raising_while_its_job_is_set_up_fails_that_job_only(cli, site, tmp_path):
+    suite, out = write_suite(tmp_path, ["fragile", "gd"], 1), tmp_path / "out"
+    r = cli("bench", str(suite), "--out", str(out), "--jobs", "1", "--json")
+    assert r.code == 1 and [f["error"] for f in r.json()["failures"]] == [{"type": "ValueError", "message": "bad init"}]
+    assert r.json()["ran"] == 1 and "failed: suite: sin fragile seed 0: ValueError: bad init (runs/sin-fragile-seed0-" in r.err
+    again = cli("bench", str(suite), "--out", str(out), "--jobs", "1", "--json").json()
+    assert (again["ran"], again["reused"], again["retried"], again["failed"]) == (0, 1, 1, 1)
 
 
 def test_a_job_that_kills_its_worker_or_raises_in_one_is_contained(cli, site, tmp_path):
