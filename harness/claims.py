@@ -39,6 +39,8 @@ class Owner:
 
     pid: int
     host: str
+    #: The process's start time (Linux), so that a new process reusing a dead one's pid is told apart.
+    start: str | None = None
 
     def alive(self) -> bool:
         """False only when the owner certainly no longer runs (same host, no such live process)."""
@@ -46,7 +48,9 @@ class Owner:
             return True
         if self.pid == os.getpid():
             return False  # not among this process's held claims (see Claims.take): left by an earlier bench here
-        return _process_alive(self.pid)
+        if not _process_alive(self.pid):
+            return False
+        return self.start is None or _start_time(self.pid) in (None, self.start)
 
     def __str__(self) -> str:
         return f"pid {self.pid}" + ("" if self.host == HOST else f" on {self.host}")
@@ -66,6 +70,14 @@ def _process_alive(pid: int) -> bool:
     except OSError:
         return True
     return stat.rsplit(")", 1)[-1].split()[0] != "Z"
+
+
+def _start_time(pid: int) -> str | None:
+    """When process `pid` started, in clock ticks since boot (/proc/PID/stat field 22), if known."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[-1].split()[19]
+    except (OSError, IndexError):
+        return None
 
 
 @contextlib.contextmanager
@@ -103,7 +115,8 @@ class Claims:
             return None
         try:
             data = json.loads(text)
-            return Owner(int(data["pid"]), str(data["host"]))
+            start = data.get("start")
+            return Owner(int(data["pid"]), str(data["host"]), None if start is None else str(start))
         except (ValueError, KeyError, TypeError):
             # being written right now, or left by a process killed between creating and writing it
             return Owner(-1, "?") if age < EMPTY_CLAIM_GRACE_S else None
@@ -131,7 +144,7 @@ class Claims:
                     path.unlink(missing_ok=True)
                 continue
             with os.fdopen(fd, "w", encoding="utf-8") as handle:
-                json.dump({"pid": os.getpid(), "host": HOST, "at": time.time()}, handle)
+                json.dump({"pid": os.getpid(), "host": HOST, "start": _start_time(os.getpid()), "at": time.time()}, handle)
             self.held.add(key)
             return None
 

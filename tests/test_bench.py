@@ -405,6 +405,7 @@ def test_claims_are_exclusive_and_stale_ones_are_taken_over(tmp_path):
     assert claims.take("b" * 16) is None and json.loads((tmp_path / "claims" / ("b" * 16 + ".claim")).read_text())["pid"] == os.getpid()
     assert claims.take("c" * 16) is None and claims.held == {"b" * 16, "c" * 16}
     assert Owner(1, "elsewhere").alive()  # another host's claim cannot be checked: it counts as live
+    assert not Owner(os.getppid(), HOST, "1").alive()  # that pid now belongs to a process started later
     claims.release_all()
     assert sorted(p.name for p in (tmp_path / "claims").iterdir()) == [live.name]
 
