@@ -185,7 +185,7 @@ def _provider(registry: Registry, kind: str, name: str) -> dict[str, str]:
     """Who provides entry `name` of `kind` now (distribution "(missing)" when nobody does)."""
     try:
         entry = registry.entry(kind, name)
-    except HarnessError:
+    except (HarnessError, KeyError):  # no such name, or no such kind (a document's own words)
         return {"kind": kind, "name": name, "plugin": "", "distribution": "(missing)", "version": ""}
     p = entry.plugin
     return {"kind": kind, "name": name, "plugin": p.name, "distribution": p.distribution, "version": p.version}
