@@ -106,27 +106,28 @@ class Claims:
     def _path(self, key: str) -> Path:
         return self.folder / f"{key}.claim"
 
-    def _owner(self, path: Path) -> Owner | None:
-        """The claim's owner; None when the file is gone or was left empty or garbled long ago."""
+    def _read(self, path: Path) -> tuple[bool, Owner | None]:
+        """Whether the claim file exists, and its owner (None when it was left empty or
+        garbled long ago: stale)."""
         try:
             text = path.read_text(encoding="utf-8")
             age = time.time() - path.stat().st_mtime
         except OSError:
-            return None
+            return False, None
         try:
             data = json.loads(text)
             start = data.get("start")
-            return Owner(int(data["pid"]), str(data["host"]), None if start is None else str(start))
-        except (ValueError, KeyError, TypeError):
+            return True, Owner(int(data["pid"]), str(data["host"]), None if start is None else str(start))
+        except (ValueError, KeyError, TypeError, AttributeError):
             # being written right now, or left by a process killed between creating and writing it
-            return Owner(-1, "?") if age < EMPTY_CLAIM_GRACE_S else None
+            return True, (Owner(-1, "?") if age < EMPTY_CLAIM_GRACE_S else None)
 
     def owner(self, key: str) -> Owner | None:
         """The live process (not this one) that holds the claim on `key`, or None."""
         if key in self.held:
             return None
-        owner = self._owner(self._path(key))
-        return owner if owner is not None and owner.alive() else None
+        exists, owner = self._read(self._path(key))
+        return owner if exists and owner is not None and owner.alive() else None
 
     def take(self, key: str) -> Owner | None:
         """Claim `key`: None when this process now holds it, else the live owner that does."""
@@ -137,11 +138,14 @@ class Claims:
             try:
                 fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
             except FileExistsError:
-                with locked(self.out):  # take over a stale claim, re-checked under the lock
-                    owner = self._owner(path)
-                    if owner is not None and owner.alive():
+                # Take over a stale claim, re-read under the lock: stale claims are removed only
+                # under it, so the file read is the file removed (a fresh claim needs no lock).
+                with locked(self.out):
+                    exists, owner = self._read(path)
+                    if exists and owner is not None and owner.alive():
                         return owner
-                    path.unlink(missing_ok=True)
+                    if exists:
+                        path.unlink(missing_ok=True)
                 continue
             with os.fdopen(fd, "w", encoding="utf-8") as handle:
                 json.dump({"pid": os.getpid(), "host": HOST, "start": _start_time(os.getpid()), "at": time.time()}, handle)
@@ -164,10 +168,10 @@ class Claims:
         with locked(self.out):
             others = False
             for path in self.folder.glob("*.claim"):
-                owner = self._owner(path)
+                exists, owner = self._read(path)
                 if owner is not None and owner.alive():
                     others = True
-                else:
+                elif exists:
                     path.unlink(missing_ok=True)
                     removed += 1
             now = time.time()
