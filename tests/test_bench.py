@@ -507,3 +507,26 @@ def test_a_worker_death_found_at_the_next_submit_is_contained(site, tmp_path, mo
     result = bench(load(write_suite(tmp_path, ["die", "boom", "gd"], 1)), registry, tmp_path / "out", ["test"], workers=2)
     assert result.ran == 1 and {f.planned.job.spec.optimizer: f.error["type"] for f in result.failures} == {
         "die": "WorkerDied", "boom": "RuntimeError"}
+
+
+def test_a_failed_control_job_is_listed_beside_the_control_summary(registry, tmp_path, monkeypatch):
+    import poleharness.bench as bench_module
+
+    suite = tmp_path / "control.toml"
+    suite.write_text("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nseeds = 2\nmax_trials = 1\nmax_steps = 10\n")
+    real = bench_module._run
+
+    def run(job, registry, command):
+        if job.spec.seed == 1:
+            raise FloatingPointError("the learner overflowed")
+        return real(job, registry, command)
+
+    monkeypatch.setattr(bench_module, "_run", run)
+    result = bench(load(suite), registry, tmp_path / "out", ["test"], workers=1)
+    assert result.summary == tmp_path / "out" / "control-summary.csv" and result.ran == 1
+    assert [(r["plant"], r["learner"], r["seed"]) for r in rows(result.summary)] == [("barto", "linear", "0")]
+    (row,) = rows(tmp_path / "out" / "failures.csv")
+    assert (row["suite"], row["subject"], row["label"], row["name"], row["seed"], row["error"], row["message"]) == (
+        "control", "barto", "linear", "linear", "1", "FloatingPointError", "the learner overflowed")
+    assert sorted(p.name for p in (tmp_path / "out" / "summaries").iterdir()) == ["control.control.csv",
+                                                                                  "control.failures.csv"]
