@@ -23,27 +23,22 @@ by other code, and is rerun (or kept, with `reuse_stale`). A failed job is retri
 
 Containment. A job whose run raises, ends with stop_reason "error" or takes its worker process
 down is recorded as failed; every other job still runs and is written. Worker processes die
-with the bench process, however it ends (`kill -9` included).
+with the bench process, however it ends (see `poleharness.workers`).
 """
 
 from __future__ import annotations
 
 import csv
-import ctypes
 import hashlib
 import importlib.util
 import json
-import multiprocessing
 import os
 import re
-import signal
-import sys
-import threading
 import time
 import traceback
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
@@ -56,9 +51,10 @@ from poleharness.errors import HarnessError
 from poleharness.registry import Registry
 from poleharness.results import atomic_write, csv_text, read, run_stem, write_run
 from poleharness.suite import Job
-from poleharness.run import execute, setup, spec_id
+from poleharness.run import setup, spec_id
 from poleharness.run import identity as run_identity
-from poleharness.train import TrainSpec, identity, prepare, run_id, train
+from poleharness.train import TrainSpec, identity, prepare, run_id
+from poleharness.workers import Inline, Pool
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
                   "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")
@@ -70,10 +66,6 @@ FAILURE_HEADER = ("suite", "variant", "subject", "label", "name", "seed", "error
 PROVIDER_KEYS = ("kind", "name", "plugin", "distribution", "version")
 #: How often (s) a bench waiting for runs another process claimed looks again.
 POLL_S = 0.2
-PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-
-_worker_registry: Registry | None = None
-
 
 @dataclass(frozen=True)
 class Planned:
@@ -265,77 +257,6 @@ def stored_key(p: Planned, document: dict[str, Any], registry: Registry) -> str:
     return resume_key(p.run_id, [_provider(registry, r["kind"], r["name"]) for r in recorded])
 
 
-def _run(job: Job, registry: Registry, command: list[str]) -> dict[str, Any]:
-    if isinstance(job.spec, TrainSpec):
-        return train(job.spec, registry, command)
-    return execute(job.spec, registry, command)
-
-
-def _work(args: tuple[Job, list[str]]) -> dict[str, Any]:
-    job, command = args
-    assert _worker_registry is not None
-    return _run(job, _worker_registry, command)
-
-
-def _watch_parent(parent: int) -> None:
-    while os.getppid() == parent:
-        time.sleep(0.5)
-    os._exit(1)
-
-
-def _die_with(parent: int) -> None:
-    """End this worker as soon as its parent ends, however it ends: Linux's
-    PR_SET_PDEATHSIG (SIGKILL), elsewhere a thread watching the parent's pid."""
-    if sys.platform.startswith("linux"):
-        try:
-            armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL) == 0
-        except (OSError, AttributeError):
-            armed = False
-        if armed:
-            if os.getppid() != parent:  # the parent died before the signal was armed
-                os._exit(1)
-            return
-    threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="poleharness-parent-watch").start()
-
-
-def _init(strict: bool, parent: int) -> None:
-    global _worker_registry
-    _die_with(parent)
-    _worker_registry = Registry.load(strict=strict, warn=lambda _m: None)
-
-
-class _Inline:
-    """Runs each job at once in this process (one worker: no process to spawn)."""
-
-    def __init__(self, registry: Registry) -> None:
-        self.registry = registry
-
-    def submit(self, job: Job, command: list[str]) -> Future:
-        future: Future = Future()
-        try:
-            future.set_result(_run(job, self.registry, command))
-        except Exception as exc:  # a plugin can raise anything: the job failed, not the bench
-            future.set_exception(exc)
-        return future
-
-    def shutdown(self) -> None:
-        pass
-
-
-class _Pool:
-    """Worker processes (spawned: fork is unsafe once OpenMP threads exist) that die with us."""
-
-    def __init__(self, workers: int, strict: bool) -> None:
-        context = multiprocessing.get_context("spawn")
-        self.pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init, initargs=(strict, os.getpid()))
-
-    def submit(self, job: Job, command: list[str]) -> Future:
-        return self.pool.submit(_work, (job, command))
-
-    def shutdown(self) -> None:
-        self.pool.shutdown(cancel_futures=True)
-
-
 def _error(exc: BaseException) -> dict[str, Any]:
     return {"type": type(exc).__name__, "message": str(exc) or repr(exc)}
 
@@ -352,15 +273,15 @@ class _Runner:
         self.failures: dict[str, Failure] = {}
         self.started = time.time()
 
-    def _executor(self) -> _Inline | _Pool:
-        return _Inline(self.registry) if self.workers == 1 else _Pool(self.workers, self.registry.strict)
+    def _executor(self) -> Inline | Pool:
+        return Inline(self.registry) if self.workers == 1 else Pool(self.workers, self.registry.strict)
 
     def run(self, todo: list[Planned]) -> None:
         pending, solo = deque(todo), deque()  # solo: suspects of a worker's death, run one at a time
         waiting: dict[str, tuple[Planned, Owner]] = {}
         announced: set[Owner] = set()
         inflight: dict[Future, Planned] = {}
-        executor: _Inline | _Pool | None = None
+        executor: Inline | Pool | None = None
         try:
             while pending or solo or waiting or inflight:
                 queue, limit = (solo, 1) if solo else (pending, self.workers)

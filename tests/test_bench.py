@@ -22,6 +22,7 @@ from poleharness.claims import HOST, Claims, Owner
 from poleharness.registry import Registry
 from poleharness.results import read
 from poleharness.suite import load
+from poleharness import workers
 
 # Optimizers of a fake third-party distribution. `slow` waits for the file $PH_BARRIER (if set),
 # sleeps $PH_SLEEP seconds, then waits while the file $PH_HOLD exists (at most 60 s), and appends a
@@ -183,9 +184,7 @@ def test_a_job_that_kills_its_worker_or_raises_in_one_is_contained(cli, site, tm
 
 
 def test_a_document_ending_in_error_is_a_failure_not_a_result(registry, tmp_path, monkeypatch):
-    import poleharness.bench as bench_module
-
-    real = bench_module._run
+    real = workers.run_job
     error = {"kind": "optimizer", "entry": "scg", "plugin": "scg", "distribution": "poleharness", "version": "0.1.0",
              "type": "ZeroDivisionError", "message": "division by zero"}
 
@@ -196,7 +195,7 @@ def test_a_document_ending_in_error_is_a_failure_not_a_result(registry, tmp_path
         return {**document, "stop_reason": "error", "error": error} if job.spec.optimizer == "scg" else document
 
     jobs = load(write_suite(tmp_path, ["gd", "scg", "rprop"], 1))
-    monkeypatch.setattr(bench_module, "_run", run)
+    monkeypatch.setattr(workers, "run_job", run)
     result = bench(jobs, registry, tmp_path / "out", ["test"], workers=1)
     assert result.ran == 1 and [f.error for f in result.failures][0] == error
     assert result.failures[1].error["type"] == "InvalidResult" and "metrics" in result.failures[1].error["message"]
@@ -495,7 +494,7 @@ def test_a_worker_death_found_at_the_next_submit_is_contained(site, tmp_path, mo
                 threading.Timer(0.5, self._notice).start()
             else:
                 try:
-                    future.set_result(bench_module._run(job, registry, command))
+                    future.set_result(workers.run_job(job, registry, command))
                 except Exception as exc:
                     future.set_exception(exc)
             return future
@@ -510,18 +509,16 @@ def test_a_worker_death_found_at_the_next_submit_is_contained(site, tmp_path, mo
 
 
 def test_a_failed_control_job_is_listed_beside_the_control_summary(registry, tmp_path, monkeypatch):
-    import poleharness.bench as bench_module
-
     suite = tmp_path / "control.toml"
     suite.write_text("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nseeds = 2\nmax_trials = 1\nmax_steps = 10\n")
-    real = bench_module._run
+    real = workers.run_job
 
     def run(job, registry, command):
         if job.spec.seed == 1:
             raise FloatingPointError("the learner overflowed")
         return real(job, registry, command)
 
-    monkeypatch.setattr(bench_module, "_run", run)
+    monkeypatch.setattr(workers, "run_job", run)
     result = bench(load(suite), registry, tmp_path / "out", ["test"], workers=1)
     assert result.summary == tmp_path / "out" / "control-summary.csv" and result.ran == 1
     assert [(r["plant"], r["learner"], r["seed"]) for r in rows(result.summary)] == [("barto", "linear", "0")]

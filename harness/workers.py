@@ -1,0 +1,98 @@
+"""Where bench's jobs run: in this process (`Inline`), or in a pool of spawned worker processes
+(`Pool`) that die with the process that started them, however it ends (`kill -9` included):
+on Linux by PR_SET_PDEATHSIG, elsewhere by a thread in each worker watching its parent's pid.
+Both return `concurrent.futures.Future`s of result documents.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import os
+import signal
+import sys
+import threading
+import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from typing import Any
+
+from poleharness.registry import Registry
+from poleharness.run import execute
+from poleharness.suite import Job
+from poleharness.train import TrainSpec, train
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+_worker_registry: Registry | None = None
+
+
+def run_job(job: Job, registry: Registry, command: list[str]) -> dict[str, Any]:
+    """Run one job (a training or a control run) and return its result document."""
+    if isinstance(job.spec, TrainSpec):
+        return train(job.spec, registry, command)
+    return execute(job.spec, registry, command)
+
+
+def _work(args: tuple[Job, list[str]]) -> dict[str, Any]:
+    job, command = args
+    assert _worker_registry is not None
+    return run_job(job, _worker_registry, command)
+
+
+def _watch_parent(parent: int) -> None:
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(1)
+
+
+def _die_with(parent: int) -> None:
+    """End this worker as soon as its parent ends, however it ends: Linux's
+    PR_SET_PDEATHSIG (SIGKILL), elsewhere a thread watching the parent's pid."""
+    if sys.platform.startswith("linux"):
+        try:
+            armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL) == 0
+        except (OSError, AttributeError):
+            armed = False
+        if armed:
+            if os.getppid() != parent:  # the parent died before the signal was armed
+                os._exit(1)
+            return
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True, name="poleharness-parent-watch").start()
+
+
+def _init(strict: bool, parent: int) -> None:
+    global _worker_registry
+    _die_with(parent)
+    _worker_registry = Registry.load(strict=strict, warn=lambda _m: None)
+
+
+class Inline:
+    """Runs each job at once in this process (one worker: no process to spawn)."""
+
+    def __init__(self, registry: Registry) -> None:
+        self.registry = registry
+
+    def submit(self, job: Job, command: list[str]) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(run_job(job, self.registry, command))
+        except Exception as exc:  # a plugin can raise anything: the job failed, not the bench
+            future.set_exception(exc)
+        return future
+
+    def shutdown(self) -> None:
+        pass
+
+
+class Pool:
+    """Worker processes (spawned: fork is unsafe once OpenMP threads exist) that die with us."""
+
+    def __init__(self, workers: int, strict: bool) -> None:
+        context = multiprocessing.get_context("spawn")
+        self.pool = ProcessPoolExecutor(workers, mp_context=context, initializer=_init, initargs=(strict, os.getpid()))
+
+    def submit(self, job: Job, command: list[str]) -> Future:
+        return self.pool.submit(_work, (job, command))
+
+    def shutdown(self) -> None:
+        self.pool.shutdown(cancel_futures=True)
