@@ -388,6 +388,7 @@ class _Runner:
         self._settle(p, "ran")
 
     def failed(self, p: Planned, error: dict[str, Any], trace: str) -> None:
+        """Record `p` as failed: `runs/<stem>.failed` holds its error, traceback, when and by whom."""
         now = time.time()
         record = {"run_id": p.run_id, "resume_key": p.resume_key, "job": p.describe(), "error": error,
                   "traceback": trace, "pid": os.getpid(), "host": HOST, "at": now,
