@@ -527,3 +527,37 @@ def test_a_failed_control_job_is_listed_beside_the_control_summary(registry, tmp
         "control", "barto", "linear", "linear", "1", "FloatingPointError", "the learner overflowed")
     assert sorted(p.name for p in (tmp_path / "out" / "summaries").iterdir()) == ["control.control.csv",
                                                                                   "control.failures.csv"]
+
+
+PARENT = """
+import multiprocessing, os, sys, time
+from pathlib import Path
+
+def child(parent, armed):
+    sys.platform = "other"  # not Linux: the portable way, a thread watching the parent's pid
+    from poleharness.workers import _die_with
+    _die_with(parent)
+    Path(armed).touch()
+    time.sleep(60)
+
+if __name__ == "__main__":
+    process = multiprocessing.get_context("spawn").Process(target=child, args=(os.getpid(), sys.argv[1]))
+    process.start()
+    print(process.pid, flush=True)
+    time.sleep(60)
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
+def test_without_pdeathsig_a_worker_still_dies_with_its_parent(tmp_path):
+    script, armed = tmp_path / "parent.py", tmp_path / "armed"
+    script.write_text(PARENT)
+    parent = subprocess.Popen([sys.executable, str(script), str(armed)], stdout=subprocess.PIPE, text=True)
+    try:
+        child = int(parent.stdout.readline())
+        _until(armed.exists, 60, "the child to watch its parent")
+    finally:
+        parent.kill()
+        parent.wait()
+        parent.stdout.close()
+    _until(lambda: not _alive(child), 5, "the child to die with its parent")
