@@ -31,7 +31,7 @@ from poleharness.results import as_read, atomic_write, csv_text, ensure_out_dir,
 from poleharness.nn.derivatives import check
 from poleharness.failure import PluginFailure, describe
 from poleharness.run import RunSpec, execute, setup, trajectory
-from poleharness.bench import bench
+from poleharness.bench import plan, run_planned
 from poleharness.suite import discover, load
 from poleharness.train import TrainSpec, prepare, train
 from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
@@ -478,33 +478,40 @@ def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dic
 @app.command("bench")
 def bench_command(
     target: Path = typer.Argument(..., help="A task file (TOML) or a folder of them, e.g. tasks/training."),
-    out: Path = typer.Option(Path("out/bench"), "--out", help="Folder for runs/ and summary.csv."),
+    out: Path = typer.Option(Path("out/bench"), "--out", help="Folder for runs/, summaries/ and summary.csv."),
     seeds: Optional[int] = typer.Option(None, "--seeds", help="Seeds per configuration, overriding the files' (default 5)."),
     jobs: Optional[int] = typer.Option(None, "--jobs", help="Worker processes (default: one per core)."),
+    reuse_stale: bool = typer.Option(False, "--reuse-stale", help="Reuse finished runs even when their plugins' versions or the harness's code changed since."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary of what was run."),
 ) -> None:
-    """Run suites of training runs (resumable: finished runs are not redone); write summary.csv."""
+    """Run suites of training and control runs; resumable (finished runs are not redone, failed
+    ones are retried) and shareable (bench processes on one --out compute each run once).
+    Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1)."""
     if seeds is not None and seeds < 1:
         raise HarnessError(f"--seeds must be positive, got {seeds}")
     if jobs is not None and jobs < 1:
         raise HarnessError(f"--jobs must be positive, got {jobs}")
     all_jobs = [job for path in discover(target) for job in load(path, seeds)]
     registry = _registry()
+    planned = plan(all_jobs, registry, out)  # every job checked before --out is created
     ensure_out_dir(out)
     with _progress() as progress:
-        bar = progress.add_task("bench", total=len(all_jobs), status="")
+        bar = progress.add_task("bench", total=len({p.run_id for p in planned}), status="")
+        notes = {"reused": " (done before)", "other": " (done by another bench)", "failed": " FAILED", "ran": ""}
 
-        def on_done(planned, document, reused) -> None:
-            what = getattr(planned.job.spec, "task", None) or planned.job.spec.plant
-            progress.update(bar, advance=1, status=f"{what} {planned.job.optimizer_label} seed {planned.job.spec.seed}"
-                            f"{' (done before)' if reused else ''}")
+        def on_done(p, status: str) -> None:
+            progress.update(bar, advance=1, status=f"{p.subject} {p.job.optimizer_label} seed {p.job.spec.seed}{notes[status]}")
 
-        summary, ran, reused = bench(all_jobs, registry, out, _command(), jobs, on_done)
-    info = {"summary": str(summary), "jobs": len(all_jobs), "ran": ran, "reused": reused}
+        result = run_planned(planned, registry, out, _command(), jobs, on_done,
+                             lambda m: _say(err_console, f"bench: {m}"), reuse_stale)
+    for failure in result.failures:
+        _say(err_console, f"failed: {failure.line(out)}")
     if as_json:
-        _print_json(info)
+        _print_json(result.to_dict(len(all_jobs)))
     else:
-        _say(out_console, f"{len(all_jobs)} jobs: {ran} run now, {reused} found done; summary: {summary}")
+        _say(out_console, result.sentence(len(all_jobs), out))
+    if result.failures:
+        raise typer.Exit(1)
 
 
 @app.command("report")

@@ -414,14 +414,14 @@ def test_a_name_that_names_entry_points_of_two_distributions_is_an_error_listing
     assert registry.entry("plants", "barto").plugin.distribution == "poleharness"
 
 
-def test_bench_workers_load_without_the_disabled_plugins(impostor, monkeypatch):
-    import poleharness.bench as bench
-
-    monkeypatch.setattr(bench, "_worker_registry", None)
-    registry = Registry.load(strict=True, disable=["impostor"])
-    assert registry.disabled == ("impostor",)
-    bench._init(registry.strict, registry.disabled)  # what each worker process runs first
-    assert bench._worker_registry.entry("plants", "barto").plugin.distribution == "poleharness"
+def test_bench_workers_load_without_the_disabled_plugins(impostor, cli, tmp_path):
+    """Spawned workers load their own registry: without the parent's disabled names the impostor's
+    `barto` would conflict there and every job would fail."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text('kind = "control"\nplant = "barto"\nlearner = "linear"\nseeds = 2\nmax_trials = 1\nmax_steps = 5\n')
+    r = cli("--disable-plugin", "impostor", "bench", str(suite), "--out", str(tmp_path / "out"), "--jobs", "2", "--json")
+    assert r.code == 0, r.err
+    assert r.json()["ran"] == 2
 
 
 # --- provenance -------------------------------------------------------------------------------
