@@ -48,6 +48,7 @@ from typing import Any
 
 from poleharness.claims import HOST, Claims, Owner, locked
 from poleharness.errors import HarnessError
+from poleharness.failure import PluginFailure
 from poleharness.registry import Registry
 from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
 from poleharness.suite import Job
@@ -258,6 +259,9 @@ def stored_key(p: Planned, document: dict[str, Any], registry: Registry) -> str:
 
 
 def _error(exc: BaseException) -> dict[str, Any]:
+    """A failure record's `error`: a plugin's attributed record, or the exception's type and message."""
+    if isinstance(exc, PluginFailure) and exc.record:
+        return dict(exc.record)
     return {"type": type(exc).__name__, "message": str(exc) or repr(exc)}
 
 
@@ -353,13 +357,13 @@ class _Runner:
         for future in done:
             p = inflight.pop(future)
             try:
-                document = future.result()
+                document, trace = future.result()
             except BrokenProcessPool:
                 broken.append(p)
             except Exception as exc:
                 self.failed(p, _error(exc), "".join(traceback.format_exception(exc)))
             else:
-                self._finished(p, document)
+                self._finished(p, document, trace)
         if not broken:
             return False
         suspects = broken + list(inflight.values())
@@ -371,9 +375,9 @@ class _Runner:
             solo.extend(suspects)
         return True
 
-    def _finished(self, p: Planned, document: dict[str, Any]) -> None:
+    def _finished(self, p: Planned, document: dict[str, Any], trace: str) -> None:
         if document.get("stop_reason") == "error":
-            self.failed(p, dict(document.get("error") or {"type": "error", "message": "the run ended in an error"}), "")
+            self.failed(p, dict(document.get("error") or {"type": "error", "message": "the run ended in an error"}), trace)
             return
         recorded = _recorded(document)
         document = {**document, "resume_key": p.resume_key if recorded is None else resume_key(p.run_id, recorded)}

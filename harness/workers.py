@@ -13,6 +13,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any
 
@@ -26,14 +27,17 @@ PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 _worker_registry: Registry | None = None
 
 
-def run_job(job: Job, registry: Registry, command: list[str]) -> dict[str, Any]:
-    """Run one job (a training or a control run) and return its result document."""
+def run_job(job: Job, registry: Registry, command: list[str]) -> tuple[dict[str, Any], str]:
+    """Run one job (a training or a control run): its result document, and the traceback of the
+    plugin's exception that ended it in an error ("" when none)."""
+    traces: list[str] = []
+    keep = lambda failure: traces.append("".join(traceback.format_exception(failure.error)))
     if isinstance(job.spec, TrainSpec):
-        return train(job.spec, registry, command)
-    return execute(job.spec, registry, command)
+        return train(job.spec, registry, command, on_error=keep), "".join(traces)
+    return execute(job.spec, registry, command, on_error=keep), "".join(traces)
 
 
-def _work(args: tuple[Job, list[str]]) -> dict[str, Any]:
+def _work(args: tuple[Job, list[str]]) -> tuple[dict[str, Any], str]:
     job, command = args
     assert _worker_registry is not None
     return run_job(job, _worker_registry, command)

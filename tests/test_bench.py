@@ -143,7 +143,8 @@ def test_a_failing_job_first_is_contained_recorded_and_retried(cli, site, tmp_pa
     records = sorted((out / "runs").glob("*.failed"))
     assert [p.name.split("-seed")[0] for p in records] == ["sin-boom", "sin-boom"]
     record = json.loads(records[0].read_text())
-    assert record["error"] == {"type": "RuntimeError", "message": "boom from the plugin"}
+    assert record["error"] == {"kind": "optimizer", "entry": "boom", "plugin": "ph-test", "distribution": "ph-test-dist",
+                               "version": "1.0", "type": "RuntimeError", "message": "boom from the plugin"}
     assert "boom from the plugin" in record["traceback"] and record["pid"] == os.getpid()
     assert [(f["label"], f["seed"]) for f in rows(out / "failures.csv")] == [
         ("boom", "0"), ("boom", "1")]
@@ -167,7 +168,9 @@ def test_a_failing_job_first_is_contained_recorded_and_retried(cli, site, tmp_pa
 def test_a_plugin_raising_while_its_job_is_set_up_fails_that_job_only(cli, site, tmp_path):
     suite, out = write_suite(tmp_path, ["fragile", "gd"], 1), tmp_path / "out"
     r = cli("bench", str(suite), "--out", str(out), "--jobs", "1", "--json")
-    assert r.code == 1 and [f["error"] for f in r.json()["failures"]] == [{"type": "ValueError", "message": "bad init"}]
+    assert r.code == 1 and [f["error"] for f in r.json()["failures"]] == [{
+        "kind": "optimizer", "entry": "fragile", "plugin": "ph-test", "distribution": "ph-test-dist", "version": "1.0",
+        "type": "ValueError", "message": "bad init"}]
     assert r.json()["ran"] == 1 and "failed: suite: sin fragile seed 0: ValueError: bad init (runs/sin-fragile-seed0-" in r.err
     again = cli("bench", str(suite), "--out", str(out), "--jobs", "1", "--json").json()
     assert (again["ran"], again["reused"], again["retried"], again["failed"]) == (0, 1, 1, 1)
@@ -189,10 +192,10 @@ def test_a_document_ending_in_error_is_a_failure_not_a_result(registry, tmp_path
              "type": "ZeroDivisionError", "message": "division by zero"}
 
     def run(job, registry, command):
-        document = real(job, registry, command)
+        document, trace = real(job, registry, command)
         if job.spec.optimizer == "rprop":
-            return {**document, "metrics": {}}  # not a valid document
-        return {**document, "stop_reason": "error", "error": error} if job.spec.optimizer == "scg" else document
+            return {**document, "metrics": {}}, trace  # not a valid document
+        return ({**document, "stop_reason": "error", "error": error} if job.spec.optimizer == "scg" else document), trace
 
     jobs = load(write_suite(tmp_path, ["gd", "scg", "rprop"], 1))
     monkeypatch.setattr(workers, "run_job", run)
