@@ -9,8 +9,7 @@ the `--out` given (or the user cache folder), and no `--out` left behind by a co
 The default run is a few hundred cases (derandomized: the same every time); with
 `POLEHARNESS_FUZZ_EXAMPLES=5000` it runs that many random cases and collects every failure instead
 of stopping at the first, printing the counts (and, with `POLEHARNESS_FUZZ_REPORT=FILE`, writing
-them as JSON). Failures found in files other helpers are changing are listed in `KNOWN`: counted,
-not failed on.
+them as JSON).
 """
 
 from __future__ import annotations
@@ -37,15 +36,6 @@ LONG = "POLEHARNESS_FUZZ_EXAMPLES" in os.environ
 LOG = os.environ.get("POLEHARNESS_FUZZ_LOG")
 #: Seconds one case may take; the budgets below keep a valid case far shorter.
 TIME_LIMIT_S = int(os.environ.get("POLEHARNESS_FUZZ_TIME_LIMIT_S", "30"))
-
-
-#: Failures the fuzzer finds in other helpers' files while they are being changed (issue 9): each is
-#: counted and printed, not failed on, so that this test guards everything else; the reproducer is in
-#: the report, and the entry goes once the fix is merged. name -> matches(argv, problem)
-KNOWN = {
-    "bench makes --out before it checks its jobs (cli.py bench, bench.py plan; bench)":
-        lambda argv, problem: argv[0] == "bench" and problem.startswith("--out ") and "created by a command" in problem,
-}
 
 
 class Hang(BaseException):
@@ -340,10 +330,6 @@ class Fuzzer:
             report = f"{problem}\n  poleharness {' '.join(repr(a) if not a or ' ' in a else a for a in argv)}"
             if text is not None:
                 report += "\n  suite.toml:\n    " + text.replace("\n", "\n    ")
-            known = [name for name, matches in KNOWN.items() if matches(argv, problem)]
-            if known:
-                self.counts[f"known: {known[0]}"] += 1
-                return
             if not LONG:
                 pytest.fail(report, pytrace=False)
             self.failures.append(report)
