@@ -15,7 +15,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any, Optional
 
-import numpy as np
 import typer
 from typer.exceptions import TyperException
 from rich.console import Console
@@ -27,14 +26,10 @@ from poleharness.budget import Budget
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, disabled_from_env
-from poleharness.results import as_read, atomic_write, csv_text, ensure_out_dir, finite_or_none, write_document, write_run
-from poleharness.nn.derivatives import check
 from poleharness.failure import PluginFailure, describe
-from poleharness.run import RunSpec, execute, setup, trajectory
-from poleharness.bench import plan, run_planned
-from poleharness.suite import discover, load
-from poleharness.train import TrainSpec, prepare, train
-from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
+
+# The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
+# them, so that `poleharness --version` and `--help` start in a fraction of the time.
 
 app = typer.Typer(
     name="poleharness",
@@ -219,6 +214,8 @@ def _status(row: dict[str, Any]) -> str:
 
 def _spec(plant: str, learner: str, seed: int, start: Optional[str], budget: Budget,
           params: list[str], plant_params: list[str]) -> RunSpec:
+    from poleharness.run import RunSpec
+
     return RunSpec(
         plant=plant, learner=learner, budget=budget, seed=seed, start=start,
         plant_params=parse_assignments(plant_params, "--plant-param"),
@@ -255,6 +252,9 @@ def run_command(
 
     An exception raised by a plugin ends that seed's run with stop_reason "error" (its document is
     still written, naming the plugin); the other seeds run, and the command exits 1."""
+    from poleharness.results import ensure_out_dir, write_run
+    from poleharness.run import execute, setup
+
     check_options(runs=runs, max_steps=max_steps)
     registry = _registry()
     learner_cls = registry.get("learners", learner)
@@ -298,6 +298,8 @@ def run_command(
 def _write_summary_or_json(summary: Optional[dict], documents: list[dict], out: Path, as_json: bool) -> bool:
     """Write summary.json (for several seeds) and, with --json, print the summary or the single
     run's document; True when the JSON was printed (no table follows)."""
+    from poleharness.results import as_read, write_document
+
     if summary is not None:
         write_document(summary, out / "summary.json")
     if as_json:
@@ -307,6 +309,9 @@ def _write_summary_or_json(summary: Optional[dict], documents: list[dict], out: 
 
 def _summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
     """The aggregate over seeds: successes and the median trials-to-success with a bootstrap CI."""
+    from poleharness.results import finite_or_none
+    from poleharness.stats import bootstrap_median_ci, median, trials_or_inf
+
     values = trials_or_inf([d["metrics"]["trials_to_success"] for d in documents])
     first = documents[0]
     low, high = bootstrap_median_ci(values, seed=first["seed"])
@@ -369,6 +374,9 @@ def trajectory_command(
 
     With a policy-search learner (random-search, cma-es, ...) the trial is of the learner's first
     proposed regulator, held fixed (run step by step, the same trial a run's first trial is)."""
+    from poleharness.results import atomic_write, csv_text, ensure_out_dir
+    from poleharness.run import trajectory
+
     check_options(steps=steps)
     if out.is_dir():
         raise HarnessError(f"--out {str(out)!r} is a folder: trajectory writes one CSV file, e.g. --out {str(out / 'trajectory.csv')!r}")
@@ -406,6 +414,9 @@ def train_command(
     """Train a network on a task with one optimizer under a flop budget; write JSON and CSV.
     A run whose optimizer or task raised is written with stop reason "error" (one line on stderr
     names the plugin); the other seeds still run, and the command then exits 1."""
+    from poleharness.results import ensure_out_dir, write_run
+    from poleharness.train import TrainSpec, prepare, train
+
     check_options(runs=runs, hidden=hidden, max_flops=max_flops)
     registry = _registry()
     specs = [
@@ -462,6 +473,10 @@ def _print_train_table(documents: list[dict], files: list[tuple[Path, Path]], su
 
 def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
     """The median final error over the seeds whose run did not end in an error, and the error count."""
+    import numpy as np
+
+    from poleharness.stats import bootstrap_median_ci, median
+
     errors = np.array([d["metrics"]["final_error"] for d in documents if d["stop_reason"] != "error"])
     median_error, (low, high) = (median(errors), bootstrap_median_ci(errors, seed=documents[0]["seed"])) if errors.size else (None, (None, None))
     return {
@@ -487,6 +502,10 @@ def bench_command(
     """Run suites of training and control runs; resumable (finished runs are not redone, failed
     ones are retried) and shareable (bench processes on one --out compute each run once).
     Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1)."""
+    from poleharness.bench import plan, run_planned
+    from poleharness.results import ensure_out_dir
+    from poleharness.suite import discover, load
+
     if seeds is not None and seeds < 1:
         raise HarnessError(f"--seeds must be positive, got {seeds}")
     if jobs is not None and jobs < 1:
@@ -536,6 +555,8 @@ def report_command(
 def _new_out_dir(out: Path) -> Iterator[Path]:
     """`ensure_out_dir(out)` for a command that validates its input while it works: the folders
     made here are removed again if it fails before writing into them."""
+    from poleharness.results import ensure_out_dir
+
     made = [p for p in (out, *out.parents) if not p.exists()]
     ensure_out_dir(out)
     try:
@@ -565,6 +586,11 @@ def check_derivatives_command(
 ) -> None:
     """Backprop's gradient and R-backprop's Hv against central differences (netlab's gradchek and
     hesschek): the largest relative errors, at random weights N(0, 1) and a random direction."""
+    import numpy as np
+
+    from poleharness.nn.derivatives import check
+    from poleharness.train import TrainSpec, prepare
+
     check_options(hidden=hidden)
     registry = _registry()
     spec = TrainSpec(task, "gd", seed, hidden, activation, connectivity, task_params=parse_assignments(task_param, "--task-param"))

@@ -41,7 +41,6 @@ import pluggy
 
 from poleharness import hookspecs
 from poleharness.errors import HarnessError, close_matches, unknown_name
-from poleharness.registration import check
 
 KINDS = ("plants", "learners", "optimizers", "tasks", "decoders")
 STRICT_ENV = "POLEHARNESS_STRICT_PLUGINS"
@@ -97,6 +96,14 @@ class Report:
     kind: str
     name: str | None
     message: str
+
+
+def _check(kind: str, singular: str, obj: Any) -> Any:
+    """`poleharness.registration.check`, imported with the first entry registered: it imports the
+    core's base classes (and numba), which `poleharness --version` never needs."""
+    from poleharness.registration import check
+
+    return check(kind, singular, obj)
 
 
 def strict_from_env() -> bool:
@@ -207,7 +214,7 @@ class Registry:
         singular = _SINGULAR[kind]
 
         def register(obj: Any) -> None:
-            verdict = check(kind, singular, obj)
+            verdict = _check(kind, singular, obj)
             name = verdict.name
             if verdict.problems:
                 reason = "; ".join(verdict.problems)
@@ -252,7 +259,7 @@ class Registry:
 
     def add(self, kind: str, obj: Any, plugin: PluginInfo) -> None:
         """Register `obj` directly (e.g. a decoder a task file defines), as a plugin would."""
-        verdict = check(kind, _SINGULAR[kind], obj)
+        verdict = _check(kind, _SINGULAR[kind], obj)
         if verdict.problems:
             raise HarnessError(f"cannot add {_SINGULAR[kind]}: {'; '.join(verdict.problems)}")
         existing = self.entries[kind].get(obj.name)
