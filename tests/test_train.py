@@ -489,3 +489,18 @@ def test_debug_shows_the_traceback_of_a_training_runs_failure(cli, misbehaving):
     first, *rest = r.err.splitlines()
     assert first.startswith("error: seed 3: optimizer 'raising'") and "--debug" not in first
     assert rest[0] == "Traceback (most recent call last):" and rest[-2:] == ["ValueError: boom", "at iteration 3"]
+
+
+@pytest.mark.parametrize("task", ["sin", "abs", "xor", "10encoder", "simpole", "classify", "munro", "errorbars"])
+def test_every_tasks_evaluations_charge_exactly_their_declared_flops(registry, task):
+    """f at a new point charges f_flops, the gradient there then grad_flops, and the Hessian-vector
+    product then hvp_flops (munro's finite-difference hvp once charged only its two gradients)."""
+    _task, _opt, net, objective, _budget = prepare(TrainSpec(task, "gd", max_flops=1e12), registry)
+    rng = np.random.default_rng(0)
+    w, v = rng.normal(size=net.n_weights), rng.normal(size=net.n_weights)
+    declared = {"f": objective.f_flops(), "grad": objective.grad_flops(), "hvp": objective.hvp_flops()}
+    for kind, call in (("f", lambda: objective.f(w)), ("grad", lambda: objective.grad(w)),
+                       ("hvp", lambda: objective.hvp(w, v))):
+        before = objective.flops.spent
+        call()
+        assert objective.flops.spent - before == declared[kind], kind

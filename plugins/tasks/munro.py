@@ -75,8 +75,10 @@ class JoinedObjective(Objective):
     def hvp(self, w: np.ndarray, v: np.ndarray) -> np.ndarray:
         self.evaluations["hvp"] += 1
         eps = FD_STEP
+        n = self.n_weights
+        self.flops.charge(2 * axpy(n) + 2 * n)  # w +- eps v, then the difference and its division (hvp_flops)
         plus, minus = self.grad(w + eps * v), self.grad(w - eps * v)
-        self.evaluations["grad"] -= 2  # counted as an hvp, charged as its two gradients
+        self.evaluations["grad"] -= 2  # counted as an hvp, charged as its two gradients and the above
         return (plus - minus) / (2 * eps)
 
     def training_error(self, w: np.ndarray) -> float:
