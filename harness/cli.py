@@ -157,7 +157,8 @@ def show_command(
         raise HarnessError(f"unknown kind {kind!r}{close_matches(kind, kinds)}; known: {', '.join(KINDS)}")
     entry = _registry().entry(kinds[kind], name)
     params = [
-        {"name": p.name, "default": p.default, "type": p.kind.__name__, "allowed": _allowed(p), "doc": p.doc}
+        {"name": p.name, "default": p.default, "type": p.kind.__name__, "allowed": _allowed(p), "doc": p.doc,
+         "source": p.source}
         for p in entry.obj.parameters
     ]
     info = {"name": entry.name, "kind": entry.kind, "plugin": entry.plugin.name, "distribution": entry.plugin.distribution,
@@ -170,9 +171,9 @@ def show_command(
     _say(out_console, f"{entry.name} ({entry.kind[:-1]}, plugin {entry.plugin.name}, {entry.plugin.distribution} {entry.plugin.version})")
     _say(out_console, info["description"])
     if params:
-        table = Table("parameter", "default", "type", "allowed", "meaning")
+        table = Table("parameter", "default", "source", "type", "allowed", "meaning")
         for p in params:
-            table.add_row(p["name"], repr(p["default"]), p["type"], p["allowed"], p["doc"])
+            table.add_row(p["name"], repr(p["default"]), p["source"], p["type"], p["allowed"], p["doc"])
         out_console.print(table)
 
 

@@ -6,8 +6,8 @@ Each entry is exercised with small, bounded runs against a default partner (a pl
 `gd`, a decoder under `q-boxes`), through the same code paths `run` and `train` use, and checked:
 
 - interface: the class or object has what the guide requires (base class, attributes, methods);
-- parameters: defaults validate and construct; out-of-range, non-finite, mistyped and unknown
-  values are rejected with a one-line `HarnessError`;
+- parameters: defaults validate and construct (a default without a `source` is noted); out-of-range,
+  non-finite, mistyped and unknown values are rejected with a one-line `HarnessError`;
 - runs: a bounded run with the partner ends without an exception or an "error" stop, and its
   result document is valid;
 - determinism: a second run with the same seed gives the same document (timing fields aside);
@@ -48,7 +48,7 @@ from poleharness.errors import HarnessError, close_matches
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.nn.losses import LOSSES
 from poleharness.optimizer import Optimizer
-from poleharness.params import Param
+from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
 from poleharness.registry import KINDS, Entry, PluginInfo, Registry
 from poleharness.results import validate
@@ -265,7 +265,9 @@ class Subject:
             raise Failed("accepted bad values: " + ", ".join(accepted))
         if not params:
             return "no parameters; an unknown name is rejected"
-        return f"{len(params)} defaults valid; bad values and unknown names rejected"
+        unsourced = [p.name for p in params if p.source == UNSPECIFIED]
+        note = f"; no source for the default of {', '.join(unsourced)}" if unsourced else ""
+        return f"{len(params)} defaults valid; bad values and unknown names rejected{note}"
 
     @cached_property
     def first(self) -> dict[str, Any]:

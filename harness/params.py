@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -12,13 +13,46 @@ from poleharness.errors import HarnessError, unknown_name
 
 _KIND_WORDS = {float: "a number", int: "an integer", bool: "true or false", str: "a string"}
 
+#: Where a default comes from: the first word of `Param.source`, then ": " and the reference.
+#: - thesis: the thesis gives the value; the reference names its equation, table, section,
+#:   figure or appendix ("thesis: table 2.1", "thesis: eq 6.5").
+#: - authors: the original authors' choice, with the reference ("authors: Fahlman 1988").
+#: - tuned: chosen here by trying values; the reference names the seeds and how (which task
+#:   file, or that none was kept), and whether the seeds are among the reported ones.
+#: - harness: this harness's own choice where neither gives one (a safeguard, a tolerance, a
+#:   structural choice); the reference says why.
+SOURCES = ("thesis", "authors", "tuned", "harness")
+#: The source of a Param that does not give one (registration and `check plugin` note it).
+UNSPECIFIED = "unspecified"
+_SOURCE = re.compile(r"(?P<kind>[a-z]+): (?P<reference>\S.*)", re.DOTALL)
+_THESIS_PLACE = re.compile(r"\b(eqs?|tables?|sections?|figures?|appendix)\b", re.IGNORECASE)
+
+
+def source_problem(source: str) -> str | None:
+    """Why `source` is not a well-formed `Param.source`, or None if it is (see `SOURCES`)."""
+    if source == UNSPECIFIED:
+        return None
+    match = _SOURCE.fullmatch(source) if isinstance(source, str) else None
+    if match is None or match["kind"] not in SOURCES:
+        return f"source {source!r} is not 'KIND: reference' with KIND one of {', '.join(SOURCES)}"
+    kind, reference = match["kind"], match["reference"]
+    if kind == "thesis" and not _THESIS_PLACE.search(reference):
+        return f"source {source!r} names no equation, table, section, figure or appendix of the thesis"
+    if kind == "tuned" and "seed" not in reference:
+        return f"source {source!r} does not name the seeds it was tuned on"
+    return None
+
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: its default (often a thesis value), meaning, type and allowed range.
+    """One parameter: its default (often a thesis value), meaning, type and allowed range, and
+    where the default comes from.
 
     `low`/`high` bound the value (inclusive unless `low_open`/`high_open`); `choices` lists the
     allowed strings; `optional` lets the value be None (e.g. a quantity derived unless given).
+    `source` is "KIND: reference", KIND one of `SOURCES` ("thesis: table 2.1", "authors: Fahlman
+    1988", "tuned: seeds 0-7 ...", "harness: a safeguard ..."); a malformed one is refused here
+    (ValueError), and `UNSPECIFIED`, the default, is noted when an entry is registered.
     """
 
     name: str
@@ -31,6 +65,17 @@ class Param:
     high_open: bool = False
     choices: tuple[str, ...] | None = None
     optional: bool = False
+    source: str = UNSPECIFIED
+
+    def __post_init__(self) -> None:
+        problem = source_problem(self.source)
+        if problem is not None:
+            raise ValueError(f"parameter {self.name!r}: {problem}")
+
+    @property
+    def source_kind(self) -> str:
+        """The first word of `source`: one of `SOURCES`, or `UNSPECIFIED`."""
+        return self.source.partition(":")[0]
 
     def parse(self, text: str, owner: str) -> Any:
         """Convert the text of a command-line value to this parameter's type, then validate it."""

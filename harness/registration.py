@@ -8,7 +8,8 @@ one line; what `check` notes is legal and only reported.
 
 - every entry: a `name` (a non-empty string without surrounding blanks) and a `description`;
 - everything but a decoder: a `parameters` tuple of `poleharness.params.Param`, no name twice,
-  each default valid against its own Param; the entry callable (a class);
+  each default valid against its own Param; the entry callable (a class). A parameter without a
+  `source` (where its default comes from) is legal and noted;
 - a plant: `state_names` (distinct names), `starts` (names -> `poleharness.plant.Start`, fixed
   states as long as `state_names`), a `default_start` among them, `start()` and `session()`;
   a simulated plant (`poleharness.plant.SimulatedPlant`) also a `dt` parameter, `step_one`,
@@ -34,7 +35,7 @@ from typing import Any
 from poleharness.decoder import Decoder
 from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner, PolicySearchLearner
-from poleharness.params import Param
+from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
 
 
@@ -168,7 +169,13 @@ def check(kind: str, singular: str, obj: Any) -> Verdict:
         if not isinstance(obj, Decoder):
             verdict.problems.append("is not a poleharness.decoder.Decoder")
         return verdict
-    verdict.problems += _parameters(singular, name, getattr(obj, "parameters", None))
+    params = getattr(obj, "parameters", None)
+    verdict.problems += _parameters(singular, name, params)
+    if not verdict.problems:
+        unsourced = [p.name for p in params if p.source == UNSPECIFIED]
+        if unsourced:
+            verdict.notes.append(f"gives no source for the default of {', '.join(map(repr, unsourced))} "
+                                 "(Param's source: thesis, authors, tuned or harness)")
     if not callable(obj):
         verdict.problems.append("is not callable")
     _BY_KIND[kind](obj, verdict, _stubs())
