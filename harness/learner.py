@@ -89,8 +89,10 @@ class OnlineLearner(Learner):
 #: The regulator parameters every policy-search learner has (poleharness.regulator).
 REGULATOR_PARAMS = (
     Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1) or mlp",
-          kind=str, choices=("linear", "mlp")),
-    Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1, high=MAX_HIDDEN),
+          kind=str, choices=("linear", "mlp"),
+          source="thesis: figure 6.1 (the linear regulator; mlp is this harness's addition)"),
+    Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1, high=MAX_HIDDEN,
+          source="harness: the mlp regulator is this harness's; 5 as the thesis's default network (section 3.9.2)"),
 )
 
 

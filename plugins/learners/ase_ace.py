@@ -172,17 +172,25 @@ class AseAce(BoxesLearner):
     name = "ase-ace"
     description = __doc__
     parameters = BOXES_PARAMS + (
-        Param("delta", 0.9, "ASE trace decay delta, eq 2.18 (table 2.1)", low=0.0, high=1.0, high_open=True),
-        Param("alpha", 1000.0, "ASE learning rate alpha, eq 2.17 (table 2.1)", low=0.0, low_open=True),
-        Param("lambda", 0.8, "ACE trace decay lambda, eq 2.15 (table 2.1)", low=0.0, high=1.0, high_open=True),
-        Param("gamma", 0.95, "ACE discount gamma, eqs 2.14 and 2.16 (table 2.1)", low=0.0, high=1.0),
-        Param("beta", 0.5, "ACE learning rate beta, eq 2.14 (table 2.1)", low=0.0, low_open=True),
-        Param("noise", 0.01, "standard deviation of the Gaussian exploration noise, eq 2.11", low=0.0),
+        Param("delta", 0.9, "ASE trace decay delta, eq 2.18 (table 2.1)", low=0.0, high=1.0, high_open=True,
+              source="thesis: table 2.1"),
+        Param("alpha", 1000.0, "ASE learning rate alpha, eq 2.17 (table 2.1)", low=0.0, low_open=True,
+              source="thesis: table 2.1"),
+        Param("lambda", 0.8, "ACE trace decay lambda, eq 2.15 (table 2.1)", low=0.0, high=1.0, high_open=True,
+              source="thesis: table 2.1"),
+        Param("gamma", 0.95, "ACE discount gamma, eqs 2.14 and 2.16 (table 2.1)", low=0.0, high=1.0,
+              source="thesis: table 2.1"),
+        Param("beta", 0.5, "ACE learning rate beta, eq 2.14 (table 2.1)", low=0.0, low_open=True,
+              source="thesis: table 2.1"),
+        Param("noise", 0.01, "standard deviation of the Gaussian exploration noise, eq 2.11", low=0.0,
+              source="harness: eq 2.11 asks only for noise of 'small variance' and gives no value"),
         Param("reset_ace_traces", True, "also reset the ACE traces x_bar after a collapse (Barto et al.'s code; "
-              "the thesis resets only the ASE traces)", kind=bool),
+              "the thesis resets only the ASE traces)", kind=bool,
+              source="authors: Barto et al.'s published code (the thesis, section 2.3.4, resets only the ASE traces)"),
         Param("initial_weights", "zeros", "initial ASE weights: zeros, or random N(0, initial_sd^2)", kind=str,
-              choices=("zeros", "random")),
-        Param("initial_sd", 0.01, "standard deviation of random initial ASE weights", low=0.0),
+              choices=("zeros", "random"), source="authors: Barto et al.'s published code (all zeros)"),
+        Param("initial_sd", 0.01, "standard deviation of random initial ASE weights", low=0.0,
+              source="harness: used only with initial_weights=random, which neither the thesis nor the code uses"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

@@ -165,19 +165,23 @@ class BayesOpt(PolicySearchLearner):
     name = "bayesopt"
     description = __doc__
     parameters = REGULATOR_PARAMS + (
-        Param("box", 30.0, "EI is maximised over [-box, box]^n", low=1.0),
+        Param("box", 30.0, "EI is maximised over [-box, box]^n", low=1.0,
+              source="harness: EI's search box (table B.4's gains lie well inside it); bayesopt is not in the thesis"),
         Param("max_points", 100, "most points the GP fits: the best half and the most recent", kind=int, low=2,
-              high=MAX_POPULATION),
-        Param("xi", 0.01, "EI's improvement margin, in normalised log-duration units", low=0.0),
+              high=MAX_POPULATION, source="harness: caps the GP's cubic cost per trial"),
+        Param("xi", 0.01, "EI's improvement margin, in normalised log-duration units", low=0.0,
+              source="harness: a small improvement margin for EI"),
         Param("fit_restarts", 1, "random restarts of the likelihood maximisation per trial", kind=int, low=0,
-              high=MAX_POPULATION),
+              high=MAX_POPULATION,
+              source="harness: bounds each trial's likelihood fits (the previous optimum is always one start)"),
         Param("ei_samples", 1000, "random points in the box where EI is evaluated to choose starts", kind=int,
-              low=1, high=MAX_POPULATION),
+              low=1, high=MAX_POPULATION, source="harness: bounds each trial's EI screening"),
         Param("ei_starts", 5, "EI maximisation starts at the best of the random points", kind=int, low=0,
-              high=MAX_POPULATION),
+              high=MAX_POPULATION, source="harness: bounds each trial's EI maximisations"),
         Param("ei_best_starts", 5, "EI maximisation starts at the best points fitted", kind=int, low=1,
-              high=MAX_POPULATION),
-        Param("max_evals", 50, "evaluations allowed to each L-BFGS-B run", kind=int, low=1),
+              high=MAX_POPULATION, source="harness: bounds each trial's EI maximisations"),
+        Param("max_evals", 50, "evaluations allowed to each L-BFGS-B run", kind=int, low=1,
+              source="harness: bounds each L-BFGS-B run"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

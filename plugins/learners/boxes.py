@@ -15,8 +15,10 @@ from poleharness.params import Param
 
 #: Parameters every boxes learner has.
 BOXES_PARAMS = (
-    Param("decoder", "barto162", "state-space decoder (`poleharness list decoders`)", kind=str),
-    Param("force", 10.0, "magnitude of the bang-bang force, N (section 2.3.3)", low=0.0, low_open=True),
+    Param("decoder", "barto162", "state-space decoder (`poleharness list decoders`)", kind=str,
+          source="thesis: section 2.3.3 (the 162 boxes of Michie and Chambers; appendix D)"),
+    Param("force", 10.0, "magnitude of the bang-bang force, N (section 2.3.3)", low=0.0, low_open=True,
+          source="authors: Barto et al. 1983 (+-10 N; section 2.3.3 says only 'a fixed magnitude')"),
 )
 
 

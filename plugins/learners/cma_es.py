@@ -79,10 +79,12 @@ class CmaEs(PolicySearchLearner):
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("sigma0", 10.0, "initial step size (10: the scale of random search, section 6.3.1)", low=0.0,
-              low_open=True),
+              low_open=True,
+              source="harness: the scale of the thesis's random search (section 6.3.1); CMA-ES is not in the thesis"),
         Param("popsize", None, "population size (None: pycma's default 4 + floor(3 ln n))", kind=int, low=2,
-              high=MAX_POPULATION, optional=True),
-        Param("max_abs", 1e6, "proposals are clipped to [-max_abs, max_abs] (a safeguard)", low=0.0, low_open=True),
+              high=MAX_POPULATION, optional=True, source="authors: Hansen (pycma) default, 4 + floor(3 ln n)"),
+        Param("max_abs", 1e6, "proposals are clipped to [-max_abs, max_abs] (a safeguard)", low=0.0, low_open=True,
+              source="harness: a safeguard against non-finite proposals; pycma's samples stay far inside it"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

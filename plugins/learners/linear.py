@@ -24,12 +24,13 @@ class Linear(OnlineLearner):
     description = __doc__
     default_start = "perturbed-barto"
     parameters = (
-        Param("k_theta", -19.0, "gain on theta, N/rad (table B.4)"),
-        Param("k_theta_dot", -7.0, "gain on theta_dot, N s/rad (table B.4)"),
-        Param("k_x", 1.0, "gain on x, N/m (table B.4)"),
-        Param("k_x_dot", 2.0, "gain on x_dot, N s/m (table B.4)"),
-        Param("b", 0.0, "bias force, N"),
-        Param("bang", 0.0, "if > 0, output bang * sign(k.s + b), N (section 5.2)", low=0.0),
+        Param("k_theta", -19.0, "gain on theta, N/rad (table B.4)", source="thesis: table B.4"),
+        Param("k_theta_dot", -7.0, "gain on theta_dot, N s/rad (table B.4)", source="thesis: table B.4"),
+        Param("k_x", 1.0, "gain on x, N/m (table B.4)", source="thesis: table B.4"),
+        Param("k_x_dot", 2.0, "gain on x_dot, N s/m (table B.4)", source="thesis: table B.4"),
+        Param("b", 0.0, "bias force, N", source="harness: no bias (table B.4 gives only the four gains)"),
+        Param("bang", 0.0, "if > 0, output bang * sign(k.s + b), N (section 5.2)", low=0.0,
+              source="harness: off, a linear force; section 5.2's bang-bang output is an option"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

@@ -81,13 +81,15 @@ class Powell(GeneratorSearch):
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("sigma0", 1.0, "standard deviation of the N(0, sigma0^2) start (section 6.4); at most 1e300, so the "
-              "start is finite", low=0.0, low_open=True, high=1e300),
+              "start is finite", low=0.0, low_open=True, high=1e300,
+              source="thesis: section 6.4 (a unit-variance zero-mean Gaussian start)"),
         Param("ftol", 1e-6, "converged when an iteration's relative decrease "
-              "2(f_start - f_end)/(|f_start| + |f_end|) is at most ftol (NR powell's test)", low=0.0),
+              "2(f_start - f_end)/(|f_start| + |f_end|) is at most ftol (NR powell's test)", low=0.0,
+              source="harness: a convergence tolerance (NR powell's test; the thesis gives none)"),
         Param("line_tol", 2e-4, "Brent's fractional tolerance on the line coordinate (NR linmin's)",
-              low=0.0, low_open=True),
+              low=0.0, low_open=True, source="authors: Press et al. 1992 (NR linmin's TOL)"),
         Param("line_iterations", 100, "bracketing iterations, and Brent iterations, per line minimisation at most",
-              kind=int, low=1),
+              kind=int, low=1, source="authors: Press et al. 1992 (NR brent's ITMAX)"),
     )
 
     def _algorithm(self) -> Generator[np.ndarray, float, None]:

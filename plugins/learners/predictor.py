@@ -162,22 +162,37 @@ class RegularisedQuality(PredictedQuality):
 #: The parameters of the predictor, shared (some replaced) by `predictor-eb`.
 PARAMETERS = REGULATOR_PARAMS + (
     Param("predictor_hidden", 5, "log-sigmoid hidden nodes of the predictor network (6.5: 5, giving 36 "
-          "weights for the linear regulator)", kind=int, low=1, high=MAX_HIDDEN),
-    Param("gamma", 5e-4, "regularisation of the predicted quality, q~ = q - gamma/2 |p|^2 (eq 6.5)", low=0.0),
+          "weights for the linear regulator)", kind=int, low=1, high=MAX_HIDDEN,
+          source="thesis: section 6.5 (figure 6.8: 5 log-sigmoid hidden nodes, 36 weights)"),
+    Param("gamma", 5e-4, "regularisation of the predicted quality, q~ = q - gamma/2 |p|^2 (eq 6.5)", low=0.0,
+          source="thesis: eq 6.5 (section 6.3.5: gamma = 5e-4)"),
     Param("noise_sd", 1.0, "initial standard deviation of the noise added to the recorded log durations "
-          "before the start of a search is chosen (log units)", low=0.0),
+          "before the start of a search is chosen (log units)", low=0.0,
+          source="harness: section 6.3.5 gives the annealing schedule's form (the noise's variance decays "
+                 "exponentially), not its constants"),
     Param("noise_tau", 50.0, "time constant, in trials, of the noise's exponential decay: "
-          "sd(n) = noise_sd exp(-n / noise_tau)", low=0.0, low_open=True),
+          "sd(n) = noise_sd exp(-n / noise_tau)", low=0.0, low_open=True,
+          source="harness: section 6.3.5 gives the annealing schedule's form (the noise's variance decays "
+                 "exponentially), not its constants"),
     Param("weight_decay", 1e-2, "weight decay alpha of the predictor's training objective (eq 3.6)",
-          low=0.0, low_open=True),
+          low=0.0, low_open=True,
+          source="tuned: for predictor (predictor-eb inherits it) by a sweep on seeds 0-7 (1000 trials on barto; no "
+                 "task file, only the module docstring keeps it): 1e-4 and 1e-3 solved 6 and 5 of 8, 1e-2 and 1e-1 "
+                 "all 8. Seeds 0-7 are among the reported seeds (0-19 of policy-search-comparison.toml, 0-4 of "
+                 "fig6.8-predictor.toml), so the reported results are not held out. The thesis gives no value for the "
+                 "predictor (0.01 is figure 3.2's alpha)"),
     Param("train_optimizer", "bfgslnsrch", "optimizer (by registered name) retraining the predictor after "
-          "every trial", kind=str),
+          "every trial", kind=str, source="thesis: section 6.5 (figure 6.8: BFGS with lnsrch)"),
     Param("search_optimizer", "qp", "optimizer (by registered name) searching for the policy of greatest "
-          "predicted quality", kind=str),
-    Param("train_flops", 2e5, "flop budget of each retraining", low=0.0, low_open=True),
-    Param("search_flops", 5e4, "flop budget of each search", low=0.0, low_open=True),
+          "predicted quality", kind=str, source="thesis: section 6.3.5 (quickprop)"),
+    Param("train_flops", 2e5, "flop budget of each retraining", low=0.0, low_open=True,
+          source="harness: bounds each trial's retraining (about 8 BFGS iterations on 36 patterns)"),
+    Param("search_flops", 5e4, "flop budget of each search", low=0.0, low_open=True,
+          source="harness: bounds each trial's search (predictor: about 150 quickprop iterations; predictor-eb's 2e6, "
+                 "about 100 evaluations)"),
     Param("fd_step", 1e-5, "relative step of the search objective's central differences (its Hv; "
-          "predictor-eb's error-bar gradient), times 1 + |p|", low=0.0, low_open=True),
+          "predictor-eb's error-bar gradient), times 1 + |p|", low=0.0, low_open=True,
+          source="harness: a numerical step for central differences"),
 )
 
 

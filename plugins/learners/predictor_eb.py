@@ -120,7 +120,12 @@ class PredictorEb(Predictor):
         for p in PARAMETERS if p.name != "gamma"
     ) + (
         Param("alpha_eb", 0.01, "alpha of eq 8.1, q' = q exp(-alpha sigma^2 / 2), per squared log unit",
-              low=0.0),
+              low=0.0,
+              source="tuned: by a sweep on seeds 0-7 (1000 trials on barto, defaults otherwise; no task file, only "
+                     "the module docstring keeps it): alpha_eb = 0, 0.003, 0.01, 0.03, 0.1 and 1 balanced 1800 s on "
+                     "3, 7, 6, 4, 1 and 0 of 8. Seeds 0-7 are among the reported seeds (0-19 of policy-search-"
+                     "comparison.toml), so the reported results are not held out. The thesis gives no value (section "
+                     "8.1.1, eq 8.1: alpha 'with appropriate dimensions')"),
     )
 
     def quality(self, flops: FlopCounter) -> PredictedQuality:

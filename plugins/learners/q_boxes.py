@@ -191,12 +191,17 @@ class QBoxes(TwoActionBoxes):
     description = __doc__
     update = staticmethod(q_boxes_update)
     parameters = BOXES_PARAMS + (
-        Param("lambda", 0.8, "decay of the action occupancy traces (eq 2.15, table 2.2)", low=0.0, high=1.0, high_open=True),
-        Param("gamma", 0.95, "discount of the next merit (eqs 2.22-2.23, table 2.2)", low=0.0, high=1.0),
-        Param("beta", 0.5, "merit learning rate (eqs 2.22-2.23, table 2.2)", low=0.0, low_open=True),
-        Param("reset_traces", True, "zero both action traces after a collapse (Barto et al.'s code)", kind=bool),
+        Param("lambda", 0.8, "decay of the action occupancy traces (eq 2.15, table 2.2)", low=0.0, high=1.0, high_open=True,
+              source="thesis: table 2.2"),
+        Param("gamma", 0.95, "discount of the next merit (eqs 2.22-2.23, table 2.2)", low=0.0, high=1.0,
+              source="thesis: table 2.2"),
+        Param("beta", 0.5, "merit learning rate (eqs 2.22-2.23, table 2.2)", low=0.0, low_open=True,
+              source="thesis: table 2.2"),
+        Param("reset_traces", True, "zero both action traces after a collapse (Barto et al.'s code)", kind=bool,
+              source="authors: Barto et al.'s published code (as it resets its traces after a collapse)"),
         Param("p_prev", "current", "p(t-1): the previous merit re-read now (Barto et al.'s code) or as stored at t-1",
-              kind=str, choices=("current", "stored")),
+              kind=str, choices=("current", "stored"),
+              source="authors: Barto et al.'s published code (oldp re-read after the update, standard TD)"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

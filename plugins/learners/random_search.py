@@ -27,7 +27,7 @@ class RandomSearch(PolicySearchLearner):
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("sigma", 10.0, "standard deviation of every drawn parameter (section 6.3.1); at most 1e300, so "
-              "every draw is finite", low=0.0, low_open=True, high=1e300),
+              "every draw is finite", low=0.0, low_open=True, high=1e300, source="thesis: section 6.3.1"),
     )
 
     def propose(self) -> np.ndarray:

@@ -80,10 +80,12 @@ class Simplex(GeneratorSearch):
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("ftol", 1e-6, "converged when the relative spread of the vertex values "
-              "2|f_hi - f_lo|/(|f_hi| + |f_lo|) falls below ftol (NR amoeba's test)", low=0.0),
+              "2|f_hi - f_lo|/(|f_hi| + |f_lo|) falls below ftol (NR amoeba's test)", low=0.0,
+              source="harness: a convergence tolerance (NR amoeba's test; the thesis gives none)"),
         Param("xtol", 1e-10, "converged rather than degenerate: a move is not made when the smallest "
               "singular value of the edge matrix would be <= xtol * max(1, largest |coordinate|)",
-              low=0.0, low_open=True),
+              low=0.0, low_open=True,
+              source="harness: a numerical tolerance telling a converged simplex from a degenerate one"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides: Any) -> None:

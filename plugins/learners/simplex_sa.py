@@ -42,8 +42,11 @@ class SimplexSA(Simplex):
     description = __doc__
     parameters = Simplex.parameters + (
         Param("block", 10, "iterations, counted in trials as amebsa counts them, at each temperature "
-              "(the thesis: 10 and 20)", kind=int, low=1),
-        Param("t0", 1.0, "temperature multiplier: T = t0 exp(-i) after i blocks (the thesis: 1)", low=0.0),
+              "(the thesis: 10 and 20)", kind=int, low=1,
+              source="thesis: section 6.3.4 and figure 6.6 (blocks of 10 and 20), but counted here in trials, as "
+                     "amebsa counts them, where figure 6.6 says iterations"),
+        Param("t0", 1.0, "temperature multiplier: T = t0 exp(-i) after i blocks (the thesis: 1)", low=0.0,
+              source="thesis: section 6.3.4 (T = exp(-i))"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides: Any) -> None:

@@ -77,10 +77,14 @@ class WatkinsQ(TwoActionBoxes):
     description = __doc__
     update = staticmethod(watkins_update)
     parameters = BOXES_PARAMS + (
-        Param("alpha", 0.5, "learning rate of eq 2.19", low=0.0, high=1.0, low_open=True),
-        Param("discount", 0.95, "cost discount of eq 2.19 (the thesis's lambda there)", low=0.0, high=1.0),
-        Param("epsilon", 0.0, "probability of a uniformly random action (epsilon-greedy)", low=0.0, high=1.0),
-        Param("q0", 0.0, "initial cost-to-go of every (box, action)"),
+        Param("alpha", 0.5, "learning rate of eq 2.19", low=0.0, high=1.0, low_open=True,
+              source="thesis: table 2.2 (its beta, taken as eq 2.19's learning rate)"),
+        Param("discount", 0.95, "cost discount of eq 2.19 (the thesis's lambda there)", low=0.0, high=1.0,
+              source="thesis: table 2.2 (its gamma, taken as eq 2.19's discount lambda)"),
+        Param("epsilon", 0.0, "probability of a uniformly random action (epsilon-greedy)", low=0.0, high=1.0,
+              source="harness: greedy; section 2.4 gives no exploration rate"),
+        Param("q0", 0.0, "initial cost-to-go of every (box, action)",
+              source="harness: every cost-to-go starts at 0, as the merits of q-boxes"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

@@ -61,11 +61,11 @@ class DeltaBarDelta(Optimizer):
     description = __doc__
     parameters = (
         Param("phi", 0.1, "fraction by which a step size shrinks on disagreement (eq 3.56)",
-              low=0.0, high=1.0, high_open=True),
+              low=0.0, high=1.0, high_open=True, source="thesis: section 3.8.1"),
         Param("theta", 0.7, "weight of the past in the gradient average delta-bar (eq 3.57)",
-              low=0.0, high=1.0, high_open=True),
+              low=0.0, high=1.0, high_open=True, source="thesis: section 3.8.1"),
         Param("kappa", 1.0, "step-size increment on agreement (eq 3.56), a multiple of eq 3.17's default step",
-              low=0.0),
+              low=0.0, source="thesis: section 3.8.1 (kappa is the initial step of eq 3.17)"),
     )
 
     def iterate(self, objective: Objective, w0: np.ndarray) -> Iterator[tuple[np.ndarray, float]]:

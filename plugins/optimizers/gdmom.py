@@ -13,7 +13,8 @@ from poleharness.budget import axpy
 from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
 
-ALPHA = (Param("alpha", 0.9, "momentum term alpha (section 3.6.3)", low=0.0, high=1.0, high_open=True),)
+ALPHA = (Param("alpha", 0.9, "momentum term alpha (section 3.6.3)", low=0.0, high=1.0, high_open=True,
+               source="thesis: eq 3.20 (section 3.6.3)"),)
 
 
 class Momentum(Optimizer):

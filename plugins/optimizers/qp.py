@@ -95,12 +95,14 @@ class Quickprop(Optimizer):
     name = "qp"
     description = __doc__
     parameters = (
-        Param("mu", 1.75, "maximum growth factor of a weight's change (section 3.8.3)", low=0.0, low_open=True),
+        Param("mu", 1.75, "maximum growth factor of a weight's change (section 3.8.3)", low=0.0, low_open=True,
+              source="thesis: section 3.8.3"),
         Param("eta", 1.0, "step of the gradient term (eq 3.61), a multiple of eq 3.17's default step",
-              low=0.0, low_open=True),
+              low=0.0, low_open=True, source="thesis: eq 3.61 (the default step of eq 3.17)"),
         Param("gradient_term", "fahlman", "where the gradient term is added: 'fahlman' where g(i) dw(i-1) < 0 "
               "(Fahlman 1988), 'printed' where g(i) g(i-1) < 0 (eq 3.61); both also where dw(i-1) = 0",
-              kind=str, choices=GRADIENT_TERMS),
+              kind=str, choices=GRADIENT_TERMS,
+              source="authors: Fahlman 1988 (eq 3.61 as printed never moves from a zero start)"),
     )
 
     def iterate(self, objective: Objective, w0: np.ndarray) -> Iterator[tuple[np.ndarray, float]]:

@@ -69,11 +69,13 @@ class RProp(Optimizer):
     description = __doc__
     parameters = (
         Param("eta_plus", 1.2, "growth factor of a step size while the gradient keeps its sign (eq 3.58)",
-              low=1.0),
+              low=1.0, source="thesis: eq 3.58"),
         Param("eta_minus", 0.5, "shrink factor of a step size when the gradient changes sign (eq 3.58)",
-              low=0.0, high=1.0, low_open=True),
-        Param("eta_max", 1.0, "largest step size (eq 3.58)", low=0.0, low_open=True),
-        Param("eta_min", 1e-7, "smallest step size (eq 3.58)", low=0.0, low_open=True),
+              low=0.0, high=1.0, low_open=True, source="thesis: eq 3.58"),
+        Param("eta_max", 1.0, "largest step size (eq 3.58)", low=0.0, low_open=True,
+              source="thesis: section 3.8.2 (eq 3.58's eta_max = 1)"),
+        Param("eta_min", 1e-7, "smallest step size (eq 3.58)", low=0.0, low_open=True,
+              source="thesis: section 3.8.2 (eq 3.58's eta_min = 1e-7)"),
     )
 
     def __init__(self, **overrides: Any) -> None:

@@ -46,17 +46,18 @@ from poleharness.params import Param
 
 #: The parameters scg and scgrbp share.
 SCALING = (
-    Param("lambda1", 1e-6, "initial scale lambda(1) (section 3.7.2)", low=0.0, low_open=True),
+    Param("lambda1", 1e-6, "initial scale lambda(1) (section 3.7.2)", low=0.0, low_open=True,
+          source="thesis: section 3.7.2"),
     Param("lambda_update", "moller", "scale update: Møller's paper or eq 3.47 as printed (see the description)",
-          kind=str, choices=("moller", "thesis")),
+          kind=str, choices=("moller", "thesis"), source="authors: Møller 1993"),
     Param("restart", None, "restart with p = r every this many iterations (default: the number of weights)",
-          kind=int, low=1, optional=True),
+          kind=int, low=1, optional=True, source="authors: Møller 1993 (p = r every n_w iterations)"),
 )
 DIFFERENCE = (
     Param("sigma", 1e-4, "difference step scale sigma of eqs 3.48-3.49 (0 < sigma <= 1e-4)",
-          low=0.0, low_open=True, high=1e-4),
+          low=0.0, low_open=True, high=1e-4, source="thesis: eq 3.49 (0 < sigma <= 1e-4: its upper end)"),
     Param("sigma_scale", "norm", "sigma_k = sigma/|p| (norm, Møller) or sigma/p^T p (squared_norm, eq 3.49)",
-          kind=str, choices=("norm", "squared_norm")),
+          kind=str, choices=("norm", "squared_norm"), source="authors: Møller 1993 (sigma/|p|)"),
 )
 
 

@@ -80,21 +80,25 @@ UPDATES = {"dfp": (dfp_update, dfp_update_flops), "bfgs": (bfgs_update, bfgs_upd
 
 COMMON = (
     Param("first_step", "newton", "the first step: newton (-g, B = I) or eq3.17 (-g scaled to eq 3.17's "
-          "default step)", kind=str, choices=("newton", "eq3.17")),
+          "default step)", kind=str, choices=("newton", "eq3.17"),
+          source="authors: Press et al. 1992 (dfpmin starts from B = I)"),
     Param("eps", float(np.finfo(np.float64).eps), "skip the update unless s.d > sqrt(eps |s|^2 |d|^2)",
-          low=0.0, high=1.0),
+          low=0.0, high=1.0,
+          source="authors: Press et al. 1992 (dfpmin's curvature test, at float64's machine epsilon)"),
 )
 LNSRCH = (
     Param("stpmx", 100.0, "lnsrch's longest step, times max(|w(1)|, n) (dfpmin's STPMX)",
-          low=0.0, low_open=True),
+          low=0.0, low_open=True, source="authors: Press et al. 1992 (dfpmin's STPMX)"),
     Param("alf", 1e-4, "lnsrch's sufficient-decrease fraction",
-          low=0.0, high=1.0, low_open=True, high_open=True),
+          low=0.0, high=1.0, low_open=True, high_open=True, source="authors: Press et al. 1992 (lnsrch's ALF)"),
     Param("tolx", 1e-7, "lnsrch fails when the step changes no weight by this fraction",
-          low=0.0, low_open=True),
+          low=0.0, low_open=True, source="authors: Press et al. 1992 (lnsrch's TOLX)"),
 )
 LINMIN = (
-    Param("tol", 2e-4, "linmin's fractional tolerance on the step along p (Brent)", low=0.0, low_open=True),
-    Param("max_iterations", 100, "linmin's limit on bracketing and on Brent iterations", kind=int, low=1),
+    Param("tol", 2e-4, "linmin's fractional tolerance on the step along p (Brent)", low=0.0, low_open=True,
+          source="authors: Press et al. 1992 (linmin's TOL)"),
+    Param("max_iterations", 100, "linmin's limit on bracketing and on Brent iterations", kind=int, low=1,
+          source="authors: Press et al. 1992 (brent's ITMAX)"),
 )
 #: The parameters of each line search's variants.
 PARAMETERS = {"lnsrch": COMMON + LNSRCH, "linmin": COMMON + LINMIN}

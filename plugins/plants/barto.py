@@ -105,22 +105,28 @@ _STARTS = MappingProxyType(
 )
 
 
-def _parameters(m: float, mu_p: float, mu_r: float) -> tuple[Param, ...]:
+def _parameters(m: float, mu_p: float, mu_r: float, m_source: str) -> tuple[Param, ...]:
     """The parameters, each in a physically sensible range that keeps the equations finite
     (combinations that still make a constant non-finite are refused by `CartPole.packed`)."""
     return (
-        Param("g", 9.81, "gravity, m/s^2 (table B.3); up to 100", low=0.0, low_open=True, high=100.0),
-        Param("M", 1.0, "trolley mass, kg (table B.3); up to 1000", low=0.0, low_open=True, high=1000.0),
+        Param("g", 9.81, "gravity, m/s^2 (table B.3); up to 100", low=0.0, low_open=True, high=100.0,
+              source="thesis: table B.3"),
+        Param("M", 1.0, "trolley mass, kg (table B.3); up to 1000", low=0.0, low_open=True, high=1000.0,
+              source="thesis: table B.3"),
         Param("m", m, "pendulum mass, kg (table B.3; see the module note on 0.1 kg); up to 1000", low=0.0,
-              low_open=True, high=1000.0),
+              low_open=True, high=1000.0, source=m_source),
         Param("l", 0.5, "pivot to pendulum centre of mass, m (table B.3); up to 100", low=0.0, low_open=True,
-              high=100.0),
+              high=100.0, source="thesis: table B.3 (printed '0.5 kg': 0.5 m)"),
         Param("I", None, "pendulum moment of inertia about its centre, kg m^2; m l^2/3 unless given; up to 1e7",
-              low=0.0, high=1e7, optional=True),
-        Param("mu_p", mu_p, "pivot friction, kg m^2/s (table B.3); up to 1e4", low=0.0, high=1e4),
-        Param("mu_r", mu_r, "rolling friction, N (table B.3); up to 1e4", low=0.0, high=1e4),
-        Param("dt", 0.02, "Euler integration step, s (table B.3); at most 1 s", low=0.0, low_open=True, high=1.0),
-        Param("friction", "thesis", "friction model: thesis (eqs B.23-B.24) or florian (Florian 2007)", kind=str, choices=tuple(_FRICTION)),
+              low=0.0, high=1e7, optional=True, source="thesis: table B.3 (m l^2/3)"),
+        Param("mu_p", mu_p, "pivot friction, kg m^2/s (table B.3); up to 1e4", low=0.0, high=1e4,
+              source="thesis: table B.3"),
+        Param("mu_r", mu_r, "rolling friction, N (table B.3); up to 1e4", low=0.0, high=1e4,
+              source="thesis: table B.3"),
+        Param("dt", 0.02, "Euler integration step, s (table B.3); at most 1 s", low=0.0, low_open=True, high=1.0,
+              source="thesis: table B.3"),
+        Param("friction", "thesis", "friction model: thesis (eqs B.23-B.24) or florian (Florian 2007)", kind=str, choices=tuple(_FRICTION),
+              source="thesis: eqs B.23-B.24 (with mu_p for eq B.23's mu_r, see the module note)"),
     )
 
 
@@ -186,7 +192,8 @@ class Barto(CartPole):
 
     name = "barto"
     description = __doc__
-    parameters = _parameters(m=0.1, mu_p=2e-6, mu_r=5e-4)
+    parameters = _parameters(m=0.1, mu_p=2e-6, mu_r=5e-4,
+                             m_source="authors: Barto et al. 1983 (table B.3 prints 1.0 kg, a slip: see the module note)")
 
 
 class Geva(CartPole):
@@ -194,7 +201,7 @@ class Geva(CartPole):
 
     name = "geva"
     description = __doc__
-    parameters = _parameters(m=0.1, mu_p=0.0, mu_r=0.0)
+    parameters = _parameters(m=0.1, mu_p=0.0, mu_r=0.0, m_source="thesis: table B.3 (Geva)")
     theta_limit_deg = 90.0
 
 

@@ -34,8 +34,9 @@ class Classify(TrainingTask):
     default_connectivity = "full"
     default_max_flops = 1e8
     parameters = (
-        Param("per_class", 100, "points drawn from each class", kind=int, low=1, high=MAX_PATTERNS // 3),
-        Param("data_seed", 0, "seed of the sample", kind=int, low=0),
+        Param("per_class", 100, "points drawn from each class", kind=int, low=1, high=MAX_PATTERNS // 3,
+              source="harness: section 3.9.1 does not give the number of points"),
+        Param("data_seed", 0, "seed of the sample", kind=int, low=0, source="harness: a fixed sample"),
     )
 
     def data(self):

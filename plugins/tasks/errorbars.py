@@ -31,14 +31,19 @@ class ErrorBars(TrainingTask):
     description = __doc__
     default_max_flops = 1e7
     parameters = (
-        Param("points", 40, "samples, spread evenly over [-3, -gap] and [gap, 3]", kind=int, low=2, high=MAX_PATTERNS),
-        Param("gap", 1.0, "half-width of the gap around 0 with no data", low=0.0, high=3.0, high_open=True),
+        Param("points", 40, "samples, spread evenly over [-3, -gap] and [gap, 3]", kind=int, low=2, high=MAX_PATTERNS,
+              source="harness: figure 3.2 gives no number of points"),
+        Param("gap", 1.0, "half-width of the gap around 0 with no data", low=0.0, high=3.0, high_open=True,
+              source="harness: figure 3.2 shows a gap but gives no width"),
         # noise^2 underflows to 0 below ~1e-154 (beta = 1/0), and the misfit's scale beta grows as
         # 1/noise^2: from 1e-4 (beta <= 1e8) the misfit, its Hessian and the error bars stay finite.
-        Param("noise", 0.05, "standard deviation of the target noise; beta = 1/noise^2 (eq 3.6)", low=1e-4, high=10.0),
-        Param("alpha", 0.01, "weight-decay coefficient of the misfit (eq 3.6)", low=0.0, low_open=True, high=1e6),
-        Param("reach", 5.0, "error bars are evaluated on [-reach, reach]", low=3.0, low_open=True, high=100.0),
-        Param("data_seed", 0, "seed of the noise", kind=int, low=0),
+        Param("noise", 0.05, "standard deviation of the target noise; beta = 1/noise^2 (eq 3.6)", low=1e-4, high=10.0,
+              source="harness: figure 3.2 gives no noise level"),
+        Param("alpha", 0.01, "weight-decay coefficient of the misfit (eq 3.6)", low=0.0, low_open=True, high=1e6,
+              source="thesis: figure 3.2 (all decay terms alpha = 0.01)"),
+        Param("reach", 5.0, "error bars are evaluated on [-reach, reach]", low=3.0, low_open=True, high=100.0,
+              source="harness: where figure 3.2's error bars diverge, beyond the data"),
+        Param("data_seed", 0, "seed of the noise", kind=int, low=0, source="harness: a fixed sample"),
     )
 
     def data(self):

@@ -107,8 +107,9 @@ class Munro(TrainingTask):
     parameters = (
         # network 2 is fitted by scipy's BFGS when the task is made, outside the flop budget: kept small
         Param("model_hidden", 5, "hidden nodes of network 2, the frozen sine network (figure 3.24); up to 50",
-              kind=int, low=1, high=50),
-        Param("model_seed", 0, "seed of network 2's initial weights", kind=int, low=0),
+              kind=int, low=1, high=50, source="thesis: figure 3.24 (a 1-5-1 network)"),
+        Param("model_seed", 0, "seed of network 2's initial weights", kind=int, low=0,
+              source="harness: a fixed network 2"),
     )
 
     def __init__(self, **overrides: Any) -> None:

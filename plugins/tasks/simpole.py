@@ -25,13 +25,19 @@ class SimPole(TrainingTask):
     name = "simpole"
     description = __doc__
     parameters = (
-        Param("patterns", 270, "number of state/force samples", kind=int, low=1, high=MAX_PATTERNS),
-        Param("theta_max_deg", 12.0, "theta drawn from U(-max, max), degrees; up to 180", low=0.0, low_open=True, high=180.0),
-        Param("theta_dot_max", 2.0, "theta_dot from U(-max, max), rad/s; up to 100", low=0.0, low_open=True, high=100.0),
-        Param("x_max", 2.4, "x from U(-max, max), m; up to 100", low=0.0, low_open=True, high=100.0),
-        Param("x_dot_max", 2.0, "x_dot from U(-max, max), m/s; up to 100", low=0.0, low_open=True, high=100.0),
-        Param("force_max", 10.0, "force from U(-max, max), N; up to 1000", low=0.0, low_open=True, high=1000.0),
-        Param("data_seed", 0, "seed of the sample", kind=int, low=0),
+        Param("patterns", 270, "number of state/force samples", kind=int, low=1, high=MAX_PATTERNS,
+              source="thesis: section 3.9.1 (270 input/target pairs)"),
+        Param("theta_max_deg", 12.0, "theta drawn from U(-max, max), degrees; up to 180", low=0.0, low_open=True, high=180.0,
+              source="harness: the plant's bounds (table B.2); section 3.9.1 says only 'random positions'"),
+        Param("theta_dot_max", 2.0, "theta_dot from U(-max, max), rad/s; up to 100", low=0.0, low_open=True, high=100.0,
+              source="harness: about the range a balancing trial visits; section 3.9.1 gives none"),
+        Param("x_max", 2.4, "x from U(-max, max), m; up to 100", low=0.0, low_open=True, high=100.0,
+              source="harness: the plant's bounds (table B.2); section 3.9.1 says only 'random positions'"),
+        Param("x_dot_max", 2.0, "x_dot from U(-max, max), m/s; up to 100", low=0.0, low_open=True, high=100.0,
+              source="harness: about the range a balancing trial visits; section 3.9.1 gives none"),
+        Param("force_max", 10.0, "force from U(-max, max), N; up to 1000", low=0.0, low_open=True, high=1000.0,
+              source="harness: the bang-bang force's magnitude (10 N); section 3.9.1 gives none"),
+        Param("data_seed", 0, "seed of the sample", kind=int, low=0, source="harness: a fixed sample"),
     )
 
     def data(self):
