@@ -81,10 +81,14 @@ class IceAse(OnlineLearner):
     description = "An associative search element over the raw state: a linear unit with exploration noise"
     default_start = "random"
     parameters = (
-        Param("alpha", 50.0, "learning rate alpha (eq 2.17)", low=0.0, low_open=True),
-        Param("delta", 0.9, "trace decay delta (eq 2.18)", low=0.0, high=1.0, high_open=True),
-        Param("noise", 0.01, "standard deviation sigma of the exploration noise (eq 2.11)", low=0.0),
-        Param("force", 10.0, "magnitude of the bang-bang force, N", low=0.0, low_open=True),
+        Param("alpha", 50.0, "learning rate alpha (eq 2.17)", low=0.0, low_open=True,
+              source="harness: this example's choice (table 2.1's 1000 is for 162 boxes)"),
+        Param("delta", 0.9, "trace decay delta (eq 2.18)", low=0.0, high=1.0, high_open=True,
+              source="thesis: table 2.1"),
+        Param("noise", 0.01, "standard deviation sigma of the exploration noise (eq 2.11)", low=0.0,
+              source="harness: eq 2.11 asks only for small variance"),
+        Param("force", 10.0, "magnitude of the bang-bang force, N", low=0.0, low_open=True,
+              source="authors: Barto et al. 1983"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

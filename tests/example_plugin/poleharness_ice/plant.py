@@ -66,11 +66,11 @@ class Ice(SimulatedPlant):
     name = "ice"
     description = "Cart-pole on ice: the frictionless cart-pole (eqs B.23-B.24 without friction)"
     parameters = (
-        Param("g", 9.81, "gravity, m/s^2", low=0.0, low_open=True),
-        Param("M", 1.0, "cart mass, kg", low=0.0, low_open=True),
-        Param("m", 0.1, "pole mass, kg", low=0.0, low_open=True),
-        Param("l", 0.5, "pivot to the pole's centre of mass, m", low=0.0, low_open=True),
-        Param("dt", 0.02, "Euler integration step, s", low=0.0, low_open=True, high=1.0),
+        Param("g", 9.81, "gravity, m/s^2", low=0.0, low_open=True, source="thesis: table B.3"),
+        Param("M", 1.0, "cart mass, kg", low=0.0, low_open=True, source="thesis: table B.3"),
+        Param("m", 0.1, "pole mass, kg", low=0.0, low_open=True, source="authors: Barto et al. 1983"),
+        Param("l", 0.5, "pivot to the pole's centre of mass, m", low=0.0, low_open=True, source="thesis: table B.3"),
+        Param("dt", 0.02, "Euler integration step, s", low=0.0, low_open=True, high=1.0, source="thesis: table B.3"),
     )
     state_names = ("theta", "theta_dot", "x", "x_dot")
     starts = STARTS

@@ -52,8 +52,10 @@ class IceRig(Plant):
     name = "ice-rig"
     description = "A rig stand-in driven only through its session: the ice cart-pole with a saturating actuator"
     parameters = (
-        Param("dt", 0.02, "control period of the link, s (50 Hz)", low=0.0, low_open=True, high=1.0),
-        Param("force_limit", 10.0, "the actuator's largest force, N", low=0.0, low_open=True),
+        Param("dt", 0.02, "control period of the link, s (50 Hz)", low=0.0, low_open=True, high=1.0,
+              source="harness: the rig's 50 Hz link"),
+        Param("force_limit", 10.0, "the actuator's largest force, N", low=0.0, low_open=True,
+              source="harness: the actuator's range"),
     )
     state_names = ("theta", "theta_dot", "x", "x_dot")
     starts = STARTS

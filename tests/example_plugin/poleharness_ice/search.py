@@ -25,9 +25,12 @@ class OnePlusOne(PolicySearchLearner):
     name = "one-plus-one"
     description = "A (1+1) evolution strategy on the regulator's parameters, with the 1/5 success rule"
     parameters = REGULATOR_PARAMS + (
-        Param("sigma", 5.0, "initial step size of a child", low=0.0, low_open=True, high=1e100),
-        Param("grow", 1.5, "step-size factor after a success (grow^(-1/4) after a failure)", low=1.0, low_open=True),
-        Param("sigma_min", 1e-3, "the search has converged when the step size falls below this", low=0.0),
+        Param("sigma", 5.0, "initial step size of a child", low=0.0, low_open=True, high=1e100,
+              source="harness: this example's choice"),
+        Param("grow", 1.5, "step-size factor after a success (grow^(-1/4) after a failure)", low=1.0, low_open=True,
+              source="harness: this example's choice"),
+        Param("sigma_min", 1e-3, "the search has converged when the step size falls below this", low=0.0,
+              source="harness: a convergence tolerance"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

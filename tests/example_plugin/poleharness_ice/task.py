@@ -17,7 +17,8 @@ class Saddle(TrainingTask):
 
     name = "saddle"
     description = "Regression of the saddle t = x1 x2 on a grid over [-1, 1]^2"
-    parameters = (Param("points", 7, "grid points per axis", kind=int, low=2, high=40),)
+    parameters = (Param("points", 7, "grid points per axis", kind=int, low=2, high=40,
+                        source="harness: a grid small enough for a quick check"),)
     default_max_flops = 1e6
 
     def data(self) -> tuple[np.ndarray, np.ndarray]:
