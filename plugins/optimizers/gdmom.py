@@ -14,7 +14,7 @@ from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
 
 ALPHA = (Param("alpha", 0.9, "momentum term alpha (section 3.6.3)", low=0.0, high=1.0, high_open=True,
-               source="thesis: eq 3.20 (section 3.6.3)"),)
+               source="thesis: eq 3.20 (section 3.6.3; 0.9 for gdmom and gdmomB in sections 3.9.3-3.9.4)"),)
 
 
 class Momentum(Optimizer):

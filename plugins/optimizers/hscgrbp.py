@@ -31,7 +31,7 @@ from poleharness.params import Param
 RESTART = Param(
     "restart", None, "restart the directions with v = -g after this many iterations (default: the number of weights)",
     kind=int, low=1, optional=True,
-    source="thesis: section 3.7.1 (restarted when as many steps as weights have not reached the minimum)",
+    source="thesis: section 3.7.1 (restarted after as many steps as there are weights)",
 )
 
 
