@@ -183,7 +183,8 @@ class AseAce(BoxesLearner):
         Param("beta", 0.5, "ACE learning rate beta, eq 2.14 (table 2.1)", low=0.0, low_open=True,
               source="thesis: table 2.1"),
         Param("noise", 0.01, "standard deviation of the Gaussian exploration noise, eq 2.11", low=0.0,
-              source="harness: eq 2.11 asks only for noise of 'small variance' and gives no value"),
+              source="authors: Barto et al. 1983 (sigma = 0.01, as the CODECHECK translation of their paper has it; "
+                     "eq 2.11 asks only for 'small variance')"),
         Param("reset_ace_traces", True, "also reset the ACE traces x_bar after a collapse (Barto et al.'s code; "
               "the thesis resets only the ASE traces)", kind=bool,
               source="authors: Barto et al.'s published code (the thesis, section 2.3.4, resets only the ASE traces)"),
