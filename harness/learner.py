@@ -88,8 +88,9 @@ class OnlineLearner(Learner):
 
 #: The regulator parameters every policy-search learner has (poleharness.regulator).
 REGULATOR_PARAMS = (
-    Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1) or mlp",
-          kind=str, choices=("linear", "mlp")),
+    Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1), mlp, or partial "
+          "(linear in the current and previous theta and x, no velocities: section 8.1.2)",
+          kind=str, choices=("linear", "mlp", "partial")),
     Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1, high=MAX_HIDDEN),
 )
 
@@ -115,7 +116,7 @@ class PolicySearchLearner(Learner):
         **overrides: Any,
     ) -> None:
         super().__init__(plant, rng, flops, registry, **overrides)
-        self.regulator = Regulator(self.params["regulator"], self.params["hidden"], len(plant.state_names))
+        self.regulator = Regulator.for_plant(self.params["regulator"], self.params["hidden"], plant.state_names)
         self.converged = False
 
     @property

@@ -2,7 +2,15 @@
 
 `linear`: u = k.s + b, four gains and a bias, five parameters (figure 6.1; the `linear`
 learner's regulator too). `mlp`: one hidden layer of tanh nodes and a linear output, the
-poleharness.nn weight layout (biases as weights), `hidden` settable. A trial holds the parameters
+poleharness.nn weight layout (biases as weights), `hidden` settable. `partial`: incomplete state
+information (section 8.1.2, "the current and previous values of the pendulum angle θ and trolley
+position x"): u = k.(θ_t, x_t, θ_{t-1}, x_{t-1}) + b, no velocities, five parameters on the cart-pole
+(the gains in that order, then the bias). "Previous" is the state one control step (dt, 0.02 s)
+earlier; at a trial's first step there is none, and the regulator sees the start state as its own
+previous (as if the plant had rested there a step), so a start at rest shows no motion. The force
+law is the `linear` regulator's: continuous, unclipped (eq 6.1 without the bang-bang sign; the
+plant takes the force as it is). The observed variables are the plant's state variables that are
+not velocities (names not ending in `_dot`: θ and x on the cart-pole). A trial holds the parameters
 fixed (section 6.3.5) and runs compiled on a simulated plant's `step_one` until a collapse (the
 state leaves the bounds, or a NaN/infinite force makes it NaN) or `max_steps`; on a live plant,
 or a simulated one whose `step_one` is plain Python, the same regulator runs step by step through
@@ -18,6 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from poleharness.budget import FlopCounter, dot
+from poleharness.errors import HarnessError
 from poleharness.nn.network import Network
 from poleharness.plant import SimulatedPlant, outside
 
@@ -57,6 +66,39 @@ def linear_trials(step_one, p, bounds, gains, bias, bang, starts, max_steps):
 
 
 @njit(cache=True)
+def partial_force(gains: np.ndarray, bias: float, observed: np.ndarray, state, previous) -> float:
+    """u = k.(s[observed], previous[observed]) + b: the `partial` regulator's force, in that order
+    (`state`, `previous` arrays or tuples of the full state; `observed` their indices)."""
+    n = len(observed)
+    v = bias
+    for i in range(n):
+        v += gains[i] * state[observed[i]]
+    for i in range(n):
+        v += gains[n + i] * previous[observed[i]]
+    return v
+
+
+@njit  # not cached, as linear_trial
+def partial_trial(step_one, p, bounds, gains, bias, observed, state, max_steps):
+    """One whole trial under `partial_force`, the start state standing for the previous state at
+    the first step: (steps taken, collapsed, final state)."""
+    previous = state
+    for steps in range(1, max_steps + 1):
+        u = partial_force(gains, bias, observed, state, previous)
+        previous = state
+        state = step_one(state, u, p)
+        if outside(state, bounds):
+            return steps, True, state
+    return max_steps, False, state
+
+
+def positions(state_names: tuple[str, ...]) -> tuple[int, ...]:
+    """Indices of the state variables the `partial` regulator sees: those that are not velocities
+    (names not ending in `_dot`), θ and x on the cart-pole."""
+    return tuple(i for i, name in enumerate(state_names) if not name.endswith("_dot"))
+
+
+@njit(cache=True)
 def mlp_force(w1: np.ndarray, w2: np.ndarray, state) -> float:
     """u = W2 [tanh(W1 [s, 1]), 1]: one hidden tanh layer, a linear output."""
     u = w2[0, w2.shape[1] - 1]
@@ -83,40 +125,67 @@ def mlp_trial(step_one, p, bounds, w1, w2, state, max_steps):
 class Regulator:
     """A parametrised regulator for a plant with `n_state` state variables."""
 
-    kind: str = "linear"  # linear or mlp
+    kind: str = "linear"  # linear, mlp or partial
     hidden: int = 5
     n_state: int = 4
+    #: The state variables `partial` sees (`positions` of the plant's names; the cart-pole's θ, x).
+    observed: tuple[int, ...] = (0, 2)
 
     @property
     def network(self) -> Network:
         return Network(self.n_state, self.hidden, 1)
 
+    @classmethod
+    def for_plant(cls, kind: str, hidden: int, state_names: tuple[str, ...]) -> Regulator:
+        """The regulator for a plant with these state variables (`partial` needs one that is not a
+        velocity)."""
+        observed = positions(state_names)
+        if kind == "partial" and not observed:
+            raise HarnessError(f"regulator 'partial' sees the state variables that are not velocities (names not "
+                               f"ending in _dot), and this plant has none: {', '.join(state_names)}")
+        return cls(kind, hidden, len(state_names), observed)
+
+    @property
+    def n_inputs(self) -> int:
+        """What the force is linear in (besides the bias): the state (linear, mlp), or the current
+        and previous values of the observed variables (partial: 4 on the cart-pole)."""
+        return 2 * len(self.observed) if self.kind == "partial" else self.n_state
+
     @property
     def n_params(self) -> int:
-        return self.n_state + 1 if self.kind == "linear" else self.network.n_weights
+        return self.network.n_weights if self.kind == "mlp" else self.n_inputs + 1
 
     @property
     def flops_per_step(self) -> int:
-        """linear: a length-4 dot product and the bias (8); mlp: one forward pass of its network."""
-        return dot(self.n_state) + 1 if self.kind == "linear" else self.network.forward_flops(1)
+        """linear: a length-4 dot product and the bias (7 + 1 = 8); partial: the same over
+        (θ, x, θ_prev, x_prev), 8 on the cart-pole (keeping the previous state is no arithmetic);
+        mlp: one forward pass of its network."""
+        return self.network.forward_flops(1) if self.kind == "mlp" else dot(self.n_inputs) + 1
 
     def weights(self, params: np.ndarray) -> tuple:
-        """The arguments the compiled force takes: (gains, bias) or (W1, W2), float64, contiguous."""
+        """The arguments the compiled force takes: (gains, bias), (gains, bias, observed indices)
+        or (W1, W2), float64 (indices int64), contiguous."""
         params = np.asarray(params, dtype=np.float64)
         if self.kind == "linear":
             return np.ascontiguousarray(params[:-1]), float(params[-1])
+        if self.kind == "partial":
+            return np.ascontiguousarray(params[:-1]), float(params[-1]), np.array(self.observed, dtype=np.int64)
         w1, w2, _ = self.network.unpack(params)
         return np.ascontiguousarray(w1), np.ascontiguousarray(w2)
 
-    def act(self, params: np.ndarray, state) -> float:
+    def act(self, params: np.ndarray, state, previous=None) -> float:
         """The force at one state: the arithmetic of the compiled trial, one step of it (charges
-        nothing; `Fixed` charges `flops_per_step` per step, as the harness does for a trial)."""
-        return self.force(self.weights(params), state)
+        nothing; `Fixed` charges `flops_per_step` per step, as the harness does for a trial).
+        `previous` (partial only) is the state a step earlier; None at a trial's first step, where
+        the compiled trial takes the start state itself."""
+        return self.force(self.weights(params), state, previous)
 
-    def force(self, weights: tuple, state) -> float:
+    def force(self, weights: tuple, state, previous=None) -> float:
         """`act` with the parameters already unpacked by `weights`."""
         if self.kind == "linear":
             return float(linear_force(weights[0], weights[1], 0.0, state))
+        if self.kind == "partial":
+            return float(partial_force(*weights, state, state if previous is None else previous))
         return float(mlp_force(weights[0], weights[1], state))
 
     def trial(self, plant: SimulatedPlant, params: np.ndarray, start: np.ndarray, max_steps: int) -> tuple[int, bool]:
@@ -125,6 +194,8 @@ class Regulator:
         weights = self.weights(params)
         if self.kind == "linear":
             steps, collapsed, _ = linear_trial(step_one, p, bounds, weights[0], weights[1], 0.0, tuple(start), max_steps)
+        elif self.kind == "partial":
+            steps, collapsed, _ = partial_trial(step_one, p, bounds, *weights, tuple(start), max_steps)
         else:
             steps, collapsed, _ = mlp_trial(step_one, p, bounds, weights[0], weights[1], tuple(start), max_steps)
         return int(steps), bool(collapsed)
@@ -135,22 +206,28 @@ class Fixed:
     """A regulator with its parameters held fixed, in the online learner's shape (`start_trial`,
     `act`, `learn`) so the step-by-step trial loop drives it: each `act` charges
     `regulator.flops_per_step` before computing the force (as a compiled trial charges
-    `steps * flops_per_step` for the steps its flop cap allows), and nothing is learned."""
+    `steps * flops_per_step` for the steps its flop cap allows), and nothing is learned. It keeps
+    the state of the previous step for `partial` (the start state at the first, as the compiled
+    trial does)."""
 
     regulator: Regulator
     params: np.ndarray
     flops: FlopCounter
     _weights: tuple = field(init=False, repr=False)
+    _previous: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._weights = self.regulator.weights(self.params)
 
     def start_trial(self, state: np.ndarray) -> None:
-        """Nothing to reset: the parameters are fixed for the trial."""
+        """Forget the previous trial's last state: the parameters are fixed for the trial."""
+        self._previous = None
 
     def act(self, state: np.ndarray) -> float:
         self.flops.charge(self.regulator.flops_per_step)
-        return self.regulator.force(self._weights, state)
+        u = self.regulator.force(self._weights, state, self._previous)
+        self._previous = np.array(state, dtype=np.float64)
+        return u
 
     def learn(self, reward: float, next_state: np.ndarray, failed: bool) -> None:
         """A fixed regulator learns nothing within a trial (section 6.3.5)."""

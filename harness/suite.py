@@ -29,6 +29,7 @@ A control suite file:
     learner = "ase-ace"
     label = "ase-ace"                            # optional; the learner's name otherwise
     seeds = 10
+    first_seed = 1000                            # optional: seeds first_seed, first_seed + 1, ... (default 0)
     max_trials = 500
     max_steps = 100000
     start = "barto"                              # optional; the learner's default otherwise
@@ -198,6 +199,7 @@ CONTROL = Table({
     "plant": _text("plant", "plant name"),
     "learner": _text("learner", "learner name"),
     "label": _text("label", "the learner's label"),
+    "first_seed": Value(Param("first_seed", 0, "the first seed (seeds run from it up)", kind=int, low=0)),
     "max_trials": Value(Param("max_trials", 500, "trials per run", kind=int, low=1)),
     "max_steps": Value(STEPS),
     "start": _text("start", "start state"),
@@ -300,6 +302,7 @@ def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> li
     counts = [seeds_override if seeds_override is not None else v.get("seeds", data.get("seeds", DEFAULT_SEEDS))
               for v in variants]
     _count(path, sum(counts), "variants x seeds")
+    first = data.get("first_seed", 0)
     jobs = []
     for variant, seeds in zip(variants, counts):
         learner = variant.get("learner", data.get("learner"))
@@ -314,7 +317,7 @@ def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> li
                 decoders={k: dict(v) for k, v in data.get("decoders", {}).items()},
                 stop_on_success=data.get("stop_on_success", True),
             ))
-            for seed in range(seeds)
+            for seed in range(first, first + seeds)
         ]
     return jobs
 
