@@ -124,7 +124,8 @@ def shapes():
     return add(shapes_registry(), "learners", Drawn, Fixed)
 
 
-@given(st.integers(0, 2**32), st.sampled_from([("linear", 5, 10.0), ("linear", 5, 30.0), ("mlp", 1, 1.0), ("mlp", 3, 2.0)]),
+@given(st.integers(0, 2**32), st.sampled_from([("linear", 5, 10.0), ("linear", 5, 30.0), ("mlp", 1, 1.0), ("mlp", 3, 2.0),
+                                               ("partial", 5, 10.0), ("partial", 5, 300.0)]),
        st.one_of(st.none(), st.integers(1, 20_000)), st.sampled_from(["perturbed-barto", "random"]))
 def test_compiled_and_step_by_step_regulator_trials_agree(shapes, seed, regulator, max_flops, start):
     """`Regulator.act` through the session gives the compiled trial's steps, endings and flops
