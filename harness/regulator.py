@@ -7,9 +7,9 @@ information (section 8.1.2, "the current and previous values of the pendulum ang
 position x"): u = k.(θ_t, x_t, θ_{t-1}, x_{t-1}) + b, no velocities, five parameters on the cart-pole
 (the gains in that order, then the bias). "Previous" is the state one control step (dt, 0.02 s)
 earlier; at a trial's first step there is none, and the regulator sees the start state as its own
-previous (as if the plant had rested there a step), so a start at rest shows no motion. The force
-law is the `linear` regulator's: continuous, unclipped (eq 6.1 without the bang-bang sign; the
-plant takes the force as it is). The observed variables are the plant's state variables that are
+previous (as if the plant had rested there a step), so a start at rest (eq 6.1's) shows no motion.
+The force law is the `linear` regulator's: continuous ("a continuous regulator", section 6.2.3),
+not bang-bang, and unclipped (the plant takes the force as it is). The observed variables are the plant's state variables that are
 not velocities (names not ending in `_dot`: θ and x on the cart-pole). A trial holds the parameters
 fixed (section 6.3.5) and runs compiled on a simulated plant's `step_one` until a collapse (the
 state leaves the bounds, or a NaN/infinite force makes it NaN) or `max_steps`; on a live plant,
@@ -173,14 +173,14 @@ class Regulator:
         w1, w2, _ = self.network.unpack(params)
         return np.ascontiguousarray(w1), np.ascontiguousarray(w2)
 
-    def act(self, params: np.ndarray, state, previous=None) -> float:
+    def act(self, params: np.ndarray, state, previous: np.ndarray | None = None) -> float:
         """The force at one state: the arithmetic of the compiled trial, one step of it (charges
         nothing; `Fixed` charges `flops_per_step` per step, as the harness does for a trial).
         `previous` (partial only) is the state a step earlier; None at a trial's first step, where
         the compiled trial takes the start state itself."""
         return self.force(self.weights(params), state, previous)
 
-    def force(self, weights: tuple, state, previous=None) -> float:
+    def force(self, weights: tuple, state, previous: np.ndarray | None = None) -> float:
         """`act` with the parameters already unpacked by `weights`."""
         if self.kind == "linear":
             return float(linear_force(weights[0], weights[1], 0.0, state))
