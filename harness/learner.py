@@ -88,9 +88,10 @@ class OnlineLearner(Learner):
 
 #: The regulator parameters every policy-search learner has (poleharness.regulator).
 REGULATOR_PARAMS = (
-    Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1) or mlp",
-          kind=str, choices=("linear", "mlp"),
-          source="thesis: figure 6.1 (the linear regulator; mlp is this harness's addition)"),
+    Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1), mlp, or partial "
+          "(linear in the current and previous theta and x, no velocities: section 8.1.2)",
+          kind=str, choices=("linear", "mlp", "partial"),
+          source="thesis: figure 6.1 (the linear regulator; mlp and partial, section 8.1.2's proposal, are this harness's additions)"),
     Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1, high=MAX_HIDDEN,
           source="harness: the mlp regulator is this harness's; 5 as the thesis's default network (section 3.9.2)"),
 )
@@ -117,7 +118,7 @@ class PolicySearchLearner(Learner):
         **overrides: Any,
     ) -> None:
         super().__init__(plant, rng, flops, registry, **overrides)
-        self.regulator = Regulator(self.params["regulator"], self.params["hidden"], len(plant.state_names))
+        self.regulator = Regulator.for_plant(self.params["regulator"], self.params["hidden"], plant.state_names)
         self.converged = False
 
     @property
