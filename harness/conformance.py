@@ -535,15 +535,18 @@ def _diverging(base: type) -> type:
 
 
 def _within_budget(document: dict[str, Any], limit: int, counts: list[int]) -> str:
-    """A run under a flop budget of `limit`: it stopped on it, and no count recorded exceeds it."""
+    """A run under a flop budget of `limit`: no count recorded exceeds it, and the counts never go
+    down. A run that did not need the budget is no failure of this check: a deterministic entry
+    repeats its first run up to the cut, so only one that is not (the determinism check's
+    failure) can stop before it."""
     spent = document["metrics"]["flops"]
     if spent > limit or any(c > limit for c in counts):
         raise Failed(f"recorded {max([spent, *counts]):,} flops against a budget of {limit:,}")
     if any(later < earlier for earlier, later in zip(counts, counts[1:])):
         raise Failed(f"the cumulative flop count went down: {counts}")
     if document["stop_reason"] != "flops":
-        raise Failed(f"with {limit:,} flops, half of what the first run spent, it stopped "
-                     f"{document['stop_reason']!r}, not on its flop budget")
+        return (f"within a budget of {limit:,} flops (half of the first run's): it stopped "
+                f"{document['stop_reason']!r} at {spent:,}, before needing it")
     return f"stopped on a budget of {limit:,} flops at {spent:,}"
 
 
