@@ -70,19 +70,19 @@ def jacobian(net: Network, w: np.ndarray, x: np.ndarray, flops: FlopCounter) -> 
     fwd = net.forward(w, x)
     _, w2, _ = net.unpack(w)
     d1 = net.sigma_prime(fwd.z)
-    x1 = np.concatenate([x, np.ones((p, 1))], axis=1)  # inputs with the bias input
-    z1 = np.concatenate([fwd.z, np.ones((p, 1))], axis=1)
+    a, b = h * (i + 1), h * (i + 1) + o * (h + 1)  # where W2's and W3's weights start
     ja = np.zeros((p, o, net.n_weights))
     for k in range(o):
-        g1 = (w2[k, :-1] * d1)[:, :, None] * x1[:, None, :]  # d a2_k / d W1: P x H x (I+1)
-        g2 = np.zeros((p, o, h + 1))
-        g2[:, k, :] = z1  # d a2_k / d W2: only row k
-        parts = [g1.reshape(p, -1), g2.reshape(p, -1)]
+        # d a2_k / d W1 (P x H x (I+1)): (W2 row k times sigma') times the inputs and the bias input 1
+        g1 = ja[:, k, :a].reshape(p, h, i + 1)  # a view: written in place
+        c = w2[k, :-1] * d1
+        g1[:, :, :i] = c[:, :, None] * x[:, None, :]
+        g1[:, :, i] = c * 1.0
+        row = a + k * (h + 1)  # d a2_k / d W2: only row k, the hidden outputs and the bias input
+        ja[:, k, row:row + h] = fwd.z
+        ja[:, k, row + h] = 1.0
         if net.full:
-            g3 = np.zeros((p, o, i))
-            g3[:, k, :] = x  # d a2_k / d W3: only row k
-            parts.append(g3.reshape(p, -1))
-        ja[:, k, :] = np.concatenate(parts, axis=1)
+            ja[:, k, b + k * i:b + (k + 1) * i] = x  # d a2_k / d W3: only row k
     if net.output == "linear":
         return ja
     soft = fwd.o[:, :, None] * (np.eye(o)[None, :, :] - fwd.o[:, None, :])  # P x O x O

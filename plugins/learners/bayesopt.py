@@ -51,7 +51,8 @@ import math
 from bisect import bisect_right
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import LinAlgError
+from scipy.linalg.lapack import dpotrf, dpotrs
 from scipy.optimize import minimize
 from scipy.special import ndtr
 
@@ -96,6 +97,7 @@ class GaussianProcess:
         self.scale = float(y.std()) or 1.0
         self.y = (y - self.mean) / self.scale
         self.r = np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2))
+        self.eye = np.eye(m)
 
     def _factor(self, theta: np.ndarray) -> tuple:
         """Kernel parts, Cholesky factor, alpha = K^-1 y and K^-1 at log hyperparameters theta."""
@@ -104,9 +106,12 @@ class GaussianProcess:
         u = SQRT5 * self.r / ell
         e = np.exp(-u)
         R = (1.0 + u + u * u / 3.0) * e
-        factor = cho_factor(sf2 * R + sn2 * np.eye(m), lower=True, check_finite=False)
-        alpha = cho_solve(factor, self.y, check_finite=False)
-        return (sf2, ell, sn2, u, e, R), factor, alpha, cho_solve(factor, np.eye(m), check_finite=False)
+        c, info = dpotrf(sf2 * R + sn2 * self.eye, lower=1, clean=0)  # scipy's cho_factor, unwrapped
+        if info > 0:
+            raise LinAlgError(f"{info}-th leading minor of the array is not positive definite")
+        alpha, _ = dpotrs(c, self.y, lower=1)  # cho_solve's LAPACK call
+        K_inv, _ = dpotrs(c, self.eye, lower=1)
+        return (sf2, ell, sn2, u, e, R), (c, True), alpha, K_inv
 
     def neg_lml(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """Negative log marginal likelihood (R&W eq 5.8) and its gradient in log hyperparameters (eq 5.9)."""

@@ -80,6 +80,7 @@ class ErrorBarQuality(PredictedQuality):
             j = jacobian(self.net, self.w, self.x_train, self.flops)[:, 0, :]
             self.flops.charge(matmul(n, patterns, n) + n + n**3 // 3)
             self._factor = np.linalg.cholesky(j.T @ j + self.weight_decay * np.eye(n))
+            self._factor_finite = bool(np.isfinite(self._factor).all())
         return self._factor
 
     def variances(self, x: np.ndarray) -> np.ndarray:
@@ -87,7 +88,9 @@ class ErrorBarQuality(PredictedQuality):
         n, factor = self.net.n_weights, self.factor
         g = jacobian(self.net, self.w, x, self.flops)[:, 0, :]
         self.flops.charge(x.shape[0] * (n * n + dot(n)))
-        z = solve_triangular(factor, g.T, lower=True)
+        if not (self._factor_finite and np.isfinite(g).all()):  # scipy's own check, done once for L
+            raise ValueError("array must not contain infs or NaNs")
+        z = solve_triangular(factor, g.T, lower=True, check_finite=False)
         return np.einsum("ij,ij->j", z, z)
 
     def _penalised(self, p, q, dq):
@@ -97,7 +100,10 @@ class ErrorBarQuality(PredictedQuality):
         else:
             self.flops.charge(3 * n + 2 * n)
             h = self.fd_step * (1.0 + np.abs(p))
-            x = np.vstack([p, p + np.diag(h), p - np.diag(h)])
+            x = np.tile(p, (2 * n + 1, 1))  # p, then p + h_i e_i and p - h_i e_i for each i
+            steps = np.arange(n)
+            x[1 + steps, steps] = p + h
+            x[n + 1 + steps, steps] = p - h
         s2 = self.variances(x)
         self.flops.charge(3 + 2)
         scale = np.exp(-0.5 * self.alpha_eb * s2[0])
