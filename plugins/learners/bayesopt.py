@@ -98,6 +98,8 @@ class GaussianProcess:
         self.y = (y - self.mean) / self.scale
         self.r = np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2))
         self.eye = np.eye(m)
+        #: The lowest likelihood evaluation of this fit: (value, log hyperparameters' bytes, _factor's parts).
+        self._lowest: tuple[float, bytes, tuple | None] = (math.inf, b"", None)
 
     def _factor(self, theta: np.ndarray) -> tuple:
         """Kernel parts, Cholesky factor, alpha = K^-1 y and K^-1 at log hyperparameters theta."""
@@ -117,8 +119,11 @@ class GaussianProcess:
         """Negative log marginal likelihood (R&W eq 5.8) and its gradient in log hyperparameters (eq 5.9)."""
         m = len(self.y)
         self.flops.charge(lml_flops(m))
-        (sf2, _ell, sn2, u, e, R), factor, alpha, K_inv = self._factor(theta)
+        parts = self._factor(theta)
+        (sf2, _ell, sn2, u, e, R), factor, alpha, K_inv = parts
         value = 0.5 * self.y @ alpha + np.log(np.diag(factor[0])).sum() + 0.5 * m * math.log(2 * math.pi)
+        if value < self._lowest[0]:  # kept for the posterior, which is usually at this point
+            self._lowest = (float(value), np.asarray(theta, dtype=np.float64).tobytes(), parts)
         W = np.outer(alpha, alpha) - K_inv
         dK_ell = sf2 * (u * u / 3.0) * (1.0 + u) * e
         grad = -0.5 * np.array([(W * (sf2 * R)).sum(), (W * dK_ell).sum(), sn2 * np.trace(W)])
@@ -132,10 +137,14 @@ class GaussianProcess:
                               options={"maxfun": max_evals})
             if np.isfinite(result.fun) and (best is None or result.fun < best.fun):
                 best = result
-        self.theta = best.x if best is not None else starts[0]
-        m = len(self.y)
-        self.flops.charge(m**3 // 3 + 2 * m**3 + 11 * m * m + m)
-        (self.sf2, self.ell, _sn2, *_), _factor, self.alpha, self.K_inv = self._factor(self.theta)
+        self.theta = np.asarray(best.x if best is not None else starts[0], dtype=np.float64)
+        _value, at, parts = self._lowest
+        if at != self.theta.tobytes():  # not the lowest point evaluated: factor again
+            m = len(self.y)
+            self.flops.charge(m**3 // 3 + 2 * m**3 + 11 * m * m + m)
+            parts = self._factor(self.theta)
+        self._lowest = (math.inf, b"", None)
+        (self.sf2, self.ell, _sn2, *_), _factor, self.alpha, self.K_inv = parts
 
     def expected_improvement(self, Xq: np.ndarray, best: float, xi: float, gradient: bool = False):
         """EI over `best` (normalised units) at the rows of Xq; with `gradient`, Xq is one row and

@@ -51,7 +51,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from scipy.linalg import solve_triangular
+from scipy.linalg.lapack import dtrtrs
 
 from poleharness import hookimpl
 from poleharness.budget import FlopCounter, dot
@@ -90,7 +90,9 @@ class ErrorBarQuality(PredictedQuality):
         self.flops.charge(x.shape[0] * (n * n + dot(n)))
         if not (self._factor_finite and np.isfinite(g).all()):  # scipy's own check, done once for L
             raise ValueError("array must not contain infs or NaNs")
-        z = solve_triangular(factor, g.T, lower=True, check_finite=False)
+        # L z = g^T as scipy's solve_triangular does it for a C-ordered L: LAPACK's trtrs on the
+        # Fortran-ordered L^T, transposed (its own call, without the wrapper's checks)
+        z, _info = dtrtrs(factor.T, g.T, lower=0, trans=1)
         return np.einsum("ij,ij->j", z, z)
 
     def _penalised(self, p, q, dq):
