@@ -35,11 +35,15 @@ Larochelle and Adams 2012).
 Flops (poleharness.budget's counts; m points fitted in n dimensions), charged before the work:
 - each tell: the log, 1, and the insertion into the best set, ceil(log2(max_points // 2 + 1))
   comparisons; each fit: normalising the targets, 4m, and the distance matrix, 3n m^2;
-- one log marginal likelihood with its gradient, (7/3) m^3 + 24 m^2 + 6m: the Cholesky factor
+- one log marginal likelihood with its gradient, (7/3) m^3 + 20 m^2 + 6m: the Cholesky factor
   m^3/3, K^-1 from it 2m^3 (two triangular solves with m right-hand sides), the kernel matrix
-  9m^2 (u, exp, polynomial, scaling) and its derivatives 7m^2, alpha by two triangular solves
-  2m^2, alpha alpha^T - K^-1 2m^2, the traces 4m^2, the noise, log det, y.alpha and trace 6m;
-- the posterior at the chosen hyperparameters (factor, alpha and K^-1), (7/3) m^3 + 11 m^2 + m;
+  9m^2 (u, exp, polynomial, scaling) and its derivatives 3m^2 (s_f^2 u^2/3 (1 + u) e, the
+  polynomial's 1 + u and u^2/3 and s_f^2 R shared with the kernel), alpha by two triangular
+  solves 2m^2, alpha alpha^T - K^-1 2m^2, the traces 4m^2, the noise, log det, y.alpha and
+  trace 6m;
+- the posterior at the chosen hyperparameters (factor, alpha and K^-1) is the factorisation of
+  the fit's lowest likelihood evaluation, kept (L-BFGS-B's best point is one it evaluated); only
+  when the chosen point is another is it formed again, (7/3) m^3 + 11 m^2 + m;
 - EI at one point, 2m^2 + 3mn + 12m + 12: the distances 3mn, the kernel values 9m, K^-1 k*
   2m^2 - m, mu 2m - 1, s 2m + 2, z, Phi, phi and EI 11; its gradient 5mn + 3m + 2n more;
 - ranking the screened points, ceil(log2(ei_samples + 1)) comparisons each; uniform draws, 1 each.
@@ -71,18 +75,31 @@ SQRT5 = math.sqrt(5.0)
 #: whole variance.
 HYPER_BOUNDS = ((math.log(1e-2), math.log(1e2)), (math.log(0.1), math.log(300.0)), (math.log(1e-6), 0.0))
 HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS))
+#: Rows of query points whose differences to the fitted points `distances` forms at once.
+DISTANCE_BLOCK = 100
 #: The first fit's starting hyperparameters: unit signal, length scale 10, noise 1e-2.
 HYPER_START = np.array([0.0, math.log(10.0), math.log(1e-2)])
 
 
 def lml_flops(m: int) -> int:
     """Flops of the negative log marginal likelihood and its gradient for m points."""
-    return m**3 // 3 + 2 * m**3 + 24 * m * m + 6 * m
+    return m**3 // 3 + 2 * m**3 + 20 * m * m + 6 * m
 
 
 def ei_flops(m: int, n: int, gradient: bool) -> int:
     """Flops of expected improvement at one point (and its gradient), m points in n dimensions."""
     return 2 * m * m + 3 * m * n + 12 * m + 12 + ((5 * m * n + 3 * m + 2 * n) if gradient else 0)
+
+
+def distances(Xq: np.ndarray, X: np.ndarray, block: int = DISTANCE_BLOCK) -> np.ndarray:
+    """Euclidean distances between the rows of Xq and of X (q x m), `block` rows of Xq at a time:
+    the same arithmetic, in the same order, as on the whole q x m x n array of differences at
+    once (so bit for bit the same), with temporaries small enough to stay in cache."""
+    out = np.empty((len(Xq), len(X)))
+    for start in range(0, len(Xq), block):
+        d = Xq[start:start + block, None, :] - X[None, :, :]
+        out[start:start + block] = np.sqrt((d * d).sum(axis=2))
+    return out
 
 
 class GaussianProcess:
@@ -96,7 +113,7 @@ class GaussianProcess:
         self.mean = float(y.mean())
         self.scale = float(y.std()) or 1.0
         self.y = (y - self.mean) / self.scale
-        self.r = np.sqrt(((X[:, None, :] - X[None, :, :]) ** 2).sum(axis=2))
+        self.r = distances(X, X)
         self.eye = np.eye(m)
         #: The lowest likelihood evaluation of this fit: (value, log hyperparameters' bytes, _factor's parts).
         self._lowest: tuple[float, bytes, tuple | None] = (math.inf, b"", None)
@@ -107,26 +124,27 @@ class GaussianProcess:
         sf2, ell, sn2 = np.exp(theta)
         u = SQRT5 * self.r / ell
         e = np.exp(-u)
-        R = (1.0 + u + u * u / 3.0) * e
-        c, info = dpotrf(sf2 * R + sn2 * self.eye, lower=1, clean=0)  # scipy's cho_factor, unwrapped
+        one_u, u2 = 1.0 + u, u * u / 3.0  # shared with the length scale's derivative
+        sf2_R = sf2 * ((one_u + u2) * e)
+        c, info = dpotrf(sf2_R + sn2 * self.eye, lower=1, clean=0)  # scipy's cho_factor, unwrapped
         if info > 0:
             raise LinAlgError(f"{info}-th leading minor of the array is not positive definite")
         alpha, _ = dpotrs(c, self.y, lower=1)  # cho_solve's LAPACK call
         K_inv, _ = dpotrs(c, self.eye, lower=1)
-        return (sf2, ell, sn2, u, e, R), (c, True), alpha, K_inv
+        return (sf2, ell, sn2, one_u, u2, e, sf2_R), (c, True), alpha, K_inv
 
     def neg_lml(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
         """Negative log marginal likelihood (R&W eq 5.8) and its gradient in log hyperparameters (eq 5.9)."""
         m = len(self.y)
         self.flops.charge(lml_flops(m))
         parts = self._factor(theta)
-        (sf2, _ell, sn2, u, e, R), factor, alpha, K_inv = parts
+        (sf2, _ell, sn2, one_u, u2, e, sf2_R), factor, alpha, K_inv = parts
         value = 0.5 * self.y @ alpha + np.log(np.diag(factor[0])).sum() + 0.5 * m * math.log(2 * math.pi)
         if value < self._lowest[0]:  # kept for the posterior, which is usually at this point
             self._lowest = (float(value), np.asarray(theta, dtype=np.float64).tobytes(), parts)
         W = np.outer(alpha, alpha) - K_inv
-        dK_ell = sf2 * (u * u / 3.0) * (1.0 + u) * e
-        grad = -0.5 * np.array([(W * (sf2 * R)).sum(), (W * dK_ell).sum(), sn2 * np.trace(W)])
+        dK_ell = sf2 * u2 * one_u * e
+        grad = -0.5 * np.array([(W * sf2_R).sum(), (W * dK_ell).sum(), sn2 * np.trace(W)])
         return float(value), grad
 
     def fit(self, starts: list[np.ndarray], max_evals: int) -> None:
@@ -151,8 +169,12 @@ class GaussianProcess:
         (EI, dEI/dx) is returned."""
         m, n = self.X.shape
         self.flops.charge(len(Xq) * ei_flops(m, n, gradient))
-        d = Xq[:, None, :] - self.X[None, :, :]
-        u = SQRT5 * np.sqrt((d * d).sum(axis=2)) / self.ell
+        if gradient:
+            d = Xq[:, None, :] - self.X[None, :, :]
+            r = np.sqrt((d * d).sum(axis=2))
+        else:
+            r = distances(Xq, self.X)
+        u = SQRT5 * r / self.ell
         e = np.exp(-u)
         k = self.sf2 * (1.0 + u + u * u / 3.0) * e
         beta = k @ self.K_inv

@@ -102,7 +102,8 @@ class ErrorBarQuality(PredictedQuality):
         else:
             self.flops.charge(3 * n + 2 * n)
             h = self.fd_step * (1.0 + np.abs(p))
-            x = np.tile(p, (2 * n + 1, 1))  # p, then p + h_i e_i and p - h_i e_i for each i
+            x = np.empty((2 * n + 1, n))  # p, then p + h_i e_i and p - h_i e_i for each i
+            x[:] = p
             steps = np.arange(n)
             x[1 + steps, steps] = p + h
             x[n + 1 + steps, steps] = p - h
