@@ -120,7 +120,6 @@ class GaussianProcess:
 
     def _factor(self, theta: np.ndarray) -> tuple:
         """Kernel parts, Cholesky factor, alpha = K^-1 y and K^-1 at log hyperparameters theta."""
-        m = len(self.y)
         sf2, ell, sn2 = np.exp(theta)
         u = SQRT5 * self.r / ell
         e = np.exp(-u)
