@@ -137,20 +137,16 @@ def shipped(learner: str, seed: int) -> dict[str, str]:
     return rows[0]
 
 
-@pytest.mark.parametrize("learner, seed, same_flops", [
-    ("bayesopt", 4, False), ("bayesopt", 14, False), ("predictor-eb", 4, True), ("predictor-eb", 19, True),
-])
-def test_the_comparison_runs_give_the_shipped_trials(registry, learner, seed, same_flops):
+@pytest.mark.parametrize("learner, seed", [("bayesopt", 4), ("bayesopt", 14), ("predictor-eb", 4), ("predictor-eb", 19)])
+def test_the_comparison_runs_give_the_shipped_trials_and_flops(registry, learner, seed):
     """The policy-search comparison's runs (same spec as tasks/control/policy-search-comparison.toml)
-    reach success at the shipped trial with the shipped total of steps; predictor-eb charges the
-    same flops (its searches are flop-budgeted, so its arithmetic is unchanged), bayesopt fewer."""
+    reach success at the shipped trial with the shipped total of steps, charging the shipped flops
+    (predictor-eb's as before the cheaper arithmetic, its searches being flop-budgeted; bayesopt's
+    rows were regenerated with its lower charges, with the same trials)."""
     spec = RunSpec(plant="barto", learner=learner, budget=Budget(max_trials=5000, max_steps=90_000), seed=seed,
                    start="perturbed-barto")
     doc, ref = execute(spec, registry, ["poleharness", "test"]), shipped(learner, seed)
     assert doc["stop_reason"] == ref["stop_reason"] == "success"
     assert doc["metrics"]["trials_to_success"] == int(ref["trials_to_success"])
     assert sum(t["steps"] for t in doc["trials"]) == int(ref["total_steps"])
-    if same_flops:
-        assert doc["metrics"]["flops"] == int(ref["flops"])
-    else:
-        assert doc["metrics"]["flops"] < int(ref["flops"])
+    assert doc["metrics"]["flops"] == int(ref["flops"])
