@@ -79,7 +79,8 @@ class FlopCounter:
 
     def charge(self, flops: int) -> None:
         """Record `flops` more (a non-negative whole number), or raise if that would exceed the limit."""
-        flops = operator.index(flops)
+        if type(flops) is not int:  # the common case is a Python int: skip the conversion
+            flops = operator.index(flops)
         if flops < 0:
             raise ValueError(f"a flop charge cannot be negative, got {flops}")
         if self._limit is not None and self._spent + flops > self._limit:
@@ -108,8 +109,8 @@ class FlopAudit:
         self.counter, self.limit, self.spent = counter, counter.limit, counter.spent
 
     def check(self) -> int:
-        spent = self.counter.spent
-        if isinstance(spent, bool) or not isinstance(spent, int) or spent < self.spent:
+        spent = self.counter._spent  # this module's own counter: the slot, not the property
+        if type(spent) is not int or spent < self.spent:
             raise BudgetViolation(f"the flop total went from {self.spent} to {spent!r}: it was changed other than by charging")
         if self.limit is not None and spent > self.limit:
             raise BudgetViolation(f"the flop total {spent} exceeds the budget of {self.limit:g}: it was changed other than by charging")

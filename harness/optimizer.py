@@ -110,15 +110,18 @@ class Progress:
         return self.audit.spent
 
     def check(self) -> int:
-        """The checked flop total; `BudgetViolation` when the counter was tampered with."""
+        """The checked flop total; `BudgetViolation` when the counter was tampered with (`record`
+        does the same inline: it runs after every iteration of every inner optimizer)."""
         if self.objective.flops is not self.flops:
             raise BudgetViolation("the objective's flop counter was replaced")
         return self.audit.check()
 
     def record(self, w: np.ndarray, f: float) -> None:
         """Check and record one yield; raise `StopOptimizing` when a budget ends the run."""
-        before = self.spent
-        spent = self.check()
+        before = self.audit.spent
+        if self.objective.flops is not self.flops:
+            raise BudgetViolation("the objective's flop counter was replaced")
+        spent = self.audit.check()
         if not math.isfinite(f):
             raise StopOptimizing("nonfinite")
         self.iterations += 1
