@@ -13,7 +13,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 from typer.exceptions import TyperException
@@ -27,6 +27,9 @@ from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, disabled_from_env
 from poleharness.failure import PluginFailure, describe
+
+if TYPE_CHECKING:
+    from poleharness.run import RunSpec
 
 # The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
 # them, so that `poleharness --version` and `--help` start in a fraction of the time.
