@@ -174,8 +174,8 @@ PARAMETERS = REGULATOR_PARAMS + (
           "sd(n) = noise_sd exp(-n / noise_tau)", low=0.0, low_open=True,
           source="harness: section 6.3.5 gives the annealing schedule's form (the noise's variance decays "
                  "exponentially), not its constants"),
-    Param("weight_decay", 1e-2, "weight decay alpha of the predictor's training objective (eq 3.6)",
-          low=0.0, low_open=True,
+    Param("weight_decay", 1e-2, "weight decay alpha of the predictor's training objective (eq 3.6; 0: none, "
+          "as section 6.3.5 trains it)", low=0.0,
           source="tuned: for predictor (predictor-eb inherits it) by a sweep on seeds 0-7 (1000 trials on barto; no "
                  "task file, only the module docstring keeps it): 1e-4 and 1e-3 solved 6 and 5 of 8, 1e-2 and 1e-1 "
                  "all 8. Seeds 0-7 are among the reported seeds (0-19 of policy-search-comparison.toml, 0-4 of "
