@@ -218,8 +218,8 @@ def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
                 rid = run_id(identity(spec, task, optimizer, net, objective, budget))
             else:
                 rid = spec_id(run_identity(setup(spec, registry)))
-        except HarnessError:
-            raise
+        except HarnessError as exc:  # named by its suite and label: a file may hold many configurations
+            raise HarnessError(f"suite {job.suite!r}, {job.optimizer_label!r}: {exc}") from None
         except Exception as exc:
             rid = spec_id({"spec": json.loads(json.dumps(asdict(spec), sort_keys=True, default=str))}, ("spec",))
             setup_error = (_error(exc), "".join(traceback.format_exception(exc)))

@@ -25,6 +25,7 @@ import poleharness
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
+from poleharness.preset import declared
 from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, disabled_from_env
 from poleharness.failure import PluginFailure, describe
 
@@ -49,6 +50,8 @@ _options: dict[str, Any] = {"strict": False, "disable": [], "argv": [], "debug":
 DEBUG_ENV = "POLEHARNESS_DEBUG"
 
 PARAM_HELP = "Learner parameter NAME=VALUE (repeatable); `poleharness show learner NAME` lists them."
+PRESET_HELP = ("A named set of the {kind}'s parameter values beneath --param: `thesis` follows the thesis's text "
+               "where the default differs (its known slips stay corrected); `poleharness show {kind} NAME` lists them.")
 PLANT_PARAM_HELP = "Plant parameter NAME=VALUE (repeatable), e.g. mu_r=0 or friction=florian; `poleharness show plant NAME` lists them."
 
 
@@ -164,8 +167,10 @@ def show_command(
          "source": p.source}
         for p in entry.obj.parameters
     ]
+    presets = {k: dict(v) for k, v in declared(entry.obj).items()}
     info = {"name": entry.name, "kind": entry.kind, "plugin": entry.plugin.name, "distribution": entry.plugin.distribution,
-            "version": entry.plugin.version, "description": entry.obj.description.strip(), "parameters": params}
+            "version": entry.plugin.version, "description": entry.obj.description.strip(), "parameters": params,
+            "presets": presets}
     if entry.kind == "decoders":
         info["boxes"] = entry.obj.n_boxes
     if as_json:
@@ -174,10 +179,15 @@ def show_command(
     _say(out_console, f"{entry.name} ({entry.kind[:-1]}, plugin {entry.plugin.name}, {entry.plugin.distribution} {entry.plugin.version})")
     _say(out_console, info["description"])
     if params:
-        table = Table("parameter", "default", "source", "type", "allowed", "meaning")
+        names = sorted(presets)
+        table = Table("parameter", "default", "source", *(f"preset {n}" for n in names), "type", "allowed", "meaning")
         for p in params:
-            table.add_row(p["name"], repr(p["default"]), p["source"], p["type"], p["allowed"], p["doc"])
+            given = [repr(presets[n][p["name"]]) if p["name"] in presets[n] else "" for n in names]
+            table.add_row(p["name"], repr(p["default"]), p["source"], *given, p["type"], p["allowed"], p["doc"])
         out_console.print(table)
+    for n in sorted(presets):
+        changed = ", ".join(f"{k}={v!r}" for k, v in presets[n].items()) or "the defaults (they already follow it)"
+        _say(out_console, f"--preset {n}: {changed}")
 
 
 @app.command("plugins")
@@ -217,13 +227,13 @@ def _status(row: dict[str, Any]) -> str:
 
 
 def _spec(plant: str, learner: str, seed: int, start: Optional[str], budget: Budget,
-          params: list[str], plant_params: list[str]) -> RunSpec:
+          params: list[str], plant_params: list[str], preset: Optional[str] = None) -> RunSpec:
     from poleharness.run import RunSpec
 
     return RunSpec(
         plant=plant, learner=learner, budget=budget, seed=seed, start=start,
         plant_params=parse_assignments(plant_params, "--plant-param"),
-        learner_params=parse_assignments(params, "--param"),
+        learner_params=parse_assignments(params, "--param"), preset=preset,
     )
 
 
@@ -247,6 +257,7 @@ def run_command(
     max_flops: Optional[float] = typer.Option(None, "--max-flops", help="Flop budget of the learner per run."),
     max_wall_s: Optional[float] = typer.Option(None, "--max-wall-s", help="Wall-time budget per run, s (checked between trials and every 4096 steps); the learner's safeguard, if any, by default."),
     param: list[str] = typer.Option([], "--param", help=PARAM_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help=PRESET_HELP.format(kind="learner")),
     plant_param: list[str] = typer.Option([], "--plant-param", help=PLANT_PARAM_HELP),
     out: Path = typer.Option(Path("out"), "--out", help="Folder for the result files."),
     keep_going: bool = typer.Option(False, "--keep-going", help="Do not stop at the first success: run every trial."),
@@ -265,7 +276,7 @@ def run_command(
     budget = Budget(learner_cls.default_max_trials if max_trials is None else max_trials,
                     learner_cls.default_max_steps if max_steps is None else max_steps, max_flops,
                     learner_cls.default_max_wall_s if max_wall_s is None else max_wall_s)
-    specs = [replace(_spec(plant, learner, seed + i, start, budget, param, plant_param), stop_on_success=not keep_going)
+    specs = [replace(_spec(plant, learner, seed + i, start, budget, param, plant_param, preset), stop_on_success=not keep_going)
              for i in range(runs)]
     setup(specs[0], registry)  # every name and parameter checked before work or files
     ensure_out_dir(out)
@@ -371,6 +382,7 @@ def trajectory_command(
     start: Optional[str] = typer.Option(None, "--start", help="Start state; the learner's default if omitted."),
     seed: int = typer.Option(0, "--seed", help="Seed."),
     param: list[str] = typer.Option([], "--param", help=PARAM_HELP),
+    preset: Optional[str] = typer.Option(None, "--preset", help=PRESET_HELP.format(kind="learner")),
     plant_param: list[str] = typer.Option([], "--plant-param", help=PLANT_PARAM_HELP),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON summary of what was written."),
 ) -> None:
@@ -384,7 +396,7 @@ def trajectory_command(
     check_options(steps=steps)
     if out.is_dir():
         raise HarnessError(f"--out {str(out)!r} is a folder: trajectory writes one CSV file, e.g. --out {str(out / 'trajectory.csv')!r}")
-    spec = _spec(plant, learner, seed, start, Budget(1, max(steps, 1)), param, plant_param)
+    spec = _spec(plant, learner, seed, start, Budget(1, max(steps, 1)), param, plant_param, preset)
     s, rows = trajectory(spec, _registry(), steps)
     ensure_out_dir(out.parent if str(out.parent) else Path("."))
     header = ("t", *s.plant.state_names, "u")
@@ -411,6 +423,7 @@ def train_command(
     seed: int = typer.Option(0, "--seed", help="Seed of the first run's initial weights."),
     runs: int = typer.Option(1, "--runs", help="Train seeds SEED..SEED+RUNS-1 and aggregate them (summary.json)."),
     param: list[str] = typer.Option([], "--param", help="Optimizer parameter NAME=VALUE (repeatable)."),
+    preset: Optional[str] = typer.Option(None, "--preset", help=PRESET_HELP.format(kind="optimizer")),
     task_param: list[str] = typer.Option([], "--task-param", help="Task parameter NAME=VALUE (repeatable), e.g. patterns=100."),
     out: Path = typer.Option(Path("out"), "--out", help="Folder for the result files."),
     as_json: bool = typer.Option(False, "--json", help="Print the result document (or, with --runs > 1, the summary) as JSON."),
@@ -426,7 +439,7 @@ def train_command(
     specs = [
         TrainSpec(task, optimizer, seed + k, hidden, activation, connectivity, output, max_flops,
                   parse_assignments(task_param, "--task-param"), parse_assignments(param, "--param"),
-                  max_wall_s, max_iterations)
+                  max_wall_s, max_iterations, preset)
         for k in range(runs)
     ]
     try:

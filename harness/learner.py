@@ -15,7 +15,7 @@ with the same arithmetic as `act`/`learn`. The harness uses it when present.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -57,6 +57,8 @@ class Learner:
     default_max_trials: ClassVar[int] = 500
     #: A wall-time safeguard a learner may set for its runs from the command line.
     default_max_wall_s: ClassVar[float | None] = None
+    #: Named sets of parameter values (`poleharness.preset`), e.g. {"thesis": {"weight_decay": 0.0}}.
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
 
     def __init__(
         self, plant: Plant, rng: np.random.Generator, flops: FlopCounter, registry: Registry | None = None,

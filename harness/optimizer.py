@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
@@ -151,6 +151,8 @@ class Optimizer:
     name: ClassVar[str]
     description: ClassVar[str]
     parameters: ClassVar[tuple[Param, ...]] = ()
+    #: Named sets of parameter values (`poleharness.preset`), e.g. {"thesis": {}}.
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
 
     def __init__(self, **overrides: Any) -> None:
         self.params = resolve(self.parameters, overrides, f"optimizer {self.name!r}")

@@ -8,8 +8,9 @@ one line; what `check` notes is legal and only reported.
 
 - every entry: a `name` (a non-empty string without surrounding blanks) and a `description`;
 - everything but a decoder: a `parameters` tuple of `poleharness.params.Param`, no name twice,
-  each default valid against its own Param; the entry callable (a class). A parameter without a
-  `source` (where its default comes from) is legal and noted;
+  each default valid against its own Param; `presets`, if declared, naming only its own
+  parameters with valid values (`poleharness.preset`); the entry callable (a class). A parameter
+  without a `source` (where its default comes from) is legal and noted;
 - a plant: `state_names` (distinct names), `starts` (names -> `poleharness.plant.Start`, fixed
   states as long as `state_names`), a `default_start` among them, `start()` and `session()`;
   a simulated plant (`poleharness.plant.SimulatedPlant`) also a `dt` parameter, `step_one`,
@@ -37,6 +38,7 @@ from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
+from poleharness.preset import problems as preset_problems
 
 
 @dataclass
@@ -171,6 +173,8 @@ def check(kind: str, singular: str, obj: Any) -> Verdict:
         return verdict
     params = getattr(obj, "parameters", None)
     verdict.problems += _parameters(singular, name, params)
+    if not verdict.problems:
+        verdict.problems += preset_problems(obj, params, f"{singular} {name!r}")
     if not verdict.problems:
         unsourced = [p.name for p in params if p.source == UNSPECIFIED]
         if unsourced:

@@ -36,6 +36,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 import poleharness
+from poleharness import preset
 from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
@@ -113,6 +114,8 @@ class RunSpec:
     decoders: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     #: Stop at the first successful trial (False: use every trial, e.g. to sample policies).
     stop_on_success: bool = True
+    #: A preset of the learner's (`poleharness.preset`), beneath `learner_params`.
+    preset: str | None = None
 
 
 @dataclass(frozen=True)
@@ -184,7 +187,7 @@ def setup(spec: RunSpec, registry: Registry) -> Setup:
         start_seq, learner_seq = np.random.SeedSequence(spec.seed).spawn(2)
         flops = FlopCounter(spec.budget.max_flops)
         learner = _construct("learner", learner_cls, plant, np.random.default_rng(learner_seq), flops, registry,
-                             **spec.learner_params)
+                             **preset.apply(learner_cls, spec.preset, spec.learner_params, "learner"))
     except PluginFailure as failure:
         raise attribute(failure, spec, registry) from failure.error
     return Setup(spec, plant, learner, start_name, flops, np.random.default_rng(start_seq))
@@ -431,6 +434,8 @@ def execute(
             "wall_s": wall_s,
         },
     }
+    if spec.preset is not None:  # how the parameters were chosen; not part of what defines the run
+        document["learner"]["preset"] = spec.preset
     if failure is not None:
         document["error"] = failure.record
     return document

@@ -7,6 +7,7 @@ A training suite file:
     description = "Figure 3.9-3.10: the default network"
     tasks = ["sin", "abs"]                       # task names
     optimizers = ["gdmom", {name = "gdmom", label = "gdmom0.1", params = {alpha = 0.1}}]
+    preset = "thesis"                            # optional: an optimizer preset (an item's own `preset` wins)
     seeds = 5                                    # runs per configuration (default 5)
     max_flops = 1e6                              # optional; each task's default otherwise
     max_wall_s = 60                              # optional wall-time budget per run, s
@@ -27,7 +28,8 @@ A control suite file:
     description = "Figure 2.3: ASE/ACE"
     plant = "barto"
     learner = "ase-ace"
-    label = "ase-ace"                            # optional; the learner's name otherwise
+    label = "ase-ace"                            # optional; the learner's name (and preset) otherwise
+    preset = "thesis"                            # optional: a learner preset, beneath [params]
     seeds = 10
     first_seed = 1000                            # optional: seeds first_seed, first_seed + 1, ... (default 0)
     max_trials = 500
@@ -42,7 +44,7 @@ A control suite file:
     mu_r = 0.0
     [[variant]]                                  # optional: configurations of the suite, each
     label = "blocks of 10"                       # with its own learner, params (merged over
-    params = {block = 10}                        # [params]) and seeds
+    params = {block = 10}                        # [params]), preset and seeds
     seeds = 5
     [decoders.mine]                              # optional decoders, edges in appendix D's units
     theta_deg = [-6, -1, 0, 1, 6]
@@ -165,6 +167,7 @@ def _text(name: str, doc: str, choices: tuple[str, ...] | None = None) -> Value:
     return Value(Param(name, None, doc, kind=str, choices=choices))
 
 
+_PRESET = _text("preset", "a preset of the entry's (poleharness.preset), e.g. thesis")
 _NAMES = ListOf(_text("name", "a name"), "names")
 _PARAMS = TableOf(Scalar(), "parameter values")
 _SEEDS = Value(Param("seeds", DEFAULT_SEEDS, "runs per configuration", kind=int, low=1, high=MAX_SEEDS))
@@ -179,7 +182,9 @@ TRAINING = Table({
     "kind": _text("kind", "the suite's kind", ("training",)),
     **_COMMON,
     "tasks": _NAMES,
-    "optimizers": ListOf(Table({"name": _text("name", "optimizer"), "label": _text("label", "label"), "params": _PARAMS},
+    "preset": _PRESET,
+    "optimizers": ListOf(Table({"name": _text("name", "optimizer"), "label": _text("label", "label"), "params": _PARAMS,
+                                "preset": _PRESET},
                                required=("name",), alternative=_text("name", "optimizer")), "optimizers"),
     "max_iterations": Value(Param("max_iterations", None, "iteration budget per run", kind=int, low=1)),
     "network": ListOf(Table({
@@ -199,6 +204,7 @@ CONTROL = Table({
     "plant": _text("plant", "plant name"),
     "learner": _text("learner", "learner name"),
     "label": _text("label", "the learner's label"),
+    "preset": _PRESET,
     "first_seed": Value(Param("first_seed", 0, "the first seed (seeds run from it up)", kind=int, low=0)),
     "max_trials": Value(Param("max_trials", 500, "trials per run", kind=int, low=1)),
     "max_steps": Value(STEPS),
@@ -209,7 +215,7 @@ CONTROL = Table({
                               required=("theta_deg", "theta_dot_deg", "x_m", "x_dot_m")), "decoder tables"),
     "stop_on_success": Value(Param("stop_on_success", True, "stop at the first success", kind=bool)),
     "variant": ListOf(Table({"label": _text("label", "the variant's label"), "learner": _text("learner", "learner name"),
-                             "params": _PARAMS, "seeds": _SEEDS}), "variant tables"),
+                             "params": _PARAMS, "preset": _PRESET, "seeds": _SEEDS}), "variant tables"),
 }, required=("plant",))
 
 #: Budgets a training suite may set that this version's TrainSpec may not have yet.
@@ -225,6 +231,17 @@ class Job:
     variant: str
     optimizer_label: str
     spec: TrainSpec | RunSpec
+
+
+def _label(name: str, preset: str | None) -> str:
+    """An entry's label in summaries when the file gives none: its name, and its preset if any."""
+    return name if preset is None else f"{name} ({preset} preset)"
+
+
+def _optimizer(table: dict[str, Any], preset: str | None) -> tuple[str, str, dict[str, Any], str | None]:
+    """An `optimizers` item as (name, label, params, preset), the file's preset beneath its own."""
+    preset = table.get("preset", preset)
+    return table["name"], table.get("label", _label(table["name"], preset)), verbatim(table.get("params", {})), preset
 
 
 def _fail(path: Path, message: str) -> HarnessError:
@@ -264,9 +281,8 @@ def load(path: Path, seeds_override: int | None = None) -> list[Job]:
 
 def _training(path: Path, data: dict[str, Any], seeds_override: int | None) -> list[Job]:
     tasks, networks = data["tasks"], data.get("network", [{"label": "default"}])
-    optimizers = [(o, o, {}) if isinstance(o, str) else (o["name"], o.get("label", o["name"]), verbatim(o.get("params", {})))
-                  for o in data["optimizers"]]
-    labels = [label for _, label, _ in optimizers]
+    optimizers = [_optimizer({"name": o} if isinstance(o, str) else o, data.get("preset")) for o in data["optimizers"]]
+    labels = [label for _, label, _, _ in optimizers]
     if len(set(labels)) != len(labels):
         raise _fail(path, f"optimizer labels repeat: {labels}")
     seeds = seeds_override if seeds_override is not None else data.get("seeds", DEFAULT_SEEDS)
@@ -283,13 +299,13 @@ def _training(path: Path, data: dict[str, Any], seeds_override: int | None) -> l
         variant = net.get("label", "default")
         for task in tasks:
             budget = by_task.get(task, data.get("max_flops"))
-            for name, label, params in optimizers:
+            for name, label, params, preset in optimizers:
                 for seed in range(seeds):
                     spec = TrainSpec(
                         task=task, optimizer=name, seed=seed, hidden=net.get("hidden", 5),
                         activation=net.get("activation", "tanh"), connectivity=net.get("connectivity"),
                         max_flops=budget, task_params=verbatim(task_params.get(task, {})), optimizer_params=params,
-                        **extra,
+                        preset=preset, **extra,
                     )
                     jobs.append(Job(path.stem, variant, label, spec))
     return jobs
@@ -309,13 +325,14 @@ def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> li
         if learner is None:
             raise _fail(path, "missing key 'learner' (at the top, or in every [[variant]])")
         params = verbatim({**data.get("params", {}), **variant.get("params", {})})
-        label = variant.get("label", data.get("label", learner))
+        preset = variant.get("preset", data.get("preset"))
+        label = variant.get("label", data.get("label", _label(learner, preset)))
         jobs += [
             Job(path.stem, "default", label, RunSpec(
                 plant=data["plant"], learner=learner, budget=budget, seed=seed, start=data.get("start"),
                 plant_params=verbatim(data.get("plant_params", {})), learner_params=params,
                 decoders={k: dict(v) for k, v in data.get("decoders", {}).items()},
-                stop_on_success=data.get("stop_on_success", True),
+                stop_on_success=data.get("stop_on_success", True), preset=preset,
             ))
             for seed in range(first, first + seeds)
         ]

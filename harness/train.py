@@ -34,6 +34,7 @@ import poleharness
 from poleharness.budget import BudgetViolation, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
+from poleharness import preset
 from poleharness.optimizer import Progress
 from poleharness.registry import Registry
 from poleharness.run import spec_id
@@ -58,6 +59,8 @@ class TrainSpec:
     optimizer_params: Mapping[str, Any] = field(default_factory=dict)
     max_wall_s: float | None = None
     max_iterations: int | None = None
+    #: A preset of the optimizer's (`poleharness.preset`), beneath `optimizer_params`.
+    preset: str | None = None
 
 
 def _plugin_call(registry: Registry, kind: str, name: str, call: Callable[[], T]) -> T:
@@ -86,7 +89,8 @@ def prepare(spec: TrainSpec, registry: Registry):
     _check_limits(spec)
     task_cls, optimizer_cls = registry.get("tasks", spec.task), registry.get("optimizers", spec.optimizer)
     task = _plugin_call(registry, "tasks", spec.task, lambda: task_cls(**spec.task_params))
-    optimizer = _plugin_call(registry, "optimizers", spec.optimizer, lambda: optimizer_cls(**spec.optimizer_params))
+    optimizer_params = preset.apply(optimizer_cls, spec.preset, spec.optimizer_params, "optimizer")
+    optimizer = _plugin_call(registry, "optimizers", spec.optimizer, lambda: optimizer_cls(**optimizer_params))
     net = _plugin_call(registry, "tasks", spec.task, lambda: task.network(spec.hidden, spec.activation, spec.connectivity, spec.output))
     budget = float(spec.max_flops if spec.max_flops is not None else task.default_max_flops)
     if not budget > 0:
@@ -125,6 +129,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
     registry = registry.recording()  # what the run looks up, for its provenance
     task, optimizer, net, objective, budget = prepare(spec, registry)
     defining = identity(spec, task, optimizer, net, objective, budget)
+    rid = run_id(defining)
     w0 = net.initial_weights(np.random.default_rng(np.random.SeedSequence(spec.seed)))
     started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
     t0, c0 = time.perf_counter(), time.process_time()
@@ -150,10 +155,12 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
             failure = PluginFailure("task", exc).attribute(registry, spec.task)
     if failure is not None and on_error is not None:
         on_error(failure)
+    if spec.preset is not None:  # how the parameters were chosen; not part of what defines the run
+        defining = {**defining, "optimizer": {**defining["optimizer"], "preset": spec.preset}}
     return {
         "schema": "poleharness/train",
         "schema_version": 2,
-        "run_id": run_id(defining),
+        "run_id": rid,
         "started_at": started_at,
         "command": list(command),
         "poleharness_version": poleharness.__version__,

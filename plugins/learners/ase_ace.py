@@ -72,6 +72,7 @@ from poleharness import hookimpl
 from poleharness.decoder import Decoder, find_box
 from poleharness.learner import TrialKernel
 from poleharness.params import Param
+from poleharness.preset import THESIS
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 
@@ -170,6 +171,8 @@ class AseAce(BoxesLearner):
     """Barto et al.'s ASE/ACE actor-critic over a boxes decoder (eqs 2.11-2.18, table 2.1)."""
 
     name = "ase-ace"
+    #: thesis: section 2.3.4 resets only the ASE traces after a collapse.
+    presets = {THESIS: {"reset_ace_traces": False}}
     description = __doc__
     parameters = BOXES_PARAMS + (
         Param("delta", 0.9, "ASE trace decay delta, eq 2.18 (table 2.1)", low=0.0, high=1.0, high_open=True,

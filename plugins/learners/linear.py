@@ -15,12 +15,14 @@ from poleharness.learner import OnlineLearner, TrialKernel
 from poleharness.params import Param
 from poleharness.plant import SimulatedPlant
 from poleharness.regulator import linear_force, linear_trial
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class Linear(OnlineLearner):
     """Fixed linear state feedback u = k.s + b with the gains of table B.4 (optionally bang-bang)."""
 
     name = "linear"
+    presets = FOLLOWS_THESIS
     description = __doc__
     default_start = "perturbed-barto"
     parameters = (

@@ -45,6 +45,7 @@ from poleharness.budget import FlopCounter
 from poleharness.learner import REGULATOR_PARAMS, GeneratorSearch
 from poleharness.linesearch import LinminResult, linmin
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 #: NR powell's guard of the convergence test against a zero objective.
 TINY = 1e-25
@@ -78,6 +79,7 @@ class Powell(GeneratorSearch):
     (sections 6.3.2 and 6.4, NR powell)."""
 
     name = "powell"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("sigma0", 1.0, "standard deviation of the N(0, sigma0^2) start (section 6.4); at most 1e300, so the "

@@ -65,6 +65,7 @@ from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
 from poleharness.params import MAX_HIDDEN, Param
+from poleharness.preset import THESIS
 from poleharness.plugins.learners.simplex import initial_simplex
 
 
@@ -203,6 +204,10 @@ class Predictor(PolicySearchLearner):
     #: that reaches it stops with stop_reason "wall". Bench suites set their own budgets.
     default_max_wall_s = 55.0
     name = "predictor"
+    #: thesis: section 6.3.5 trains the predictor on the trials' samples alone (its regularisation
+    #: is gamma's, on the predicted quality, eq 6.5); predictor-eb inherits it (section 8.1.1
+    #: changes only the quality searched).
+    presets = {THESIS: {"weight_decay": 0.0}}
     description = __doc__
     parameters = PARAMETERS
 

@@ -58,6 +58,7 @@ from poleharness.learner import TrialKernel
 from poleharness.params import Param
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
+from poleharness.preset import FOLLOWS_THESIS
 
 
 #: Traces decayed below the smallest normal double are flushed to 0: lambda times the smallest
@@ -188,6 +189,7 @@ class QBoxes(TwoActionBoxes):
     """The two-merit controller of section 2.4.1 (eqs 2.20-2.23, table 2.2)."""
 
     name = "q-boxes"
+    presets = FOLLOWS_THESIS
     description = __doc__
     update = staticmethod(q_boxes_update)
     parameters = BOXES_PARAMS + (

@@ -22,6 +22,7 @@ from poleharness.learner import TrialKernel
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 from poleharness.plugins.learners.q_boxes import decode_flops
+from poleharness.preset import FOLLOWS_THESIS
 
 
 @njit(cache=True)
@@ -44,6 +45,7 @@ class RandomBoxes(BoxesLearner):
     """A new uniformly random boxes policy every trial (figure 2.5); no learning."""
 
     name = "random-boxes"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = BOXES_PARAMS
 

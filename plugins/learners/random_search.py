@@ -18,12 +18,14 @@ import numpy as np
 from poleharness import hookimpl
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class RandomSearch(PolicySearchLearner):
     """Regulator parameters drawn from N(0, sigma^2), sigma = 10 (section 6.3.1); never converges."""
 
     name = "random-search"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("sigma", 10.0, "standard deviation of every drawn parameter (section 6.3.1); at most 1e300, so "

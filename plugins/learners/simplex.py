@@ -44,6 +44,7 @@ import numpy as np
 from poleharness import hookimpl
 from poleharness.learner import REGULATOR_PARAMS, GeneratorSearch
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 #: amoeba's guard of the relative spread against two zero values.
 TINY = 1e-10
@@ -77,6 +78,7 @@ class Simplex(GeneratorSearch):
     """Nelder-Mead downhill simplex from the thesis's initial simplex (section 6.3.3, NR amoeba)."""
 
     name = "simplex"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = REGULATOR_PARAMS + (
         Param("ftol", 1e-6, "converged when the relative spread of the vertex values "

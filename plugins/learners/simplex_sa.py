@@ -10,11 +10,17 @@ that is worse than the worst vertex may replace it, with a probability that fall
 
 Annealing schedule (section 6.3.4): blocks of `block` iterations at a fixed temperature,
 T = t0 exp(-i) after i blocks; the thesis used blocks of 10 and 20 and t0 = 1 (the multiplier is
-a parameter here; f = 1/duration is in 1/steps, eq 6.2). A block's iterations are counted as
-amebsa counts them, in function evaluations (trials): a block ends at the first iteration that
-starts after it has used `block` trials (NR's, one past). The n + 1 trials of the initial simplex
-(`simplex`'s, section 6.3.3) belong to no block. T underflows to 0 after about 745 blocks,
-where the search is the plain simplex.
+a parameter here; f = 1/duration is in 1/steps, eq 6.2). What a block counts is ambiguous, so it
+is the parameter `block_unit`:
+- "trials" (the default): as amebsa counts its iterations, in function evaluations: a block ends
+  at the first iteration that starts after it has used `block` trials (NR's, one past). A
+  simplex iteration takes 1 to n + 2 trials (reflection, expansion or contraction, shrink), so a
+  block of 10 trials is 2 to 10 iterations.
+- "iterations" (the thesis preset): as figure 6.6's caption says, "10 iterations at each
+  temperature": a block is `block` simplex iterations, whatever trials they take, so the
+  temperature falls more slowly.
+The n + 1 trials of the initial simplex (`simplex`'s, section 6.3.3) belong to no block. T
+underflows to 0 after about 745 blocks, where the search is the plain simplex.
 
 The best point ever evaluated is kept (`best_params`, `best_steps`; amebsa's pb, yb); the
 simplex itself may have wandered from it. Convergence is amebsa's: the plain simplex's test on
@@ -32,6 +38,7 @@ from typing import Any
 
 from poleharness import hookimpl
 from poleharness.params import Param
+from poleharness.preset import THESIS
 from poleharness.plugins.learners.simplex import Simplex
 
 
@@ -39,12 +46,17 @@ class SimplexSA(Simplex):
     """The simplex with thermal fluctuations, T = t0 exp(-i) after i blocks (section 6.3.4, NR amebsa)."""
 
     name = "simplex-sa"
+    #: thesis: figure 6.6, "10 iterations at each temperature", counted in simplex iterations.
+    presets = {THESIS: {"block_unit": "iterations"}}
     description = __doc__
     parameters = Simplex.parameters + (
-        Param("block", 10, "iterations, counted in trials as amebsa counts them, at each temperature "
-              "(the thesis: 10 and 20)", kind=int, low=1,
-              source="thesis: section 6.3.4 and figure 6.6 (blocks of 10 and 20), but counted here in trials, as "
-                     "amebsa counts them, where figure 6.6 says iterations"),
+        Param("block", 10, "iterations at each temperature, counted in block_unit (the thesis: 10 and 20)",
+              kind=int, low=1, source="thesis: section 6.3.4 and figure 6.6 (blocks of 10 and 20)"),
+        Param("block_unit", "trials", "what a block counts: trials (function evaluations, as amebsa counts its "
+              "iterations) or iterations (simplex iterations, as figure 6.6 says)", kind=str,
+              choices=("trials", "iterations"),
+              source="authors: Press et al. 1992 (amebsa counts iterations in function evaluations; figure 6.6 "
+                     "says 'iterations at each temperature', the thesis preset)"),
         Param("t0", 1.0, "temperature multiplier: T = t0 exp(-i) after i blocks (the thesis: 1)", low=0.0,
               source="thesis: section 6.3.4 (T = exp(-i))"),
     )
@@ -52,14 +64,23 @@ class SimplexSA(Simplex):
     def __init__(self, plant, rng, flops, registry=None, **overrides: Any) -> None:
         super().__init__(plant, rng, flops, registry, **overrides)
         self.blocks = 0
-        self._block_start = self.n_params + 1
+        self._block_start = self.n_params + 1  # block_unit "trials": the trial count the block began at
+        self._block_iterations = 0  # block_unit "iterations": the iterations of this block so far
 
     def _temperature(self) -> float:
-        """T = t0 exp(-i) after i blocks, moving to the next block once this one has used `block` trials."""
+        """T = t0 exp(-i) after i blocks, called once per iteration: the next block begins once this
+        one has used `block` trials, or `block` iterations (`block_unit`)."""
         self.flops.charge(4)
-        if self.trials - self._block_start >= self.params["block"]:
-            self.blocks += 1
-            self._block_start = self.trials
+        block = self.params["block"]
+        if self.params["block_unit"] == "trials":
+            if self.trials - self._block_start >= block:
+                self.blocks += 1
+                self._block_start = self.trials
+        else:
+            if self._block_iterations == block:
+                self.blocks += 1
+                self._block_iterations = 0
+            self._block_iterations += 1
         return self.params["t0"] * math.exp(-self.blocks)
 
 

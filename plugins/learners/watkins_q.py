@@ -38,6 +38,7 @@ from poleharness.decoder import Decoder
 from poleharness.params import Param
 from poleharness.plugins.learners.boxes import BOXES_PARAMS
 from poleharness.plugins.learners.q_boxes import TwoActionBoxes, decode_flops, larger, value
+from poleharness.preset import FOLLOWS_THESIS
 
 
 @njit(cache=True)
@@ -74,6 +75,7 @@ class WatkinsQ(TwoActionBoxes):
     """One-step Q-learning (eq 2.19) with epsilon-greedy actions over a boxes decoder."""
 
     name = "watkins-q"
+    presets = FOLLOWS_THESIS
     description = __doc__
     update = staticmethod(watkins_update)
     parameters = BOXES_PARAMS + (

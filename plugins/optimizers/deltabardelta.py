@@ -29,6 +29,7 @@ from poleharness.budget import FlopCounter
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 
 def update_flops(n: int) -> int:
@@ -58,6 +59,7 @@ class DeltaBarDelta(Optimizer):
     """Delta-bar-delta (Jacobs 1988), eqs 3.55-3.57: per-weight step sizes, phi 0.1, theta 0.7."""
 
     name = "deltabardelta"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = (
         Param("phi", 0.1, "fraction by which a step size shrinks on disagreement (eq 3.56)",

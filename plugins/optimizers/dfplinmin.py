@@ -7,12 +7,14 @@ from __future__ import annotations
 
 from poleharness import hookimpl
 from poleharness.plugins.optimizers.variable_metric import PARAMETERS, VariableMetric
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class DfpLinmin(VariableMetric):
     """DFP with linmin: p = -B g, B from I by the DFP inverse update (eqs 3.50-3.51)."""
 
     name = "dfplinmin"
+    presets = FOLLOWS_THESIS
     description = __doc__
     update = "dfp"
     line_search = "linmin"

@@ -5,12 +5,14 @@ from __future__ import annotations
 from poleharness import hookimpl
 from poleharness.budget import axpy
 from poleharness.optimizer import Optimizer, default_step
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class GradientDescent(Optimizer):
     """Steepest descent with the default step size of eq 3.17 (eq 3.16)."""
 
     name = "gd"
+    presets = FOLLOWS_THESIS
     description = __doc__
 
     def iterate(self, objective, w0):

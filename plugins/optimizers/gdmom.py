@@ -12,6 +12,7 @@ from poleharness import hookimpl
 from poleharness.budget import axpy
 from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 ALPHA = (Param("alpha", 0.9, "momentum term alpha (section 3.6.3)", low=0.0, high=1.0, high_open=True,
                source="thesis: eq 3.20 (section 3.6.3; 0.9 for gdmom and gdmomB in sections 3.9.3-3.9.4)"),)
@@ -21,6 +22,7 @@ class Momentum(Optimizer):
     """Gradient descent with momentum, eq 3.20 (alpha = 0.9 by default)."""
 
     name = "gdmom"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = ALPHA
     #: Scale of the gradient term: 1 for eq 3.20, (1 - alpha) for eq 3.63.

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 from poleharness import hookimpl
 from poleharness.plugins.optimizers.gdmom import Momentum
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class MomentumB(Momentum):
     """Gradient descent with momentum, eq 3.63: the gradient term scaled by (1 - alpha)."""
 
     name = "gdmomB"
+    presets = FOLLOWS_THESIS
     description = __doc__
     damped = True
 

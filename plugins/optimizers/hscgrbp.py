@@ -27,6 +27,7 @@ from poleharness import hookimpl
 from poleharness.budget import FlopCounter, axpy, dot
 from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 RESTART = Param(
     "restart", None, "restart the directions with v = -g after this many iterations (default: the number of weights)",
@@ -40,6 +41,7 @@ class HestenesStiefelRBackprop(Optimizer):
     step of eq 3.34 and exact Hv by RBackprop; restarts along -g with eq 3.17's step where v^T H v <= 0."""
 
     name = "hscgrbp"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = (RESTART,)
 

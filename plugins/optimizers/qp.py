@@ -47,6 +47,7 @@ from poleharness.budget import FlopCounter
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 GRADIENT_TERMS = ("fahlman", "printed")
 
@@ -93,6 +94,7 @@ class Quickprop(Optimizer):
     """Quickprop (Fahlman 1988), eqs 3.60-3.61: per-weight parabola steps, growth at most 1.75."""
 
     name = "qp"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = (
         Param("mu", 1.75, "maximum growth factor of a weight's change (section 3.8.3)", low=0.0, low_open=True,

@@ -35,6 +35,7 @@ from poleharness.errors import HarnessError
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer, default_step
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 
 def update_flops(n: int) -> int:
@@ -66,6 +67,7 @@ class RProp(Optimizer):
     """RProp, eqs 3.58-3.59 (no weight-backtracking): per-weight steps of +-eta_k, eta in [1e-7, 1]."""
 
     name = "rprop"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = (
         Param("eta_plus", 1.2, "growth factor of a step size while the gradient keeps its sign (eq 3.58)",

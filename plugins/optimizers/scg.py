@@ -43,6 +43,7 @@ from poleharness.budget import FlopCounter, axpy, dot
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 
 #: The parameters scg and scgrbp share.
 SCALING = (
@@ -66,6 +67,7 @@ class ScaledConjugateGradient(Optimizer):
     (eq 3.48); lambda(1) = 1e-6, sigma = 1e-4; steps only where f does not increase."""
 
     name = "scg"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = SCALING + DIFFERENCE
 

@@ -10,12 +10,14 @@ import numpy as np
 from poleharness import hookimpl
 from poleharness.nn.objective import Objective
 from poleharness.plugins.optimizers.scg import SCALING, ScaledConjugateGradient
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class ScaledConjugateGradientRBackprop(ScaledConjugateGradient):
     """Møller's scaled conjugate gradient with the exact H p by RBackprop (section 3.7.2)."""
 
     name = "scgrbp"
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = SCALING
 
