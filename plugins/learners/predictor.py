@@ -55,17 +55,20 @@ from collections import Counter
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from poleharness import hookimpl
 from poleharness.budget import FlopCounter, axpy, dot
 from poleharness.errors import HarnessError
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
+from poleharness.nn import compiled
 from poleharness.nn.derivatives import input_derivatives
 from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
 from poleharness.params import MAX_HIDDEN, Param
 from poleharness.plugins.learners.simplex import initial_simplex
+from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
 
 
 class PredictedQuality:
@@ -151,12 +154,131 @@ class RegularisedQuality(PredictedQuality):
         super().__init__(net, w, flops, fd_step)
         self.gamma = gamma
 
+    @staticmethod
+    def penalty_flops(n: int, need_grad: bool) -> int:
+        """|p|^2, gamma/2 times it, minus q; with the gradient gamma p - dq/dp."""
+        return dot(n) + 2 + (axpy(n) if need_grad else 0)
+
     def _penalised(self, p, q, dq):
-        n = p.size
-        self.flops.charge(dot(n) + 2 + (axpy(n) if dq is not None else 0))  # |p|^2, gamma/2 times, minus q
+        self.flops.charge(self.penalty_flops(p.size, dq is not None))
         with np.errstate(over="ignore", invalid="ignore"):  # a huge p gives inf, never proposed
             f = 0.5 * self.gamma * float(p @ p) - q
             return f, (None if dq is None else self.gamma * p - dq)
+
+
+@njit(cache=True)
+def _qp_evaluate(w1, w2, p, gamma, limit, spent, costs, z, g, best_p, best):
+    """One f_and_grad of `RegularisedQuality` at p, as `PredictedQuality._evaluate` does it: the
+    charges `costs` (forward pass, input derivatives, penalty, comparison) in order, each refused
+    when it would take `spent` past `limit`. Writes the gradient into g and a new best (best[0] its
+    value, best[1] 1 once any) into best and best_p; returns (spent, f, completed)."""
+    if spent + costs[0] > limit:
+        return spent, 0.0, False
+    spent += costs[0]
+    q = compiled.forward_one(w1, w2, p, z)
+    if spent + costs[1] > limit:
+        return spent, 0.0, False
+    spent += costs[1]
+    compiled.forward_one(w1, w2, p, z)  # input_derivatives' own forward pass, as charged
+    compiled.input_derivatives_one(w1, w2, z, g)  # dq/dp, turned into the gradient below
+    if spent + costs[2] > limit:
+        return spent, 0.0, False
+    spent += costs[2]
+    pp = 0.0
+    for i in range(p.size):
+        pp += p[i] * p[i]
+    f = 0.5 * gamma * pp - q
+    for i in range(p.size):
+        g[i] = gamma * p[i] - g[i]
+    if spent + costs[3] > limit:
+        return spent, f, False
+    spent += costs[3]
+    if np.isfinite(f) and (best[1] == 0.0 or f < best[0]):
+        best[0], best[1] = f, 1.0
+        best_p[:] = p
+    return spent, f, True
+
+
+@njit(cache=True)
+def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, limit, costs, step_flops, qp_flops, term_flops):
+    """The search of `Predictor.propose` with the optimizer `qp` in one compiled call: exactly
+    `Quickprop.iterate` (eqs 3.60-3.61 as plugins/optimizers/qp.py mends them) on
+    `RegularisedQuality`, driven as `Optimizer.minimize` drives it on a counter of budget `limit`
+    (a refused charge ends the search; so does a non-finite value). Returns the flops spent, the
+    best value and point evaluated, and whether there was one."""
+    n = start.size
+    z, g = np.empty(w2.size - 1), np.empty(n)
+    best_p, best = start.copy(), np.zeros(2)
+    w = start.copy()
+    spent, f, ok = _qp_evaluate(w1, w2, w, gamma, limit, 0, costs, z, g, best_p, best)
+    if not ok:
+        return spent, best[0], best_p, best[1] == 1.0
+    if spent + step_flops > limit:  # eq 3.17's default step from |g|
+        return spent, best[0], best_p, best[1] == 1.0
+    spent += step_flops
+    gg = 0.0
+    for i in range(n):
+        gg += g[i] * g[i]
+    norm = np.sqrt(gg)
+    step = 0.01 / norm if norm > 0 else 0.01
+    if spent + 1 > limit:
+        return spent, best[0], best_p, best[1] == 1.0
+    spent += 1
+    eta = eta_factor * step
+    g_prev, dw = np.zeros(n), np.zeros(n)
+    while np.isfinite(f):
+        if spent + qp_flops > limit:
+            break
+        spent += qp_flops
+        dw_qp = np.empty(n)
+        for i in range(n):  # quickprop_step
+            den = g_prev[i] - g[i]
+            step_i = (g[i] / den if den != 0 else 0.0) * dw[i]
+            growth = mu * dw[i]
+            bound = abs(growth)
+            if den * dw[i] > 0:
+                step_i = growth
+            low = -bound  # np.maximum(step, -bound), then np.minimum(., bound), NaN propagating
+            step_i = step_i if (step_i >= low or step_i != step_i) else low
+            step_i = step_i if (step_i <= bound or step_i != step_i) else bound
+            dw_qp[i] = step_i
+        if spent + term_flops > limit:
+            break
+        spent += term_flops
+        for i in range(n):  # the gradient term of update
+            other = dw[i] if fahlman else g_prev[i]
+            if g[i] * other < 0 or dw[i] == 0:
+                dw_qp[i] = dw_qp[i] - eta * g[i]
+        dw = dw_qp
+        if spent + n > limit:
+            break
+        spent += n
+        w = w + dw
+        g_prev = g.copy()
+        spent, f, ok = _qp_evaluate(w1, w2, w, gamma, limit, spent, costs, z, g, best_p, best)
+        if not ok:
+            break
+    return spent, best[0], best_p, best[1] == 1.0
+
+
+#: Architectures (inputs, hidden nodes) for which `poleharness.nn.compiled` was checked against numpy.
+_AGREES: dict[tuple[int, int], bool] = {}
+
+
+def _kernels_agree(net: Network) -> bool:
+    """Whether the compiled passes give numpy's floats for `net` here (`compiled.agrees`, once per
+    process and architecture, on its own generator)."""
+    key = (net.n_in, net.n_hidden)
+    if key not in _AGREES:
+        _AGREES[key] = compiled.agrees(net, np.random.default_rng(20261218))
+    return _AGREES[key]
+
+
+def _input_derivative_flops(net: Network) -> int:
+    """What `input_derivatives` charges for one pattern (its forward pass included)."""
+    counter = FlopCounter()
+    input_derivatives(net, np.zeros(net.n_weights), np.zeros((1, net.n_in)), counter)
+    return counter.spent
 
 
 #: The parameters of the predictor, shared (some replaced) by `predictor-eb`.
@@ -217,6 +339,7 @@ class Predictor(PolicySearchLearner):
         self.policies = np.empty((0, self.n_params))
         self.log_durations = np.empty(0)
         self.trials = 0
+        self._compiled: bool | None = None
 
     def _optimizer(self, param: str) -> Optimizer:
         """The optimizer the parameter `param` names, looked up in the registry."""
@@ -248,12 +371,45 @@ class Predictor(PolicySearchLearner):
             return self.initial[self.trials].copy()
         start = self.start_policy()
         counter = FlopCounter(self.params["search_flops"])
+        best = self.search(start, counter)
+        self.flops.charge(counter.spent + self.n_params)
+        if best is None or not np.all(np.isfinite(best)):
+            return start
+        return best
+
+    def search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
+        """The best point the search optimizer evaluates from `start` on the search objective
+        (None if no finite one), its flops charged to `counter`. With `qp` searching the regularised
+        quality (the defaults), one compiled call does it (`_qp_search`, the same arithmetic, where
+        this machine's numpy agrees with the compiled passes: `compiled_search`)."""
+        if self.compiled_search:
+            return self._compiled_search(start, counter)
         objective = self.quality(counter)
         self.search_optimizer.minimize(objective, start.copy())
-        self.flops.charge(counter.spent + self.n_params)
-        if objective.best is None or not np.all(np.isfinite(objective.best[1])):
-            return start
-        return objective.best[1]
+        return None if objective.best is None else objective.best[1]
+
+    @property
+    def compiled_search(self) -> bool:
+        """Whether `search` runs compiled: the search optimizer is `qp` itself (not a subclass),
+        the objective `RegularisedQuality`, and `poleharness.nn.compiled` gives numpy's floats for
+        the predictor's architecture on this machine (checked once per process)."""
+        if self._compiled is None:
+            self._compiled = (type(self.search_optimizer) is Quickprop
+                              and type(self).quality is Predictor.quality
+                              and _kernels_agree(self.net))
+        return self._compiled
+
+    def _compiled_search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
+        q, qp, n = self.params, self.search_optimizer.params, self.n_params
+        w1, w2, _ = self.net.unpack(self.weights)
+        costs = np.array([self.net.forward_flops(1), _input_derivative_flops(self.net),
+                          RegularisedQuality.penalty_flops(n, True), 1], dtype=np.int64)
+        spent, _, best, found = _qp_search(
+            np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.array(start, dtype=np.float64),
+            float(q["gamma"]), float(qp["mu"]), float(qp["eta"]), qp["gradient_term"] == "fahlman",
+            float(q["search_flops"]), costs, dot(n) + 2, quickprop_flops(n), gradient_flops(n))
+        counter.charge(int(spent))
+        return best if found else None
 
     def start_policy(self) -> np.ndarray:
         """The recorded policy with the greatest noisy log duration (the annealing of 6.3.5)."""
