@@ -51,14 +51,25 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from llvmlite import binding
+from numba import njit, types
+from numba.extending import get_cython_function_address
 from scipy.linalg.lapack import dtrtrs
 
 from poleharness import hookimpl
 from poleharness.budget import FlopCounter, dot
-from poleharness.nn.derivatives import jacobian
+from poleharness.nn import compiled
+from poleharness.nn.derivatives import _jacobian_flops, jacobian
 from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
-from poleharness.plugins.learners.predictor import PARAMETERS, PredictedQuality, Predictor
+from poleharness.plugins.learners.predictor import (
+    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree)
+from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
+
+#: LAPACK's dtrtrs, the routine `scipy.linalg.lapack.dtrtrs` wraps (scipy's own LAPACK), for the
+#: compiled search: bound by name, so that numba can cache the kernels that call it.
+binding.add_symbol("poleharness_dtrtrs", get_cython_function_address("scipy.linalg.cython_lapack", "dtrtrs"))
+_DTRTRS = types.ExternalFunction("poleharness_dtrtrs", types.void(*([types.voidptr] * 10)))
 
 
 class ErrorBarQuality(PredictedQuality):
@@ -76,12 +87,19 @@ class ErrorBarQuality(PredictedQuality):
         """The Cholesky factor L of H = J^T J + alpha I, formed at the first evaluation (so that
         its flops are charged inside the search's budget)."""
         if self._factor is None:
-            n, patterns = self.net.n_weights, self.x_train.shape[0]
+            n = self.net.n_weights
             j = jacobian(self.net, self.w, self.x_train, self.flops)[:, 0, :]
-            self.flops.charge(matmul(n, patterns, n) + n + n**3 // 3)
+            self.flops.charge(self.factor_flops()[1])
             self._factor = np.linalg.cholesky(j.T @ j + self.weight_decay * np.eye(n))
             self._factor_finite = bool(np.isfinite(self._factor).all())
         return self._factor
+
+    def factor_flops(self) -> tuple[int, int]:
+        """What forming the factor charges: J at the training policies, then J^T J, alpha I and
+        the Cholesky factorisation."""
+        n, patterns = self.net.n_weights, self.x_train.shape[0]
+        return (self.net.forward_flops(patterns) + _jacobian_flops(self.net, patterns),
+                matmul(n, patterns, n) + n + n**3 // 3)
 
     def variances(self, x: np.ndarray) -> np.ndarray:
         """sigma^2 = g^T H^-1 g (eq 3.2) at each row of x, H = L L^T."""
@@ -118,6 +136,192 @@ class ErrorBarQuality(PredictedQuality):
         return f, scale * (0.5 * self.alpha_eb * q * ds2 - dq)
 
 
+@njit(cache=True)
+def _hidden_many(w1, x, z):
+    """The hidden outputs of the patterns x (P x I) into z, as `Network.forward` computes them:
+    x @ W1^T is a BLAS dgemm (OpenBLAS's kernel fuses each product into the sum, inputs in
+    order), then the bias and the log-sigmoid."""
+    patterns, n_in = x.shape
+    for r in range(patterns):
+        for h in range(z.shape[1]):
+            a = w1[h, 0] * x[r, 0]
+            for i in range(1, n_in):
+                a = compiled.fma(w1[h, i], x[r, i], a)
+            a = a + w1[h, n_in]
+            z[r, h] = 1.0 / (1.0 + np.exp(-a))
+
+
+@njit(cache=True)
+def _squared_norms(z, out):
+    """sum_i z[r, i]^2 for each row r, as numpy's einsum("ij,ij->j") sums a contiguous column
+    (its baseline SIMD loop: two lanes, blocks of four pairs taken last pair first, then the
+    remaining pairs, the lanes added)."""
+    n = z.shape[1]
+    for r in range(z.shape[0]):
+        l0 = l1 = 0.0
+        i = 0
+        while n - i >= 8:
+            for u in (6, 4, 2, 0):
+                l0 = z[r, i + u] * z[r, i + u] + l0
+                l1 = z[r, i + u + 1] * z[r, i + u + 1] + l1
+            i += 8
+        while i < n:
+            l0 = z[r, i] * z[r, i] + l0
+            if i + 1 < n:
+                l1 = z[r, i + 1] * z[r, i + 1] + l1
+            i += 2
+        out[r] = 0.0 + (l0 + l1)
+
+
+@njit(cache=True)
+def _eb_evaluate(w1, w2, factor, p, fd_step, alpha_eb, limit, spent, costs, first, z1, g, x, zx, jac, s2,
+                 best_p, best, lapack):
+    """One f_and_grad of `ErrorBarQuality` at p, as `PredictedQuality._evaluate` and
+    `ErrorBarQuality._penalised` do it, charges (`costs`: forward pass, input derivatives, the
+    shifted points, the factor's two charges on the first evaluation, the Jacobian, the solves,
+    the discount, the chain rule, the comparison) in order, each refused past `limit`. Returns
+    (spent, f, status): status 0 completed, 1 refused, 2 a non-finite Jacobian (scipy's error)."""
+    n, hidden, n_w = p.size, z1.size, factor.shape[0]
+    if spent + costs[0] > limit:
+        return spent, 0.0, 1
+    spent += costs[0]
+    q = compiled.forward_one(w1, w2, p, z1)
+    if spent + costs[1] > limit:
+        return spent, 0.0, 1
+    spent += costs[1]
+    compiled.forward_one(w1, w2, p, z1)  # input_derivatives' own forward pass, as charged
+    compiled.input_derivatives_one(w1, w2, z1, g)  # dq/dp
+    if spent + costs[2] > limit:
+        return spent, 0.0, 1
+    spent += costs[2]
+    h = fd_step * (1.0 + np.abs(p))
+    for r in range(2 * n + 1):  # p, then p + h_i e_i and p - h_i e_i for each i
+        x[r, :] = p
+    for i in range(n):
+        x[1 + i, i] = p[i] + h[i]
+        x[n + 1 + i, i] = p[i] - h[i]
+    if first:  # the factor, formed (by the caller) at the first evaluation
+        for c in (3, 4):
+            if spent + costs[c] > limit:
+                return spent, 0.0, 1
+            spent += costs[c]
+    if spent + costs[5] > limit:  # the Jacobian at the 2n + 1 points
+        return spent, 0.0, 1
+    spent += costs[5]
+    _hidden_many(w1, x, zx)
+    finite = True
+    base = hidden * (n + 1)
+    for r in range(2 * n + 1):
+        a2 = 0.0  # the forward pass's output (charged with it; the Jacobian of a linear output needs only z)
+        for k in range(hidden):
+            a2 += zx[r, k] * w2[k]
+        s2[r] = a2 + w2[hidden]
+        for k in range(hidden):
+            c = w2[k] * (zx[r, k] * (1.0 - zx[r, k]))
+            for i in range(n):
+                jac[r, k * (n + 1) + i] = c * x[r, i]
+            jac[r, k * (n + 1) + n] = c * 1.0
+            jac[r, base + k] = zx[r, k]
+        jac[r, base + hidden] = 1.0
+        for k in range(n_w):
+            if not np.isfinite(jac[r, k]):
+                finite = False
+    if spent + costs[6] > limit:
+        return spent, 0.0, 1
+    spent += costs[6]
+    if not finite:
+        return spent, 0.0, 2
+    chars, ints = lapack
+    ints[0], ints[1], ints[2], ints[3] = n_w, 2 * n + 1, n_w, n_w
+    _DTRTRS(chars[0:].ctypes, chars[1:].ctypes, chars[2:].ctypes, ints[0:].ctypes, ints[1:].ctypes,
+            factor.ctypes, ints[2:].ctypes, jac.ctypes, ints[3:].ctypes, ints[4:].ctypes)
+    _squared_norms(jac, s2)
+    if spent + costs[7] > limit:
+        return spent, 0.0, 1
+    spent += costs[7]
+    scale = np.exp(-0.5 * alpha_eb * s2[0])
+    f = -q * scale
+    if spent + costs[8] > limit:
+        return spent, f, 1
+    spent += costs[8]
+    for i in range(n):
+        ds2 = (s2[1 + i] - s2[n + 1 + i]) / (2.0 * h[i])
+        g[i] = scale * (0.5 * alpha_eb * q * ds2 - g[i])
+    if spent + costs[9] > limit:
+        return spent, f, 1
+    spent += costs[9]
+    if np.isfinite(f) and (best[1] == 0.0 or f < best[0]):
+        best[0], best[1] = f, 1.0
+        best_p[:] = p
+    return spent, f, 0
+
+
+@njit(cache=True)
+def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman, limit, costs, step_flops,
+               qp_flops, term_flops, chars, ints):
+    """The search of `PredictorEb.propose` with `qp` in one compiled call: `Quickprop.iterate` on
+    `ErrorBarQuality`, driven as `Optimizer.minimize` drives it (see `predictor._qp_search`).
+    Returns (spent, best value, best point, whether there was one, status of the last evaluation)."""
+    n, hidden, n_w = start.size, w2.size - 1, factor.shape[0]
+    z1, g = np.empty(hidden), np.empty(n)
+    x, zx = np.empty((2 * n + 1, n)), np.empty((2 * n + 1, hidden))
+    jac, s2 = np.empty((2 * n + 1, n_w)), np.empty(2 * n + 1)
+    lapack = (chars, ints)
+    best_p, best = start.copy(), np.zeros(2)
+    w = start.copy()
+    spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, 0, costs, True, z1, g, x, zx,
+                                    jac, s2, best_p, best, lapack)
+    if status != 0:
+        return spent, best[0], best_p, best[1] == 1.0, status
+    if spent + step_flops > limit:
+        return spent, best[0], best_p, best[1] == 1.0, 1
+    spent += step_flops
+    gg = 0.0
+    for i in range(n):
+        gg += g[i] * g[i]
+    norm = np.sqrt(gg)
+    step = 0.01 / norm if norm > 0 else 0.01
+    if spent + 1 > limit:
+        return spent, best[0], best_p, best[1] == 1.0, 1
+    spent += 1
+    eta = eta_factor * step
+    g_prev, dw = np.zeros(n), np.zeros(n)
+    while np.isfinite(f):
+        if spent + qp_flops > limit:
+            break
+        spent += qp_flops
+        dw_qp = np.empty(n)
+        for i in range(n):  # quickprop_step
+            den = g_prev[i] - g[i]
+            step_i = (g[i] / den if den != 0 else 0.0) * dw[i]
+            growth = mu * dw[i]
+            bound = abs(growth)
+            if den * dw[i] > 0:
+                step_i = growth
+            low = -bound
+            step_i = step_i if (step_i >= low or step_i != step_i) else low
+            step_i = step_i if (step_i <= bound or step_i != step_i) else bound
+            dw_qp[i] = step_i
+        if spent + term_flops > limit:
+            break
+        spent += term_flops
+        for i in range(n):
+            other = dw[i] if fahlman else g_prev[i]
+            if g[i] * other < 0 or dw[i] == 0:
+                dw_qp[i] = dw_qp[i] - eta * g[i]
+        dw = dw_qp
+        if spent + n > limit:
+            break
+        spent += n
+        w = w + dw
+        g_prev = g.copy()
+        spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, False, z1, g,
+                                        x, zx, jac, s2, best_p, best, lapack)
+        if status != 0:
+            return spent, best[0], best_p, best[1] == 1.0, status
+    return spent, best[0], best_p, best[1] == 1.0, 0
+
+
 class PredictorEb(Predictor):
     """The predictor network search maximising q exp(-alpha sigma^2 / 2) with MacKay's error bars (8.1.1)."""
 
@@ -141,6 +345,76 @@ class PredictorEb(Predictor):
         q = self.params
         return ErrorBarQuality(self.net, self.weights, flops, q["fd_step"], self.policies, q["weight_decay"],
                                q["alpha_eb"])
+
+    @property
+    def compiled_search(self) -> bool:
+        """As `Predictor.compiled_search`, for `ErrorBarQuality` (`_eb_search`)."""
+        if self._compiled is None:
+            self._compiled = (type(self.search_optimizer) is Quickprop
+                              and type(self).quality is PredictorEb.quality
+                              and _kernels_agree(self.net) and _eb_kernels_agree(self.net))
+        return self._compiled
+
+    def _compiled_search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
+        q, qp, n = self.params, self.search_optimizer.params, self.n_params
+        objective = self.quality(FlopCounter())
+        try:  # formed here, charged where the search first needs it (as ErrorBarQuality.factor)
+            factor = objective.factor
+        except np.linalg.LinAlgError:
+            factor = None
+        if factor is None or not objective._factor_finite:  # the numpy search raises where it should
+            objective = self.quality(counter)
+            self.search_optimizer.minimize(objective, start.copy())
+            return None if objective.best is None else objective.best[1]
+        w1, w2, _ = self.net.unpack(self.weights)
+        n_w, points = self.net.n_weights, 2 * n + 1
+        costs = np.array([self.net.forward_flops(1), _input_derivative_flops(self.net), 5 * n,
+                          *objective.factor_flops(), self.net.forward_flops(points) + _jacobian_flops(self.net, points),
+                          points * (n_w * n_w + dot(n_w)), 5, 6 * n + 1, 1], dtype=np.int64)
+        spent, _, best, found, status = _eb_search(
+            np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(factor),
+            np.array(start, dtype=np.float64), float(q["fd_step"]), float(q["alpha_eb"]), float(qp["mu"]),
+            float(qp["eta"]), qp["gradient_term"] == "fahlman", float(q["search_flops"]), costs, dot(n) + 2,
+            quickprop_flops(n), gradient_flops(n), np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8),
+            np.zeros(5, dtype=np.int32))
+        counter.charge(int(spent))
+        if status == 2:
+            raise ValueError("array must not contain infs or NaNs")
+        return best if found else None
+
+
+#: Architectures for which `_eb_evaluate` was checked against `ErrorBarQuality`.
+_EB_AGREES: dict[tuple[int, int], bool] = {}
+
+
+def _eb_kernels_agree(net: Network, cases: int = 60) -> bool:
+    """Whether `_eb_evaluate` gives `ErrorBarQuality.f_and_grad`'s floats for `net` here: random
+    weights, training policies and points, value and gradient compared bit for bit."""
+    key = (net.n_in, net.n_hidden)
+    if key in _EB_AGREES:
+        return _EB_AGREES[key]
+    rng = np.random.default_rng(20261219)
+    n, n_w, points = net.n_in, net.n_weights, 2 * net.n_in + 1
+    costs = np.zeros(10, dtype=np.int64)
+    agree = True
+    for case in range(cases):
+        w = rng.normal(0.0, (0.2, 1.0, 3.0)[case % 3], n_w)
+        x_train = rng.normal(0.0, 1.0, (int(rng.integers(6, 37)), n))
+        objective = ErrorBarQuality(net, w, FlopCounter(), 1e-5, x_train, 0.01, (0.01, 0.1, 1.0)[case % 3])
+        p = rng.normal(0.0, (0.5, 1.0, 3.0)[case // 3 % 3], n)
+        f, g = objective.f_and_grad(p)
+        w1, w2, _ = net.unpack(w)
+        got_g, best_p, best = np.empty(n), np.empty(n), np.zeros(2)
+        _, got_f, status = _eb_evaluate(
+            np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(objective.factor), p,
+            1e-5, objective.alpha_eb, np.inf, 0, costs, True, np.empty(net.n_hidden), got_g, np.empty((points, n)),
+            np.empty((points, net.n_hidden)), np.empty((points, n_w)), np.empty(points), best_p, best,
+            (np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8), np.zeros(5, dtype=np.int32)))
+        if status != 0 or np.float64(got_f).tobytes() != np.float64(f).tobytes() or got_g.tobytes() != g.tobytes():
+            agree = False
+            break
+    _EB_AGREES[key] = agree
+    return agree
 
 
 @hookimpl
