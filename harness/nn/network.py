@@ -90,14 +90,29 @@ class Network:
         return -2.0 * z * d1 if self.activation == "tanh" else d1 * (1.0 - 2.0 * z)
 
     def forward(self, w: np.ndarray, x: np.ndarray) -> "Forward":
-        """The forward pass over patterns `x` (P x I): hidden outputs and output activations."""
+        """The forward pass over patterns `x` (P x I): hidden outputs and output activations.
+        (The biases and the log-sigmoid are applied in place: the same operations, fewer arrays.)"""
         w1, w2, w3 = self.unpack(w)
-        a1 = x @ w1[:, :-1].T + w1[:, -1]
-        z = self.sigma(a1)
+        a1 = x @ w1[:, :-1].T
+        if a1.dtype == np.float64 and a1.ndim == 2:
+            a1 += w1[:, -1]
+            z = self._sigma_in_place(a1)
+        else:
+            z = self.sigma(a1 + w1[:, -1])
         a2 = z @ w2[:, :-1].T + w2[:, -1]
         if w3 is not None:
             a2 = a2 + x @ w3.T
         return Forward(x, z, a2, self.outputs(a2))
+
+    def _sigma_in_place(self, a: np.ndarray) -> np.ndarray:
+        """`sigma(a)`, overwriting a (a float array of its own)."""
+        if self.activation == "tanh":
+            return np.tanh(a, out=a)
+        with np.errstate(over="ignore"):  # as sigma
+            np.negative(a, out=a)
+            np.exp(a, out=a)
+        a += 1.0
+        return np.divide(1.0, a, out=a)
 
     def outputs(self, a2: np.ndarray) -> np.ndarray:
         """Output node values: linear, or softmax (eq 3.7, shifted by the row maximum)."""

@@ -23,6 +23,13 @@ from poleharness.nn import backprop, losses
 from poleharness.nn.network import Network
 
 
+def _same(kept: np.ndarray, w: Any) -> bool:
+    """np.array_equal(kept, w) (kept a float array), without its overhead for an array of kept's shape."""
+    if type(w) is np.ndarray and w.shape == kept.shape:
+        return bool((kept == w).all())
+    return np.array_equal(kept, w)
+
+
 @dataclass
 class _Point:
     w: np.ndarray
@@ -96,7 +103,7 @@ class Objective:
     def _point(self, w: np.ndarray, need_grad: bool) -> _Point:
         """The evaluation at w, reusing the last one; charges only what is computed anew."""
         last = self._last
-        fresh = last is None or not np.array_equal(last.w, w)
+        fresh = last is None or not _same(last.w, w)
         cost = (self.f_flops() if fresh else 0) + (self.grad_flops() if need_grad and (fresh or last.g is None) else 0)
         self.flops.charge(cost)
         if fresh:
@@ -154,7 +161,11 @@ class Objective:
         """The error the thesis reports (section 3.9.4), not charged: squared differences summed
         over outputs and patterns, divided by the number of patterns; for `logprob`, the negative
         log probability."""
-        fwd = self.net.forward(np.asarray(w, dtype=np.float64), self.x)
+        last = self._last
+        if last is not None and type(self)._evaluate is Objective._evaluate and _same(last.w, w):
+            fwd = last.fwd  # the forward pass at w was just done (an optimizer's yielded point)
+        else:
+            fwd = self.net.forward(np.asarray(w, dtype=np.float64), self.x)
         if self.loss == "sse":
             return float(np.sum((fwd.o - self.t) ** 2)) / self.patterns
         return losses.value("logprob", fwd.o, fwd.a2, self.t)
