@@ -14,6 +14,7 @@ a gap in curves.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import io
 import math
@@ -22,6 +23,7 @@ import warnings
 from collections import Counter, defaultdict
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -31,7 +33,10 @@ import numpy as np  # noqa: E402
 
 from poleharness.errors import HarnessError  # noqa: E402
 from poleharness.results import TEMP_SUFFIX, NotAResult, atomic_write, read, restore_nonfinite, slug  # noqa: E402
-from poleharness.stats import bootstrap_median_ci, median, trace, trials_or_inf  # noqa: E402
+from poleharness.stats import (  # noqa: E402
+    CONVERGED_FLOOR, at_floor, bootstrap_median_ci, converged, deterministic, fingerprint, median, trace,
+    trials_or_inf,
+)
 
 
 #: How a non-finite value (NaN or infinity, written as null and listed in `nonfinite`) shows in
@@ -95,21 +100,32 @@ def median_curve(documents: list[dict], grid: np.ndarray) -> tuple[np.ndarray, n
         return np.nanmedian(stack, axis=0), np.nanmin(stack, axis=0), np.nanmax(stack, axis=0)
 
 
-def write_medians(panels: dict, out: Path) -> Path:
+def write_medians(panels: dict, out: Path, floor: float = CONVERGED_FLOOR) -> Path:
     """medians.md: per task and network variant, each optimizer's median final error over seeds,
     best first, with its ratio to the best — the comparison table of the bench. A non-finite
     final error counts as worse than every finite one; a median or ratio that is not finite
-    shows as NONFINITE_MARK."""
+    shows as NONFINITE_MARK.
+
+    Round-off: a median below `floor` (`poleharness.stats.CONVERGED_FLOOR`, 1e-12, where its
+    docstring says why) is converged and shows as "< 1e-12"; such medians tie (ordered by label)
+    and their "x best" is 1. When the best is converged, a median above the floor is compared with
+    the floor, not with a round-off level, and its ratio shows as a lower bound ("≥ ...")."""
     lines = ["| task | network | flops | optimizer | seeds | median final error | x best |",
              "|---|---|---|---|---|---|---|"]
     for (task, net, budget), by_optimizer in sorted(panels.items()):
         medians = {label: float(np.median([_finite_or_inf(d["metrics"]["final_error"]) for d in runs]))
                    for label, runs in by_optimizer.items()}
-        best = min(medians.values())
-        for label, value in sorted(medians.items(), key=lambda kv: kv[1]):
-            ratio = value / best if best > 0 else float("inf")
+        best = min(at_floor(v, floor) for v in medians.values())
+        for label, value in sorted(medians.items(), key=lambda kv: (at_floor(kv[1], floor), kv[0])):
+            if converged(value, floor):
+                shown, ratio = f"< {floor:.0e}", "1"
+            else:
+                ratio = _number(value / best if best > 0 else float("inf"))
+                if best <= floor and math.isfinite(value):  # the best is converged: a lower bound
+                    ratio = f"\u2265 {ratio}"
+                shown = _number(value)
             lines.append(f"| {_cell(task)} | {net} | {budget:.0e} | {_cell(label)} | {len(by_optimizer[label])} | "
-                         f"{_number(value)} | {_number(ratio)} |")
+                         f"{shown} | {ratio} |")
     return atomic_write(out / "medians.md", "\n".join(lines) + "\n")
 
 
@@ -135,14 +151,30 @@ def report(results_dir: Path, out: Path, note: Callable[[str], None] = _note) ->
     return written + (control_figures(control, out) if control else [])
 
 
+def _preset(document: dict) -> str | None:
+    preset = document.get("preset")
+    return str(preset) if preset else None
+
+
+def control_groups(documents: list[dict]) -> dict[tuple[str, str, str], list[dict]]:
+    """Control runs by plant, learner and settings (its parameters and preset; a summary row's
+    label where its parameters are unknown), as control_table and the figures take them."""
+    groups: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    for d in documents:
+        params = d["learner"].get("params")
+        text = (f"label={d.get('label')}" if params is None
+                else ",".join(f"{k}={v}" for k, v in sorted(params.items())))
+        if _preset(d):
+            text += f";preset={_preset(d)}"
+        groups[(d["plant"]["name"], d["learner"]["name"], text)].append(d)
+    return dict(groups)
+
+
 def control_figures(documents: list[dict], out: Path, tau: float = 0.2) -> list[Path]:
     """Per plant and learner configuration: the eq 5.2 trace of trial durations against trial
     number on log axes, one line per seed (figures 2.3, 2.4), and the histogram of all trial
     durations (figure 2.5)."""
-    groups: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
-    for d in documents:
-        params = ",".join(f"{k}={v}" for k, v in sorted(d["learner"]["params"].items()))
-        groups[(d["plant"]["name"], d["learner"]["name"], params)].append(d)
+    groups = control_groups(documents)
     configurations = Counter(key[:2] for key in groups)
     written = [control_table(groups, out)]
     for (plant, learner, params), runs in sorted(groups.items()):
@@ -187,23 +219,118 @@ def control_figures(documents: list[dict], out: Path, tau: float = 0.2) -> list[
 def control_table(groups: dict[tuple[str, str, str], list[dict]], out: Path) -> Path:
     """control-table.md: per plant and learner configuration, successes out of the seeds and the
     median trials to success with its 95% bootstrap interval (a seed that never succeeds counts as
-    infinitely many trials, so the median exists only when more than half succeed)."""
+    infinitely many trials, so the median exists only when more than half succeed).
+
+    A configuration whose runs are one run repeated (`poleharness.stats.deterministic`: every
+    seed gave the same trials, trials to success, steps, flops and best duration, e.g. `simplex`
+    from its fixed start) is reported as one run: seeds "1 (deterministic: N seeds identical)",
+    successes "0/1" or "1/1", its trials to success, and no interval (copies have no spread).
+    Settings name the parameters that differ between the configurations of a learner, and a
+    preset (`preset=thesis`)."""
     lines = ["| plant | learner | settings | seeds | successes | median trials to success | 95% CI |",
              "|---|---|---|---|---|---|---|"]
     show = lambda v: "inf" if math.isinf(v) else f"{v:g}"  # inf: never succeeded (not a NaN)
     settings: dict[str, list[dict]] = defaultdict(list)
     for (_plant, learner, _params), runs in groups.items():
-        settings[learner].append(runs[0]["learner"]["params"])
+        settings[learner].append(runs[0]["learner"].get("params") or {})
     for (plant, learner, _params), runs in sorted(groups.items()):
-        mine = runs[0]["learner"]["params"]
-        varying = sorted(k for k in mine if len({repr(p.get(k)) for p in settings[learner]}) > 1)
-        params = _cell(", ".join(f"{k}={mine[k]}" for k in varying) or "-")
+        params = _cell(_settings_text(runs[0], settings[learner]))
         values = trials_or_inf([d["metrics"]["trials_to_success"] for d in runs])
+        if deterministic([(d["seed"], fingerprint(d["metrics"])) for d in runs]):
+            success = int(np.isfinite(values[0]))
+            lines.append(f"| {_cell(plant)} | {_cell(learner)} | {params} | 1 (deterministic: {len(runs)} seeds "
+                         f"identical) | {success}/1 | {show(values[0])} | - |")
+            continue
         low, high = bootstrap_median_ci(values, seed=0)
         successes = int(np.isfinite(values).sum())
         lines.append(f"| {_cell(plant)} | {_cell(learner)} | {params} | {len(runs)} | {successes} | {show(median(values))} | "
                      f"{show(low)} to {show(high)} |")
     return atomic_write(out / "control-table.md", "\n".join(lines) + "\n")
+
+
+def _settings_text(document: dict, others: list[dict]) -> str:
+    """A configuration's settings cell: the parameters whose values differ among the learner's
+    configurations, then its preset; a summary row without parameters shows its label."""
+    mine = document["learner"].get("params")
+    if mine is None:
+        label, name = str(document.get("label", "")), document["learner"]["name"]
+        parts = [label] if label and label != name else []
+    else:
+        varying = sorted(k for k in mine if len({repr(p.get(k)) for p in others}) > 1)
+        parts = [", ".join(f"{k}={mine[k]}" for k in varying)] if varying else []
+    if _preset(document):
+        parts.append(f"preset={_preset(document)}")
+    return ", ".join(parts) or "-"
+
+
+def read_summary(path: Path) -> list[dict[str, str]]:
+    """The rows of a summary CSV (bench's summary.csv or control-summary.csv, or a shipped copy)."""
+    try:
+        with path.open(newline="", encoding="utf-8") as handle:
+            return list(csv.DictReader(handle))
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise HarnessError(f"cannot read summary {path}: {exc}") from None
+
+
+def _suite_jobs(suites: Path | None, suite: str, cache: dict) -> list | None:
+    """The jobs of suite file `suites/<suite>.toml` (found anywhere below `suites`), or None."""
+    if suites is None:
+        return None
+    if suite not in cache:
+        from poleharness.suite import load
+
+        found = sorted(suites.rglob(f"{suite}.toml")) if suites.is_dir() else []
+        cache[suite] = load(found[0]) if found else None
+    return cache[suite]
+
+
+def control_documents_from_summary(path: Path, suites: Path | None = None, registry=None,
+                                   plant: str | None = None) -> list[dict]:
+    """The control runs of a control summary CSV as control_table takes them (bench's
+    control-summary.csv or a shipped `*-summary.csv`; the result documents are not needed).
+
+    A summary row holds the learner's label, not its parameters: they are resolved from the
+    row's suite file (`<suite>.toml` below `suites`, e.g. the repository's tasks/) with the
+    learner's declared parameters, as the run did, so the table matches the one built from the
+    documents; without it a configuration is named by its label. A row's `preset` column, if
+    any, is its preset. `plant` names the plant of a summary without a plant column."""
+    cache: dict = {}
+    documents = []
+    seen: set[str] = set()
+    for row in read_summary(path):
+        if row.get("run_id") and row["run_id"] in seen:  # one run, listed by several suites
+            continue
+        seen.add(row.get("run_id", ""))
+        name = row.get("learner_name") or row["learner"]
+        params = None
+        jobs = _suite_jobs(suites, row.get("suite", ""), cache)
+        if jobs is not None:
+            spec = next((j.spec for j in jobs if j.optimizer_label == row["learner"]), None)
+            if spec is None:
+                raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
+            params = _resolved(registry, "learners", spec.learner, dict(spec.learner_params), row.get("preset"))
+        if not (row.get("plant") or plant):
+            raise HarnessError(f"{path}: no plant column; say which plant its runs are of")
+        documents.append({
+            "plant": {"name": row.get("plant") or plant}, "learner": {"name": name, "params": params},
+            "label": row["learner"], "preset": row.get("preset") or None, "seed": int(row["seed"]),
+            "metrics": {"trials": int(row["trials"]),
+                        "trials_to_success": int(row["trials_to_success"]) if row["trials_to_success"] else None,
+                        "best_duration_s": float(row["best_duration_s"]), "total_steps": int(row["total_steps"]),
+                        "flops": int(row["flops"])},
+        })
+    return documents
+
+
+def _resolved(registry, kind: str, name: str, overrides: dict, preset: str | None = None) -> dict:
+    """An entry's parameters as a run of it resolves them: its defaults, its preset's values,
+    then `overrides`."""
+    from poleharness.params import resolve
+
+    cls = registry.get(kind, name)
+    presets = getattr(cls, "presets", None) or {}
+    merged = {**(presets.get(preset, {}) if preset else {}), **overrides}
+    return dict(resolve(cls.parameters, merged, f"{kind[:-1]} {name!r}"))
 
 
 def _save(fig, out: Path, name: str) -> Path:
@@ -215,8 +342,9 @@ def _save(fig, out: Path, name: str) -> Path:
     return atomic_write(out / name, buffer.getvalue())
 
 
-def training_figures(documents: list[dict], out: Path) -> list[Path]:
-    """Error against flops per task, network variant and budget; medians.md; flops against CPU."""
+def training_panels(documents: list[dict]) -> dict[tuple[str, str, float], dict[str, list[dict]]]:
+    """Training runs by task, network variant and flop budget, then by optimizer label (its name,
+    with its parameters when the panel has several settings of it)."""
     grouped: dict[tuple[str, str, float], list[dict]] = defaultdict(list)
     for d in documents:
         grouped[(d["task"]["name"], variant(d), d["budget"]["max_flops"])].append(d)
@@ -231,6 +359,56 @@ def training_figures(documents: list[dict], out: Path) -> list[Path]:
             if len(settings[label]) > 1:  # the same optimizer with several settings: say which
                 label += " " + _params_text(d)
             panels[key][label].append(d)
+    return panels
+
+
+def training_documents_from_summary(path: Path, suites: Path, registry) -> list[dict]:
+    """The training runs of a summary.csv as training_panels takes them (the result documents are
+    not needed): one per run id (a run several suites share is one run). A row names its suite's
+    network variant and optimizer by label; the network (n_in-n_hidden-n_out, activation,
+    connectivity) and the optimizer's resolved parameters come from the row's suite file
+    (`<suite>.toml` below `suites`) and the task and optimizer entries, as the run resolved them."""
+    cache: dict = {}
+    tasks: dict[tuple[str, str], Any] = {}
+    documents, seen = [], set()
+    for row in read_summary(path):
+        if row["run_id"] in seen:
+            continue
+        seen.add(row["run_id"])
+        jobs = _suite_jobs(suites, row["suite"], cache)
+        if jobs is None:
+            raise HarnessError(f"{path}: no task file {row['suite']}.toml below {suites} for its rows")
+        spec = next((j.spec for j in jobs if (j.variant, j.optimizer_label, j.spec.task)
+                     == (row["variant"], row["optimizer"], row["task"])), None)
+        if spec is None:
+            raise HarnessError(f"{path}: suite {row['suite']!r} has no {row['task']} / {row['variant']} / "
+                               f"{row['optimizer']} job")
+        key = (spec.task, repr(sorted(spec.task_params.items())))
+        if key not in tasks:
+            tasks[key] = registry.get("tasks", spec.task)(**spec.task_params)
+        task = tasks[key]
+        network = {"n_in": task.n_in, "n_hidden": spec.hidden, "n_out": task.n_out, "activation": spec.activation,
+                   "connectivity": spec.connectivity or task.default_connectivity}
+        documents.append({
+            "run_id": row["run_id"], "seed": int(row["seed"]), "task": {"name": spec.task}, "network": network,
+            "budget": {"max_flops": float(row["max_flops"])},
+            "optimizer": {"name": spec.optimizer,
+                          "params": _resolved(registry, "optimizers", spec.optimizer, dict(spec.optimizer_params))},
+            "metrics": {"final_error": _float(row["final_error"]), "flops": int(row["flops"])},
+        })
+    return documents
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def training_figures(documents: list[dict], out: Path) -> list[Path]:
+    """Error against flops per task, network variant and budget; medians.md; flops against CPU."""
+    panels = training_panels(documents)
     written = []
     for (task, net, top), by_optimizer in sorted(panels.items()):
         fig, ax = plt.subplots(figsize=(7, 4.5))

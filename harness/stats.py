@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -48,3 +49,71 @@ def trace(durations: Sequence[float], tau: float = 0.2) -> np.ndarray:
         t = (1.0 - tau) * t + tau * value
         out[n] = t
     return out
+
+
+#: What identifies a control run's outcome apart from its seed: two runs of one plant, learner and
+#: settings with the same values of these metrics are the same run (a deterministic learner).
+FINGERPRINT = ("trials", "trials_to_success", "total_steps", "flops", "best_duration_s")
+
+
+def fingerprint(metrics: Mapping[str, Any]) -> tuple[Any, ...]:
+    """A run's outcome apart from its seed: the FINGERPRINT metrics of a result document's
+    `metrics` or of a summary row (whose values are text: numbers are compared as numbers, a
+    blank or None trials_to_success as "never")."""
+    out = []
+    for key in FINGERPRINT:
+        value = metrics.get(key)
+        if value is None or value == "":
+            out.append(None)
+        else:
+            number = float(value)
+            out.append(int(number) if number.is_integer() and key != "best_duration_s" else number)
+    return tuple(out)
+
+
+def deterministic(runs: Sequence[tuple[int, tuple[Any, ...]]]) -> bool:
+    """True when a group of runs (same plant, learner and settings), given as (seed, fingerprint)
+    pairs, is one run repeated: at least two distinct seeds, and every fingerprint the same. Its
+    result does not depend on the seed (e.g. `simplex` from its fixed perturbed start), so tables
+    report it as one run, not as many seeds. One seed proves nothing: False."""
+    return len({seed for seed, _ in runs}) >= 2 and len({f for _, f in runs}) == 1
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (successes out of n); (0, 1) when n is 0.
+    Unlike the normal approximation it stays inside [0, 1] and is not empty at 0 or n successes."""
+    if n <= 0:
+        return 0.0, 1.0
+    from scipy.stats import norm
+
+    z = float(norm.ppf(0.5 + confidence / 2))
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+#: The resolution of a training table's final error (medians.md, the reproduction report): a
+#: final error below it is "converged" and shows as "< 1e-12"; ratios are not taken between such
+#: values. Why 1e-12: every shipped task's targets are O(1) or smaller (sin, abs, xor's 0.1/0.9,
+#: the encoder's 0/1, simpole's state changes over 0.02 s), so its error scale, the error of an
+#: untrained network, is at most O(1). float64 resolves a residual y - t only to about eps |t|
+#: (eps = 2.2e-16), so the error, a mean of squared residuals, bottoms out near eps^2 ~ 5e-32, and
+#: between that and ~1e-12 the level a run stops at is set by its optimizer's tolerances relative
+#: to eps (lnsrch's TOLX = 4 eps leaves bfgslnsrch near 1e-15, rprop's smallest step near 1e-13),
+#: not by how well it trains: the shipped table had ratios of 1e16 and more between such levels.
+#: 1e-12 is about 5000 eps relative to a unit error scale: a network that far down reproduces its
+#: targets to an RMS residual below 1e-6 of their scale, which no task here tells from exact. The
+#: shipped medians leave a gap around it (none between 4.3e-13 and 1.8e-10, the latter gdmom still
+#: descending on xor), so the floor does not split a cluster of round-off levels.
+CONVERGED_FLOOR = 1e-12
+
+
+def converged(value: float, floor: float = CONVERGED_FLOOR) -> bool:
+    """A final error below the table's resolution (see CONVERGED_FLOOR)."""
+    return math.isfinite(value) and value < floor
+
+
+def at_floor(value: float, floor: float = CONVERGED_FLOOR) -> float:
+    """A final error as tables compare it: values below the floor are all the floor."""
+    return max(value, floor) if not math.isnan(value) else math.inf
