@@ -539,12 +539,35 @@ def bench_command(
 
 @app.command("report")
 def report_command(
-    results_dir: Path = typer.Argument(..., help="A bench output folder (with runs/) or a folder of training results."),
-    out: Path = typer.Option(..., "--out", help="Folder for the PNG figures."),
-    as_json: bool = typer.Option(False, "--json", help="Print the figures written as JSON."),
+    results_dir: Path = typer.Argument(..., help="A bench output folder (with runs/) or a folder of training results; "
+                                       "with --reproduction, a results folder (the shipped results/, or a bench output)."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Folder for the figures and tables; with --reproduction, "
+                                       "the report's file (default RESULTS_DIR/REPRODUCTION.md)."),
+    reproduction: bool = typer.Option(False, "--reproduction", help="Write the reproduction report instead: one row "
+                                      "per claim of the thesis (harness/reproduction_claims.toml) with its verdict."),
+    as_json: bool = typer.Option(False, "--json", help="Print the files written as JSON."),
 ) -> None:
     """Draw training error against flops (log axes, one panel per task and network variant, as
-    figures 3.9-3.22) and flops against CPU seconds (figure 3.6)."""
+    figures 3.9-3.22) and flops against CPU seconds (figure 3.6); or, with --reproduction, write
+    REPRODUCTION.md from the results' summaries."""
+    if reproduction:
+        from poleharness.reproduction import reproduction as write_reproduction
+
+        if not results_dir.is_dir():
+            raise HarnessError(f"no such results folder: {results_dir}")
+        target = out if out is not None else results_dir / "REPRODUCTION.md"
+        if target.is_dir():
+            raise HarnessError(f"--out {target} is a folder; with --reproduction it names the report's file")
+        if not target.parent.is_dir():
+            raise HarnessError(f"no such folder for --out: {target.parent}")
+        written = [write_reproduction(results_dir, target)]
+        if as_json:
+            _print_json([str(p) for p in written])
+        else:
+            _say(out_console, f"wrote {written[0]}")
+        return
+    if out is None:
+        raise HarnessError("report needs --out FOLDER for the figures (or --reproduction)")
     from poleharness.report import report
 
     with _new_out_dir(out):
