@@ -10,6 +10,11 @@ built from a name inside a document: figure names use `slug`. Figures and tables
 atomically; temporary files a killed report left in `--out` are removed first. A non-finite
 value (null in the document, listed in its `nonfinite`) shows as NONFINITE_MARK in tables and as
 a gap in curves.
+
+The tables also build from bench's summary CSVs alone (`training_documents_from_summary`,
+`control_documents_from_summary`, resolving labels through the suite files), so the shipped
+results/training/medians.md and results/control/*-table.md regenerate from the shipped
+summaries without the run documents (tests/test_reproduction.py).
 """
 
 from __future__ import annotations
