@@ -1,5 +1,6 @@
 # Sourced by ./poleharness and ./run-tests: create or reuse .venv and install the project into it.
 # Usage: ensure_venv EXTRAS   (EXTRAS is "" for the runtime, "dev" for tests and benchmarks)
+# Dependencies are installed at the versions of constraints.txt (those the shipped results used).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -11,7 +12,7 @@ ensure_venv() {
     echo "poleharness needs Python >= 3.11 (set PYTHON=/path/to/python3.11)" >&2
     exit 2
   fi
-  want="$(cat "$ROOT/pyproject.toml" | sha256sum | cut -c1-16) extras=${extras}"
+  want="$(cat "$ROOT/pyproject.toml" "$ROOT/constraints.txt" | sha256sum | cut -c1-16) extras=${extras}"
   [ -f "$VENV/.installed" ] && have="$(cat "$VENV/.installed")"
   # A dev install also serves the runtime; anything else that differs means (re)install.
   if [ -x "$VENV/bin/python" ] && { [ "$have" = "$want" ] || { [ -z "$extras" ] && [ "${have% *}" = "${want% *}" ]; }; }; then
@@ -21,7 +22,7 @@ ensure_venv() {
   [ -x "$VENV/bin/python" ] || "$python" -m venv "$VENV"
   local target="$ROOT" log="$VENV/install.log"
   [ -n "$extras" ] && target="$ROOT[$extras]"
-  if ! { "$VENV/bin/python" -m pip install --upgrade pip && "$VENV/bin/python" -m pip install -e "$target"; } >"$log" 2>&1; then
+  if ! { "$VENV/bin/python" -m pip install --upgrade pip && "$VENV/bin/python" -m pip install -c "$ROOT/constraints.txt" -e "$target"; } >"$log" 2>&1; then
     tail -n 30 "$log" >&2
     echo "poleharness: installing into $VENV failed (full log: $log)" >&2
     exit 1
