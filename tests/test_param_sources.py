@@ -75,17 +75,19 @@ def test_show_table_has_a_source_column(cli, monkeypatch):
     assert "thesis: eq 6.5" in gamma
 
 
-def test_the_tuned_defaults_say_on_which_seeds_and_that_they_are_reported_ones(cli):
+def test_the_tuned_defaults_say_on_which_seeds_and_by_which_sweep(cli):
     predictor = {p["name"]: p for p in cli("show", "learner", "predictor", "--json").json()["parameters"]}
     decay = predictor["weight_decay"]
-    assert decay["default"] == 0.01
+    assert decay["default"] == 0.1
     assert decay["source"].startswith("tuned: ")
-    assert "seeds 0-7" in decay["source"] and "among the reported seeds" in decay["source"]
-    assert "not held out" in decay["source"]
+    assert "seeds 10000-10009" in decay["source"] and "tasks/tuning/predictor-weight-decay.toml" in decay["source"]
+    assert "disjoint from every reported seed" in decay["source"]
     eb = {p["name"]: p for p in cli("show", "learner", "predictor-eb", "--json").json()["parameters"]}
-    assert eb["alpha_eb"]["default"] == 0.01 and eb["alpha_eb"]["source"].startswith("tuned: ")
-    assert "seeds 0-7" in eb["alpha_eb"]["source"] and "among the reported seeds" in eb["alpha_eb"]["source"]
-    assert eb["weight_decay"]["source"] == decay["source"]
+    assert eb["alpha_eb"]["default"] == 0.03 and eb["alpha_eb"]["source"].startswith("tuned: ")
+    assert "seeds 10000-10009" in eb["alpha_eb"]["source"]
+    assert "tasks/tuning/predictor-eb-alpha.toml" in eb["alpha_eb"]["source"]
+    assert "disjoint from every reported seed" in eb["alpha_eb"]["source"]
+    assert eb["weight_decay"]["source"] == decay["source"] and eb["weight_decay"]["default"] == 0.1
     tuned = sorted(where for where, p in _builtin_parameters() if p.source_kind == "tuned")
     assert tuned == ["learners predictor weight_decay", "learners predictor-eb alpha_eb",
                      "learners predictor-eb weight_decay"]

@@ -19,10 +19,12 @@ next policy is the one with the greatest predicted quality. Per trial (the algor
 3. Tell: the policy and its log duration join the history (representation 2 of 6.3.5: the log of
    the duration in steps, >= 0), which is capped at the predictor's weight count (36) by dropping
    the oldest entries (6.5), and the predictor is retrained on it with `train_optimizer` (default
-   `bfgslnsrch`, as figure 6.8) on the sum-of-squares objective with a small weight decay
-   (`weight_decay`, alpha of eq 3.6; the thesis gives none for the predictor, 0.01 is the value
-   of its error-bar example, figure 3.2: over 8 seeds of 1000 trials on `barto`, 1e-4 and 1e-3
-   solved 6 and 5, 1e-2 and 1e-1 all 8; it keeps `predictor-eb`'s Hessian well conditioned).
+   `bfgslnsrch`, as figure 6.8) on the sum-of-squares objective with weight decay
+   (`weight_decay`, alpha of eq 3.6; the thesis trains the predictor without it, section 6.3.5).
+   The default, 0.1, is tuned by tasks/tuning/predictor-weight-decay.toml on the tuning seeds
+   10000-10009 (results/tuning/predictor-weight-decay.md): with 0, 1e-4 and 1e-3 the predictor
+   balanced 1800 s within 1000 trials on 7, 6 and 8 of 10 seeds, with 1e-2 to 1 on all 10, 0.1
+   fastest (median 111 trials). It also keeps `predictor-eb`'s Hessian positive definite.
 
 The predictor: `predictor_hidden` (5) log-sigmoid hidden nodes, one linear output, layered
 connections (6.5: 36 weights for the 5 parameters of the linear regulator), initial weights from
@@ -296,13 +298,15 @@ PARAMETERS = REGULATOR_PARAMS + (
           "sd(n) = noise_sd exp(-n / noise_tau)", low=0.0, low_open=True,
           source="harness: section 6.3.5 gives the annealing schedule's form (the noise's variance decays "
                  "exponentially), not its constants"),
-    Param("weight_decay", 1e-2, "weight decay alpha of the predictor's training objective (eq 3.6; 0: none, "
+    Param("weight_decay", 0.1, "weight decay alpha of the predictor's training objective (eq 3.6; 0: none, "
           "as section 6.3.5 trains it)", low=0.0,
-          source="tuned: for predictor (predictor-eb inherits it) by a sweep on seeds 0-7 (1000 trials on barto; no "
-                 "task file, only the module docstring keeps it): 1e-4 and 1e-3 solved 6 and 5 of 8, 1e-2 and 1e-1 "
-                 "all 8. Seeds 0-7 are among the reported seeds (0-19 of policy-search-comparison.toml, 0-4 of "
-                 "fig6.8-predictor.toml), so the reported results are not held out. The thesis gives no value for the "
-                 "predictor (0.01 is figure 3.2's alpha)"),
+          source="tuned: for predictor (predictor-eb inherits it) on seeds 10000-10009 by "
+                 "tasks/tuning/predictor-weight-decay.toml (results/tuning/predictor-weight-decay.md; barto, "
+                 "perturbed-barto start, 1800 s, at most 1000 trials; the rule of tasks/tuning/README.md): "
+                 "weight_decay = 0, 1e-4, 1e-3, 1e-2, 0.1, 0.3 and 1 succeeded on 7, 6, 8, 10, 10, 10 and 10 of 10 "
+                 "seeds, median trials to success 226, 194.5, 341.5, 193, 111, 149.5 and 184; disjoint from every "
+                 "reported seed. The thesis trains the predictor without weight decay (section 6.3.5: 0, the "
+                 "thesis's value); the default before this sweep, 1e-2, was tuned on the reported seeds 0-7"),
     Param("train_optimizer", "bfgslnsrch", "optimizer (by registered name) retraining the predictor after "
           "every trial", kind=str, source="thesis: section 6.5 (figure 6.8: BFGS with lnsrch)"),
     Param("search_optimizer", "qp", "optimizer (by registered name) searching for the policy of greatest "

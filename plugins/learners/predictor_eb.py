@@ -17,7 +17,7 @@ there the full Hessian (`poleharness.nn.derivatives.hessian`) is indefinite: mea
 `barto`, it was positive definite after 0-11% of the retrainings (weight decay 1e-4 to 0.1), and
 `derivatives.error_bars` then gives negative variances. So H is the outer-product (Gauss-Newton)
 form H = J^T J + alpha I (J = d q / d w at the training policies, `derivatives.jacobian`; alpha the
-training objective's weight decay, `weight_decay`, 0.01 as the thesis's figure 3.2; beta = 1
+training objective's weight decay, `weight_decay`, predictor's tuned default 0.1; beta = 1
 because the sum of squares has unit noise): it is the Hessian of the sum-of-squares misfit without
 the residual term, equal to it at an exact fit (where `error_bars` agrees; tested), and always
 positive definite. It is constant during a search, so it is formed and Cholesky-factored once per
@@ -25,12 +25,13 @@ search (L L^T = H), and sigma^2(x) = |L^-1 g(x)|^2 costs a triangular solve per 
 (`error_bars` recomputes and solves H on every call: about 3.5e5 flops for 36 weights).
 
 Choices (the thesis gives no values):
-- `alpha_eb` = 0.01 per squared log unit (eq 8.1's alpha "with appropriate dimensions"). A
-  standard deviation of 1 log unit then costs 0.5% of the predicted quality, of 10 log units 39%:
-  an error bar matters when it is of the size of q itself (log durations up to 11.4). Over
-  seeds 0-7 of 1000 trials on `barto` (defaults otherwise), the runs that balanced 1800 s were,
-  for alpha_eb = 0, 0.003, 0.01, 0.03, 0.1 and 1: 3, 7, 6, 4, 1 and 0 of 8 (with 1 no search
-  left the initial simplex's neighbourhood; with 0 the error bars play no part).
+- `alpha_eb` = 0.03 per squared log unit (eq 8.1's alpha "with appropriate dimensions"). A
+  standard deviation of 1 log unit then costs 1.5% of the predicted quality, of 10 log units 78%:
+  an error bar matters when it is of the size of q itself (log durations up to 11.4). Tuned by
+  tasks/tuning/predictor-eb-alpha.toml on the tuning seeds 10000-10009 (1000 trials, weight
+  decay 0.1; results/tuning/predictor-eb-alpha.md): the runs that balanced 1800 s were, for
+  alpha_eb = 0, 0.003, 0.01, 0.03 and 0.1: 1, 8, 7, 10 and 6 of 10 (with 0 the error bars play
+  no part).
 - d sigma^2 / dp by central differences with step h_i = fd_step (1 + |p_i|), all 2n points in
   one batch with p (n = 5 regulator parameters: 11 points). dq/dp is exact
   (`input_derivatives`), so d q'/dp = exp(-alpha_eb sigma^2 / 2) (dq/dp - q alpha_eb / 2
@@ -332,13 +333,15 @@ class PredictorEb(Predictor):
         dataclasses.replace(p, default=2e6) if p.name == "search_flops" else p
         for p in PARAMETERS if p.name != "gamma"
     ) + (
-        Param("alpha_eb", 0.01, "alpha of eq 8.1, q' = q exp(-alpha sigma^2 / 2), per squared log unit",
+        Param("alpha_eb", 0.03, "alpha of eq 8.1, q' = q exp(-alpha sigma^2 / 2), per squared log unit",
               low=0.0,
-              source="tuned: by a sweep on seeds 0-7 (1000 trials on barto, defaults otherwise; no task file, only "
-                     "the module docstring keeps it): alpha_eb = 0, 0.003, 0.01, 0.03, 0.1 and 1 balanced 1800 s on "
-                     "3, 7, 6, 4, 1 and 0 of 8. Seeds 0-7 are among the reported seeds (0-19 of policy-search-"
-                     "comparison.toml), so the reported results are not held out. The thesis gives no value (section "
-                     "8.1.1, eq 8.1: alpha 'with appropriate dimensions')"),
+              source="tuned: on seeds 10000-10009 by tasks/tuning/predictor-eb-alpha.toml "
+                     "(results/tuning/predictor-eb-alpha.md; barto, perturbed-barto start, 1800 s, at most 1000 "
+                     "trials, weight_decay 0.1; the rule of tasks/tuning/README.md): alpha_eb = 0, 0.003, 0.01, 0.03 "
+                     "and 0.1 succeeded on 1, 8, 7, 10 and 6 of 10 seeds, median trials to success inf, 165.5, "
+                     "253.5, 184.5 and 250; disjoint from every reported seed. The thesis gives no value (section "
+                     "8.1.1, eq 8.1: alpha 'with appropriate dimensions'); the default before this sweep, 0.01, was "
+                     "tuned on the reported seeds 0-7"),
     )
 
     def quality(self, flops: FlopCounter) -> PredictedQuality:
