@@ -57,7 +57,7 @@ from bisect import bisect_right
 import numpy as np
 from scipy.linalg import LinAlgError
 from scipy.linalg.lapack import dpotrf, dpotrs
-from scipy.optimize import minimize
+from scipy.optimize import _lbfgsb
 from scipy.special import ndtr
 
 from poleharness import hookimpl
@@ -79,6 +79,53 @@ HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS))
 DISTANCE_BLOCK = 100
 #: The first fit's starting hyperparameters: unit signal, length scale 10, noise 1e-2.
 HYPER_START = np.array([0.0, math.log(10.0), math.log(1e-2)])
+
+
+#: scipy's L-BFGS-B defaults, as `minimize(method="L-BFGS-B")` passes them to setulb: memory
+#: (maxcor), ftol / machine epsilon (factr), gtol (pgtol), line-search steps (maxls), iterations.
+LBFGSB_MEMORY, LBFGSB_FACTR, LBFGSB_PGTOL, LBFGSB_MAXLS = 10, 2.2204460492503131e-09 / np.finfo(float).eps, 1e-5, 20
+LBFGSB_MAXITER = 15000
+
+
+def lbfgsb(fun, x0: np.ndarray, low: np.ndarray, high: np.ndarray, max_evals: int) -> tuple[np.ndarray, float]:
+    """Minimise fun (x -> (value, gradient)) within [low, high] from x0: scipy's L-BFGS-B loop
+    (scipy.optimize._lbfgsb_py._minimize_lbfgsb as `minimize(..., jac=True, method="L-BFGS-B",
+    options={"maxfun": max_evals})` runs it) without the wrappers around it: the same setulb
+    calls, with the same values at the same points (a point equal to the last one evaluated is not
+    evaluated again), the same stop when more than max_evals evaluations are done at a new
+    iterate, so the same iterates bit for bit. Returns (x, value) as scipy's result's x and fun."""
+    n = len(x0)
+    x = np.clip(np.asarray(x0, dtype=np.float64).ravel(), low, high)
+    f, g = fun(x.copy())
+    evals, at = 1, x.copy()
+    nbd = np.full(n, 2, np.int32)  # bounded on both sides
+    low_bnd, upper_bnd = np.array(low, dtype=np.float64), np.array(high, dtype=np.float64)
+    m = LBFGSB_MEMORY
+    fx = np.array(0.0, dtype=np.float64)
+    gx = np.zeros(n, dtype=np.float64)
+    wa = np.zeros(2 * m * n + 5 * n + 11 * m * m + 8 * m, np.float64)
+    iwa = np.zeros(3 * n, np.int32)
+    task, ln_task = np.zeros(2, np.int32), np.zeros(2, np.int32)
+    lsave, isave, dsave = np.zeros(4, np.int32), np.zeros(44, np.int32), np.zeros(29, np.float64)
+    iterations = 0
+    while True:
+        gx = gx.astype(np.float64)
+        _lbfgsb.setulb(m, x, low_bnd, upper_bnd, nbd, fx, gx, LBFGSB_FACTR, LBFGSB_PGTOL, wa, iwa, task, lsave,
+                       isave, dsave, LBFGSB_MAXLS, ln_task)
+        if task[0] == 3:  # evaluate at x
+            if not np.array_equal(x, at):
+                f, g = fun(x.copy())
+                evals, at = evals + 1, x.copy()
+            fx, gx = f, g
+        elif task[0] == 1:  # a new iterate
+            iterations += 1
+            if iterations >= LBFGSB_MAXITER:
+                task[0], task[1] = 5, 504
+            elif evals > max_evals:
+                task[0], task[1] = 5, 502
+        else:
+            break
+    return x, float(fx)
 
 
 def lml_flops(m: int) -> int:
@@ -150,11 +197,10 @@ class GaussianProcess:
         """Maximise the likelihood from each start; keep the best hyperparameters and the posterior."""
         best = None
         for start in starts:
-            result = minimize(self.neg_lml, start, jac=True, method="L-BFGS-B", bounds=HYPER_BOUNDS,
-                              options={"maxfun": max_evals})
-            if np.isfinite(result.fun) and (best is None or result.fun < best.fun):
-                best = result
-        self.theta = np.asarray(best.x if best is not None else starts[0], dtype=np.float64)
+            x, value = lbfgsb(self.neg_lml, start, HYPER_LOW, HYPER_HIGH, max_evals)
+            if np.isfinite(value) and (best is None or value < best[1]):
+                best = x, value
+        self.theta = np.asarray(best[0] if best is not None else starts[0], dtype=np.float64)
         _value, at, parts = self._lowest
         if at != self.theta.tobytes():  # not the lowest point evaluated: factor again
             m = len(self.y)
@@ -278,14 +324,14 @@ class BayesOpt(PolicySearchLearner):
         ei = gp.expected_improvement(screened, best_fitted, q["xi"])
         best_points = [np.clip(self._X[i], -box, box) for i in self._best[: q["ei_best_starts"]]]
         starts = [screened[i] for i in np.argsort(-ei, kind="stable")[: q["ei_starts"]]] + best_points
-        bounds = [(-box, box)] * n
+        low, high = np.full(n, -box), np.full(n, box)
+        xi = q["xi"]
         proposal, value = best_points[0], math.inf
         for start in starts:
-            result = minimize(gp.neg_ei, start, args=(best_fitted, q["xi"]), jac=True, method="L-BFGS-B",
-                              bounds=bounds, options={"maxfun": q["max_evals"]})
-            x = np.clip(result.x, -box, box)
-            if np.isfinite(result.fun) and result.fun < value and np.all(np.isfinite(x)):
-                proposal, value = x, float(result.fun)
+            x, fun = lbfgsb(lambda p: gp.neg_ei(p, best_fitted, xi), start, low, high, q["max_evals"])
+            x = np.clip(x, -box, box)
+            if np.isfinite(fun) and fun < value and np.all(np.isfinite(x)):
+                proposal, value = x, fun
         return proposal
 
 
