@@ -16,8 +16,14 @@ Larochelle and Adams 2012).
   k(r) = s_f^2 (1 + u + u^2/3) exp(-u), u = sqrt(5) r / l, r the Euclidean distance in parameter
   units, plus noise variance s_n^2 on the diagonal (Rasmussen and Williams 2006, eq 4.17). The
   hyperparameters (s_f^2, l, s_n^2) maximise the log marginal likelihood (their eq 5.8, analytic
-  gradient eq 5.9) by L-BFGS-B in log space within the bounds `HYPER_BOUNDS`, from the previous
-  trial's optimum and `fit_restarts` points drawn uniformly (in log space) within the bounds.
+  gradient eq 5.9) by L-BFGS-B in log space within the bounds `HYPER_BOUNDS`, from the last
+  fit's optimum and `fit_restarts` points drawn uniformly (in log space) within the bounds. They
+  are fitted on every proposal while fewer than `max_points` points are fitted; from then on (the
+  cost's plateau, where the fitted set changes by a point or two a trial) on every
+  `refit_every`-th proposal (default 8, from the first with max_points points), the proposals in
+  between keeping the last fit's hyperparameters (no restarts drawn) and only factoring the GP on
+  the current points. `refit_every = 1` fits on every proposal, the algorithm as it was before the
+  parameter existed, bit for bit.
 - Acquisition: expected improvement over the best fitted value y*, EI(x) = (mu - y* - xi) Phi(z)
   + s phi(z), z = (mu - y* - xi) / s, from the latent posterior (mu, s^2) (the objective is
   deterministic, so the noise term models only the surrogate's misfit), with its analytic
@@ -28,13 +34,17 @@ Larochelle and Adams 2012).
 - Bounded cost: the GP is fitted to at most `max_points` points, the best floor(max_points / 2)
   durations seen (earlier first among equals) and the most recent of the others; the best set is
   kept incrementally, so choosing the points costs O(max_points) a trial. A trial runs
-  1 + fit_restarts likelihood maximisations and ei_starts + ei_best_starts EI maximisations, each
-  L-BFGS-B run limited to `max_evals` evaluations (scipy checks the limit between iterations, so
-  a last line search may add a few), on m <= max_points points.
+  1 + fit_restarts likelihood maximisations (on a refitting proposal; none on the others) and
+  ei_starts + ei_best_starts EI maximisations, each L-BFGS-B run limited to `max_evals`
+  evaluations (the limit is checked between iterations, so a last line search may add a few), on
+  m <= max_points points.
+- L-BFGS-B is scipy's (`lbfgsb` runs its setulb loop as `scipy.optimize.minimize` does, without
+  the wrappers around it: the same iterates bit for bit, at a fraction of the overhead).
 
 Flops (poleharness.budget's counts; m points fitted in n dimensions), charged before the work:
 - each tell: the log, 1, and the insertion into the best set, ceil(log2(max_points // 2 + 1))
-  comparisons; each fit: normalising the targets, 4m, and the distance matrix, 3n m^2;
+  comparisons; each proposal's GP (fitted or not): normalising the targets, 4m, and the
+  distance matrix, 3n m^2;
 - one log marginal likelihood with its gradient, (7/3) m^3 + 20 m^2 + 6m: the Cholesky factor
   m^3/3, K^-1 from it 2m^3 (two triangular solves with m right-hand sides), the kernel matrix
   9m^2 (u, exp, polynomial, scaling) and its derivatives 3m^2 (s_f^2 u^2/3 (1 + u) e, the
@@ -43,10 +53,14 @@ Flops (poleharness.budget's counts; m points fitted in n dimensions), charged be
   trace 6m;
 - the posterior at the chosen hyperparameters (factor, alpha and K^-1) is the factorisation of
   the fit's lowest likelihood evaluation, kept (L-BFGS-B's best point is one it evaluated); only
-  when the chosen point is another is it formed again, (7/3) m^3 + 11 m^2 + m;
+  when the chosen point is another is it formed again, (7/3) m^3 + 11 m^2 + m; a proposal that
+  keeps the hyperparameters (`refit_every`) forms it once, the same (7/3) m^3 + 11 m^2 + m;
+- the likelihood restarts' uniform draws, 3 each, drawn and charged only on refitting proposals;
 - EI at one point, 2m^2 + 3mn + 12m + 12: the distances 3mn, the kernel values 9m, K^-1 k*
   2m^2 - m, mu 2m - 1, s 2m + 2, z, Phi, phi and EI 11; its gradient 5mn + 3m + 2n more;
 - ranking the screened points, ceil(log2(ei_samples + 1)) comparisons each; uniform draws, 1 each.
+L-BFGS-B's own bookkeeping inside setulb (its O(10 n) two-loop products and projections per
+iteration) is not charged, as it was not when scipy's wrapper ran the same loop.
 """
 
 from __future__ import annotations
@@ -77,6 +91,11 @@ HYPER_BOUNDS = ((math.log(1e-2), math.log(1e2)), (math.log(0.1), math.log(300.0)
 HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS))
 #: Rows of query points whose differences to the fitted points `distances` forms at once.
 DISTANCE_BLOCK = 100
+#: The most dimensions in which NumPy's sum of a q x m x n array over its last axis adds the n
+#: terms in order (checked by tests/test_bayesopt_speed.py); beyond, it sums pairwise in blocks.
+SEQUENTIAL_SUM_MAX = 7
+#: `refit_every`'s default (1 is the algorithm before it existed).
+REFIT_EVERY = 8
 #: The first fit's starting hyperparameters: unit signal, length scale 10, noise 1e-2.
 HYPER_START = np.array([0.0, math.log(10.0), math.log(1e-2)])
 
@@ -133,6 +152,11 @@ def lml_flops(m: int) -> int:
     return m**3 // 3 + 2 * m**3 + 20 * m * m + 6 * m
 
 
+def posterior_flops(m: int) -> int:
+    """Flops of the posterior's factorisation (factor, alpha and K^-1) at given hyperparameters."""
+    return m**3 // 3 + 2 * m**3 + 11 * m * m + m
+
+
 def ei_flops(m: int, n: int, gradient: bool) -> int:
     """Flops of expected improvement at one point (and its gradient), m points in n dimensions."""
     return 2 * m * m + 3 * m * n + 12 * m + 12 + ((5 * m * n + 3 * m + 2 * n) if gradient else 0)
@@ -141,11 +165,27 @@ def ei_flops(m: int, n: int, gradient: bool) -> int:
 def distances(Xq: np.ndarray, X: np.ndarray, block: int = DISTANCE_BLOCK) -> np.ndarray:
     """Euclidean distances between the rows of Xq and of X (q x m), `block` rows of Xq at a time:
     the same arithmetic, in the same order, as on the whole q x m x n array of differences at
-    once (so bit for bit the same), with temporaries small enough to stay in cache."""
-    out = np.empty((len(Xq), len(X)))
-    for start in range(0, len(Xq), block):
-        d = Xq[start:start + block, None, :] - X[None, :, :]
-        out[start:start + block] = np.sqrt((d * d).sum(axis=2))
+    once, sqrt(((Xq[:, None, :] - X[None]) ** 2).sum(axis=2)) (so bit for bit the same), with
+    temporaries small enough to stay in cache. In at most `SEQUENTIAL_SUM_MAX` dimensions, where
+    NumPy sums the n squares in order, one coordinate at a time on q x m arrays (n long inner
+    loops are slow); in more, on the q x m x n differences."""
+    q, n = len(Xq), X.shape[1]
+    out = np.empty((q, len(X)))
+    for start in range(0, q, block):
+        rows = Xq[start:start + block]
+        if n <= SEQUENTIAL_SUM_MAX:
+            total, d = out[start:start + block], np.empty((len(rows), len(X)))
+            for j in range(n):  # total = ((d_0^2 + d_1^2) + d_2^2) + ...
+                np.subtract(rows[:, j, None], X[None, :, j], out=d if j else total)
+                if j:
+                    np.multiply(d, d, out=d)
+                    total += d
+                else:
+                    np.multiply(total, total, out=total)
+            np.sqrt(total, out=total)
+        else:
+            d = rows[:, None, :] - X[None, :, :]
+            out[start:start + block] = np.sqrt((d * d).sum(axis=2))
     return out
 
 
@@ -203,11 +243,16 @@ class GaussianProcess:
         self.theta = np.asarray(best[0] if best is not None else starts[0], dtype=np.float64)
         _value, at, parts = self._lowest
         if at != self.theta.tobytes():  # not the lowest point evaluated: factor again
-            m = len(self.y)
-            self.flops.charge(m**3 // 3 + 2 * m**3 + 11 * m * m + m)
+            self.flops.charge(posterior_flops(len(self.y)))
             parts = self._factor(self.theta)
         self._lowest = (math.inf, b"", None)
         (self.sf2, self.ell, _sn2, *_), _factor, self.alpha, self.K_inv = parts
+
+    def keep(self, theta: np.ndarray) -> None:
+        """The posterior at the given hyperparameters, without fitting them."""
+        self.theta = np.asarray(theta, dtype=np.float64)
+        self.flops.charge(posterior_flops(len(self.y)))
+        (self.sf2, self.ell, _sn2, *_), _factor, self.alpha, self.K_inv = self._factor(self.theta)
 
     def expected_improvement(self, Xq: np.ndarray, best: float, xi: float, gradient: bool = False):
         """EI over `best` (normalised units) at the rows of Xq; with `gradient`, Xq is one row and
@@ -217,11 +262,21 @@ class GaussianProcess:
         if gradient:
             d = Xq[:, None, :] - self.X[None, :, :]
             r = np.sqrt((d * d).sum(axis=2))
-        else:
-            r = distances(Xq, self.X)
-        u = SQRT5 * r / self.ell
-        e = np.exp(-u)
-        k = self.sf2 * (1.0 + u + u * u / 3.0) * e
+            u = SQRT5 * r / self.ell
+            e = np.exp(-u)
+            k = self.sf2 * (1.0 + u + u * u / 3.0) * e
+        else:  # the same operations in the same order, in place (the arrays are q x m)
+            u = distances(Xq, self.X)
+            u *= SQRT5
+            u /= self.ell
+            e = np.negative(u)
+            np.exp(e, out=e)
+            k = 1.0 + u
+            u2 = u * u
+            u2 /= 3.0
+            k += u2
+            k *= self.sf2  # s_f^2 (1 + u + u^2/3), the product commuting exactly
+            k *= e
         beta = k @ self.K_inv
         mu = k @ self.alpha
         s = np.sqrt(np.maximum(self.sf2 - (k * beta).sum(axis=1), 1e-12 * self.sf2))
@@ -263,6 +318,11 @@ class BayesOpt(PolicySearchLearner):
               high=MAX_POPULATION, source="harness: bounds each trial's EI maximisations"),
         Param("max_evals", 50, "evaluations allowed to each L-BFGS-B run", kind=int, low=1,
               source="harness: bounds each L-BFGS-B run"),
+        Param("refit_every", REFIT_EVERY, "once max_points points are fitted, the hyperparameters are fitted on "
+              "every this many-th proposal and kept on the others (before, on every proposal; 1: the algorithm "
+              "before the parameter)", kind=int, low=1, high=MAX_POPULATION,
+              source="harness: at max_points points the likelihood fits were most of a trial's cost, and the "
+                     "hyperparameters move little as one point of max_points changes"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:
@@ -273,6 +333,7 @@ class BayesOpt(PolicySearchLearner):
         self._best: list[int] = []  # indices of the best max_points // 2 durations, best first
         self._best_keys: list[float] = []  # their -y, ascending
         self._theta = HYPER_START
+        self._full_proposals = 0  # proposals made with max_points points fitted
         self.gp: GaussianProcess | None = None
 
     def propose(self) -> np.ndarray:
@@ -280,10 +341,15 @@ class BayesOpt(PolicySearchLearner):
             return self._initial[len(self._y)].copy()
         q = self.params
         self.gp = GaussianProcess(*self._training_set(), self.flops)
-        self.flops.charge(q["fit_restarts"] * 3)
-        restarts = [self.rng.uniform(HYPER_LOW, HYPER_HIGH) for _ in range(q["fit_restarts"])]
-        self.gp.fit([self._theta, *restarts], q["max_evals"])
-        self._theta = self.gp.theta
+        full = len(self._y) >= q["max_points"]  # the fit at its largest, and its cost with it
+        if not full or self._full_proposals % q["refit_every"] == 0:
+            self.flops.charge(q["fit_restarts"] * 3)
+            restarts = [self.rng.uniform(HYPER_LOW, HYPER_HIGH) for _ in range(q["fit_restarts"])]
+            self.gp.fit([self._theta, *restarts], q["max_evals"])
+            self._theta = self.gp.theta
+        else:
+            self.gp.keep(self._theta)
+        self._full_proposals += full
         return self._maximise_ei()
 
     def tell(self, params: np.ndarray, steps: int) -> None:

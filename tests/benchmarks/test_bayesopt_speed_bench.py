@@ -1,0 +1,59 @@
+"""Speed of the `bayesopt` learner: one fixed short run (seed 3, 60 trials of the policy-search
+comparison's spec: barto, perturbed-barto start, 90,000-step trials) three ways, side by side in
+the same process.
+
+- `before`: the algorithm as it was at d4cbf8d: `refit_every = 1`, and L-BFGS-B through
+  `scipy.optimize.minimize` (patched in for the module's `lbfgsb`; the same iterates bit for bit,
+  which tests/test_bayesopt_speed.py checks);
+- `refit-1`: `refit_every = 1` with the module's own L-BFGS-B loop (the same trials as `before`:
+  only the wrappers' overhead is gone);
+- `default`: the default parameters (`refit_every = 4`; other trials).
+
+Not part of the default run (pyproject ignores tests/benchmarks). Run with
+
+    ./run-tests benchmarks tests/benchmarks/test_bayesopt_speed_bench.py
+
+The rates are trials per second (the conftest's "steps" of this case are trials), with each
+side's ratio to `before` in extra_info and the terminal summary. Nothing asserts a wall time.
+"""
+
+from __future__ import annotations
+
+import pytest
+from scipy.optimize import minimize
+
+from poleharness.budget import Budget
+from poleharness.registry import Registry
+from poleharness.run import RunSpec, execute
+from poleharness.plugins.learners import bayesopt
+
+SEED, TRIALS = 3, 60
+SIDES = {"before": {"refit_every": 1}, "refit-1": {"refit_every": 1}, "default": {}}
+
+
+@pytest.fixture(scope="module")
+def registry() -> Registry:
+    return Registry.load(strict=False, warn=lambda m: None)
+
+
+def scipy_lbfgsb(fun, x0, low, high, max_evals):
+    """L-BFGS-B as the module called it before: `scipy.optimize.minimize` with its wrappers."""
+    result = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(low, high)), options={"maxfun": max_evals})
+    return result.x, result.fun
+
+
+def one_run(registry, params):
+    spec = RunSpec(plant="barto", learner="bayesopt", budget=Budget(max_trials=TRIALS, max_steps=90_000), seed=SEED,
+                   start="perturbed-barto", learner_params=params)
+    return execute(spec, registry, ["poleharness", "bench"])
+
+
+@pytest.mark.parametrize("side", list(SIDES))
+def test_bayesopt_trials_per_second(benchmark, registry, record_rate, monkeypatch, side):
+    if side == "before":
+        monkeypatch.setattr(bayesopt, "lbfgsb", scipy_lbfgsb)
+    doc = benchmark.pedantic(one_run, args=(registry, SIDES[side]), rounds=3, iterations=1, warmup_rounds=0)
+    assert len(doc["trials"]) == TRIALS
+    benchmark.extra_info["total_steps"] = sum(t["steps"] for t in doc["trials"])
+    benchmark.extra_info["flops"] = doc["metrics"]["flops"]
+    record_rate(benchmark, "bayesopt", side, TRIALS, reference="before")
