@@ -1,22 +1,26 @@
 """The cheaper `bayesopt` (issue 10, item 8): its own L-BFGS-B loop gives scipy's iterates bit for
-bit, `refit_every = 1` is the algorithm as it was before (the trials and flops of the code at
-d4cbf8d), and the default `refit_every` gives its own pinned trials and flops.
+bit, the distances by coordinates and the in-place screening kernel give the same bits as before,
+`refit_every = 1` is the algorithm as it was before (the trials and flops of the code at d4cbf8d),
+and the default `refit_every` gives its own pinned trials and flops.
 
 The pinned trials were computed on the development machine (OpenBLAS picks its kernels by CPU, so
 another CPU may round differently and, the search being chaotic, run other trials)."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
+from scipy.special import ndtr
 
 from poleharness.budget import Budget, FlopCounter
 from poleharness.run import RunSpec, execute
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.learners.bayesopt import (
-    HYPER_BOUNDS, HYPER_HIGH, HYPER_LOW, HYPER_START, REFIT_EVERY, BayesOpt, GaussianProcess, lbfgsb,
-    posterior_flops,
+    HYPER_BOUNDS, HYPER_HIGH, HYPER_LOW, HYPER_START, REFIT_EVERY, SQRT5, BayesOpt, GaussianProcess, distances,
+    lbfgsb, posterior_flops,
 )
 
 CMD = ["poleharness", "test"]
@@ -127,3 +131,32 @@ def test_fits_happen_on_every_proposal_below_max_points_then_on_every_refit_ever
         GaussianProcess.fit = fit
     first = len(search._initial)  # 6 points told when the GP first proposes
     assert fits == [first, first + 1, first + 2, 9, 12, 15]  # 6, 7, 8 points: fits; from 9: every 3rd
+
+
+@pytest.mark.parametrize("n", range(1, 10))
+def test_distances_by_coordinates_equal_numpys_sum_over_the_differences_bit_for_bit(n):
+    """In at most SEQUENTIAL_SUM_MAX dimensions `distances` adds the squares in order, which must be
+    NumPy's order for a sum over a short last axis (beyond, it uses NumPy's sum itself)."""
+    rng = np.random.default_rng(n)
+    Xq = rng.uniform(-30, 30, (250, n)) * rng.uniform(0, 1, (250, 1)) ** 3
+    X = rng.normal(size=(90, n)) * rng.uniform(0.01, 40.0, n)
+    d = Xq[:, None, :] - X[None, :, :]
+    np.testing.assert_array_equal(distances(Xq, X), np.sqrt((d * d).sum(axis=2)))
+    np.testing.assert_array_equal(distances(Xq, X, block=7), np.sqrt((d * d).sum(axis=2)))
+
+
+def test_the_screening_ei_in_place_equals_the_expression_it_replaced_bit_for_bit():
+    gp = small_gp(60)
+    gp.fit([HYPER_START], 50)
+    Xq = np.random.default_rng(2).uniform(-30, 30, (333, gp.X.shape[1]))
+    best, xi = float(gp.y.max()), 0.01
+    r = distances(Xq, gp.X)
+    u = SQRT5 * r / gp.ell  # as expected_improvement wrote it before
+    e = np.exp(-u)
+    k = gp.sf2 * (1.0 + u + u * u / 3.0) * e
+    beta = k @ gp.K_inv
+    s = np.sqrt(np.maximum(gp.sf2 - (k * beta).sum(axis=1), 1e-12 * gp.sf2))
+    gain = k @ gp.alpha - best - xi
+    z = gain / s
+    ei = gain * ndtr(z) + s * (np.exp(-0.5 * z * z) / math.sqrt(2 * math.pi))
+    np.testing.assert_array_equal(gp.expected_improvement(Xq, best, xi), ei)

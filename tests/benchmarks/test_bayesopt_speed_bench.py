@@ -11,7 +11,7 @@ the same process.
 
 Not part of the default run (pyproject ignores tests/benchmarks). Run with
 
-    ./run-tests benchmarks tests/benchmarks/test_bayesopt_speed_bench.py
+    .venv/bin/python -m pytest tests/benchmarks/test_bayesopt_speed_bench.py -p no:cacheprovider -o addopts=""
 
 The rates are trials per second (the conftest's "steps" of this case are trials), with each
 side's ratio to `before` in extra_info and the terminal summary. Nothing asserts a wall time.
