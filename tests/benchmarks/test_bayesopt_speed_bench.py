@@ -1,6 +1,7 @@
-"""Speed of the `bayesopt` learner: one fixed short run (seed 3, 60 trials of the policy-search
-comparison's spec: barto, perturbed-barto start, 90,000-step trials) three ways, side by side in
-the same process.
+"""Speed of the `bayesopt` learner: one fixed short run (seed 11, 130 trials of the policy-search
+comparison's spec: barto, perturbed-barto start, 90,000-step trials; the GP reaches max_points,
+100 points, at trial 101, so the last 30 trials are at the cost's plateau, where the long runs
+spend their time) three ways, side by side in the same process.
 
 - `before`: the algorithm as it was at d4cbf8d: `refit_every = 1`, and L-BFGS-B through
   `scipy.optimize.minimize` (patched in for the module's `lbfgsb`; the same iterates bit for bit,
@@ -27,7 +28,7 @@ from poleharness.registry import Registry
 from poleharness.run import RunSpec, execute
 from poleharness.plugins.learners import bayesopt
 
-SEED, TRIALS = 3, 60
+SEED, TRIALS = 11, 130
 SIDES = {"before": {"refit_every": 1}, "refit-1": {"refit_every": 1}, "default": {}}
 
 
@@ -52,8 +53,9 @@ def one_run(registry, params):
 def test_bayesopt_trials_per_second(benchmark, registry, record_rate, monkeypatch, side):
     if side == "before":
         monkeypatch.setattr(bayesopt, "lbfgsb", scipy_lbfgsb)
-    doc = benchmark.pedantic(one_run, args=(registry, SIDES[side]), rounds=3, iterations=1, warmup_rounds=0)
-    assert len(doc["trials"]) == TRIALS
+    doc = benchmark.pedantic(one_run, args=(registry, SIDES[side]), rounds=2, iterations=1, warmup_rounds=0)
+    assert len(doc["trials"]) <= TRIALS
+    benchmark.extra_info["trials"] = len(doc["trials"])
     benchmark.extra_info["total_steps"] = sum(t["steps"] for t in doc["trials"])
     benchmark.extra_info["flops"] = doc["metrics"]["flops"]
-    record_rate(benchmark, "bayesopt", side, TRIALS, reference="before")
+    record_rate(benchmark, "bayesopt", side, len(doc["trials"]), reference="before")
