@@ -10,8 +10,8 @@ claim at other results (a new seed range, a preset's rows) is an edit of its `ro
 
 Evidence comes from the summary CSVs below the results folder (the shipped `results/`, or a
 bench output: `summary.csv`, `control-summary.csv`, `summaries/`), every CSV with a `suite` and
-`run_id` column read, one row per suite and run; a selector with `file` reads that file only (the
-shipped chapter-2 `control/chapter2-runs.csv` has no suite column), and the `text_count` measure
+`run_id` column read, one row per suite and run; a selector with `file` reads that file only, and
+the `text_count` measure
 reads a number out of a shipped note (figure 6.4's count of 50,000 regulators is not in a row).
 A claim whose rows are missing is an error naming it: every row of the report is filled.
 

@@ -41,6 +41,7 @@ from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCount
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
 from poleharness.learner import OnlineLearner, PolicySearchLearner
+from poleharness.numerics import fingerprint
 from poleharness.plant import Plant, PlantSession, SimulatedPlant, TrialAborted
 from poleharness.decoder import Decoder
 from poleharness.registry import PluginInfo, Registry
@@ -422,6 +423,7 @@ def execute(
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         "provenance": registry.provenance(plant=spec.plant, learner=spec.learner),
+        "numerics": fingerprint(),
         **defining,
         "stop_reason": stop_reason,
         "trials": [t.record() for t in trials],

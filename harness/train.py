@@ -35,6 +35,7 @@ from poleharness.budget import BudgetViolation, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
 from poleharness import preset
+from poleharness.numerics import fingerprint
 from poleharness.optimizer import Progress
 from poleharness.registry import Registry
 from poleharness.run import spec_id
@@ -166,6 +167,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         "provenance": registry.provenance(task=spec.task, optimizer=spec.optimizer),
+        "numerics": fingerprint(),
         **defining,
         "stop_reason": "error" if failure is not None else result.stop_reason,
         **({"error": failure.record} if failure is not None else {}),

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
 from poleharness.cli import main
+from poleharness.numerics import fingerprint
 from poleharness.registry import Registry
 
 # numba compiles on first call, so a first example can take far longer than later ones.
@@ -24,6 +26,24 @@ class CliResult:
 
     def json(self):
         return json.loads(self.out)
+
+
+SHIPPED_NUMERICS = Path(__file__).resolve().parents[1] / "results" / "NUMERICS.json"
+
+
+def shipped_numerics() -> bool:
+    """Whether this machine's floating-point environment is the one the shipped results were
+    computed in (results/NUMERICS.json): only then can a long run be expected to give the shipped
+    trials to the last bit (poleharness.numerics). Elsewhere tests check what still holds: the
+    run is a pure function of its inputs there too (the same run twice is the same)."""
+    return json.loads(SHIPPED_NUMERICS.read_text()) == fingerprint()
+
+
+#: Marks a test that compares a long run with values pinned to the last bit: it holds only in the
+#: floating-point environment of results/NUMERICS.json; elsewhere the determinism tests still run.
+pinned_numerics = pytest.mark.skipif(
+    not SHIPPED_NUMERICS.exists() or not shipped_numerics(),
+    reason="values pinned in another floating-point environment (results/NUMERICS.json; poleharness.numerics)")
 
 
 @pytest.fixture(scope="session")

@@ -22,6 +22,7 @@ from poleharness.plugins.learners.bayesopt import (
     HYPER_BOUNDS, HYPER_HIGH, HYPER_LOW, HYPER_START, REFIT_EVERY, SQRT5, BayesOpt, GaussianProcess, distances,
     lbfgsb, posterior_flops,
 )
+from conftest import pinned_numerics
 
 CMD = ["poleharness", "test"]
 #: Seed 3, 30 trials, at d4cbf8d (before `refit_every` and `lbfgsb`): each trial's steps, the flops.
@@ -96,6 +97,7 @@ def test_keeping_the_hyperparameters_factors_once_and_charges_the_posterior():
     np.testing.assert_array_equal(gp.K_inv, K_inv)
 
 
+@pinned_numerics
 @pytest.mark.parametrize("params, steps, flops", [({}, OLD_STEPS, OLD_FLOPS),
                                                   ({"max_points": 12}, OLD_SMALL_STEPS, OLD_SMALL_FLOPS)])
 def test_refit_every_1_is_the_old_algorithm(registry, params, steps, flops):
@@ -104,6 +106,7 @@ def test_refit_every_1_is_the_old_algorithm(registry, params, steps, flops):
     assert doc["metrics"]["flops"] == flops
 
 
+@pinned_numerics
 def test_the_default_refit_every_gives_its_pinned_trials(registry):
     assert {p.name: p.default for p in BayesOpt.parameters}["refit_every"] == REFIT_EVERY == 8
     doc = run(registry, trials=len(NEW_SMALL_STEPS), max_points=12)
@@ -112,6 +115,7 @@ def test_the_default_refit_every_gives_its_pinned_trials(registry):
     assert doc["metrics"]["flops"] == NEW_SMALL_FLOPS
 
 
+@pinned_numerics
 def test_below_max_points_the_default_is_the_old_algorithm(registry):
     doc = run(registry)  # at most 30 points, below the default max_points (100)
     assert [t["steps"] for t in doc["trials"]] == OLD_STEPS
@@ -160,3 +164,10 @@ def test_the_screening_ei_in_place_equals_the_expression_it_replaced_bit_for_bit
     z = gain / s
     ei = gain * ndtr(z) + s * (np.exp(-0.5 * z * z) / math.sqrt(2 * math.pi))
     np.testing.assert_array_equal(gp.expected_improvement(Xq, best, xi), ei)
+
+
+def test_below_max_points_the_default_runs_as_refit_every_1_on_any_machine(registry):
+    """Machine-independent form of the pinned test above: the same trials and flops, computed here."""
+    default, every = run(registry, trials=20), run(registry, trials=20, refit_every=1)
+    assert [t["steps"] for t in default["trials"]] == [t["steps"] for t in every["trials"]]
+    assert default["metrics"]["flops"] == every["metrics"]["flops"]

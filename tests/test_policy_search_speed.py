@@ -15,6 +15,7 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.nn.derivatives import jacobian
 from poleharness.nn.network import Network
 from poleharness.run import RunSpec, execute
+from conftest import pinned_numerics
 from poleharness.plugins.learners import bayesopt
 from poleharness.plugins.learners.bayesopt import HYPER_START, GaussianProcess, distances, lml_flops
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality
@@ -137,6 +138,7 @@ def shipped(learner: str, seed: int) -> dict[str, str]:
     return rows[0]
 
 
+@pinned_numerics
 @pytest.mark.parametrize("learner, seed", [("bayesopt", 4), ("bayesopt", 14), ("predictor-eb", 4), ("predictor-eb", 19)])
 def test_the_comparison_runs_give_the_shipped_trials_and_flops(registry, learner, seed):
     """The policy-search comparison's runs (same spec as tasks/control/policy-search-comparison.toml)

@@ -56,7 +56,7 @@ def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
 @pytest.mark.parametrize("summary, table, plant", [
     ("policy-search-summary.csv", "policy-search-table.md", None),
     ("partial-state-summary.csv", "partial-state.md", None),
-    ("chapter2-runs.csv", "chapter2-table.md", "barto"),
+    ("chapter2-summary.csv", "chapter2-table.md", None),
 ])
 def test_control_tables_regenerate_from_the_shipped_summaries(tmp_path, registry, summary, table, plant):
     documents = report.control_documents_from_summary(RESULTS / "control" / summary, TASKS / "control", registry,

@@ -379,15 +379,22 @@ def test_budgets_not_given_leave_the_run_id_unchanged(registry):
 
 
 def test_reference_results_are_reproduced(registry):
-    """Rows of results/training/summary.csv (the thesis comparisons) come out the same, run id included."""
+    """Rows of results/training/summary.csv (the thesis comparisons) come out the same, run id
+    included: to the last bit in the floating-point environment they were computed in, to 1e-9
+    elsewhere (numpy's tanh differs in the last bits between AVX2 and AVX-512; these two runs are
+    not chaotic, so the difference stays there)."""
     from pathlib import Path
 
+    from conftest import shipped_numerics
+
     rows = {r["run_id"]: r for r in csv.DictReader((Path(__file__).parent.parent / "results" / "training" / "summary.csv").open())}
+    exact = shipped_numerics()
     for spec in (TrainSpec("sin", "gdmom", seed=0), TrainSpec("xor", "rprop", seed=3)):
         doc = train(spec, registry, ["test"])
         row = rows[doc["run_id"]]
+        error = float(row["final_error"]) if exact else pytest.approx(float(row["final_error"]), rel=1e-9)
         assert (doc["metrics"]["final_error"], doc["metrics"]["flops"], doc["iterations"], doc["stop_reason"]) == (
-            float(row["final_error"]), int(row["flops"]), int(row["iterations"]), row["stop_reason"])
+            error, int(row["flops"]), int(row["iterations"]), row["stop_reason"])
 
 
 @pytest.fixture(scope="module")
