@@ -23,7 +23,10 @@ Larochelle and Adams 2012).
   `refit_every`-th proposal (default 8, from the first with max_points points), the proposals in
   between keeping the last fit's hyperparameters (no restarts drawn) and only factoring the GP on
   the current points. `refit_every = 1` fits on every proposal, the algorithm as it was before the
-  parameter existed, bit for bit.
+  parameter existed, bit for bit. (8 was chosen for speed, about half a trial's cost at
+  max_points points; against 1, 5 successes of 8 within 400 trials on the tuning seeds
+  10000-10007 against 4 of 8, and on the policy-search comparison's seeds 0-19 19 of 20 with a
+  median of 134.5 trials, within the old 95% interval, 132 to 232.5.)
 - Acquisition: expected improvement over the best fitted value y*, EI(x) = (mu - y* - xi) Phi(z)
   + s phi(z), z = (mu - y* - xi) / s, from the latent posterior (mu, s^2) (the objective is
   deterministic, so the noise term models only the surrogate's misfit), with its analytic
@@ -92,7 +95,7 @@ HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS))
 #: Rows of query points whose differences to the fitted points `distances` forms at once.
 DISTANCE_BLOCK = 100
 #: The most dimensions in which NumPy's sum of a q x m x n array over its last axis adds the n
-#: terms in order (checked by tests/test_bayesopt_speed.py); beyond, it sums pairwise in blocks.
+#: terms in order (checked by tests/test_bayesopt_speed.py); beyond, it adds them in another order.
 SEQUENTIAL_SUM_MAX = 7
 #: `refit_every`'s default (1 is the algorithm before it existed).
 REFIT_EVERY = 8
@@ -319,10 +322,11 @@ class BayesOpt(PolicySearchLearner):
         Param("max_evals", 50, "evaluations allowed to each L-BFGS-B run", kind=int, low=1,
               source="harness: bounds each L-BFGS-B run"),
         Param("refit_every", REFIT_EVERY, "once max_points points are fitted, the hyperparameters are fitted on "
-              "every this many-th proposal and kept on the others (before, on every proposal; 1: the algorithm "
-              "before the parameter)", kind=int, low=1, high=MAX_POPULATION,
+              "every this many-th proposal and kept on the others (below max_points, on every proposal); 1 fits "
+              "on every proposal, the algorithm before the parameter", kind=int, low=1, high=MAX_POPULATION,
               source="harness: at max_points points the likelihood fits were most of a trial's cost, and the "
-                     "hyperparameters move little as one point of max_points changes"),
+                     "hyperparameters move little as one point of max_points changes (8 chosen for speed; "
+                     "results checked against 1 on tuning seeds 10000-10007)"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:
