@@ -37,6 +37,15 @@ chosen start policy. What they spent is then charged to the run's counter; a
 iterations, so a trial's learning costs at most 2.5e5 flops (besides the regulator's 8 flops a
 step, charged by the harness) and the main job runs well within a minute.
 
+Speed, not a choice: with the defaults (`qp` searching q~) the whole search runs in one compiled
+call, `_qp_search`, which does exactly what `Quickprop.iterate` driven by `Optimizer.minimize` does
+on `RegularisedQuality` — the same operations in the same order, the same charges refused at the
+same point — with the predictor's passes from `poleharness.nn.compiled` (numpy's and OpenBLAS's
+summation order). It is used only where those passes give numpy's floats bit for bit on this
+machine (checked once per process, `compiled_search`); elsewhere, and for any other search
+optimizer, the optimizer object searches the numpy objective. Results are the same either way
+(tests/test_predictor_speed.py); only the wall time differs (about 50x less per search).
+
 Choices where the thesis is silent, documented here: the proposal is the best point the search
 evaluated (quickprop is not monotone, and its last iterate can be worse than its start); a search
 that evaluates no finite point (budget, overflow) proposes its start policy, so no proposal is
@@ -200,17 +209,17 @@ def _qp_evaluate(w1, w2, p, gamma, limit, spent, costs, z, g, best_p, best):
 
 
 @njit(cache=True)
-def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, limit, costs, step_flops, qp_flops, term_flops):
+def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, spent, limit, costs, step_flops, qp_flops, term_flops):
     """The search of `Predictor.propose` with the optimizer `qp` in one compiled call: exactly
     `Quickprop.iterate` (eqs 3.60-3.61 as plugins/optimizers/qp.py mends them) on
     `RegularisedQuality`, driven as `Optimizer.minimize` drives it on a counter of budget `limit`
-    (a refused charge ends the search; so does a non-finite value). Returns the flops spent, the
-    best value and point evaluated, and whether there was one."""
+    (a refused charge ends the search; so does a non-finite value), `spent` flops already spent.
+    Returns the flops spent then, the best value and point evaluated, and whether there was one."""
     n = start.size
     z, g = np.empty(w2.size - 1), np.empty(n)
     best_p, best = start.copy(), np.zeros(2)
     w = start.copy()
-    spent, f, ok = _qp_evaluate(w1, w2, w, gamma, limit, 0, costs, z, g, best_p, best)
+    spent, f, ok = _qp_evaluate(w1, w2, w, gamma, limit, spent, costs, z, g, best_p, best)
     if not ok:
         return spent, best[0], best_p, best[1] == 1.0
     if spent + step_flops > limit:  # eq 3.17's default step from |g|
@@ -270,8 +279,16 @@ def _kernels_agree(net: Network) -> bool:
     process and architecture, on its own generator)."""
     key = (net.n_in, net.n_hidden)
     if key not in _AGREES:
-        _AGREES[key] = compiled.agrees(net, np.random.default_rng(20261218))
+        try:
+            _AGREES[key] = compiled.agrees(net, np.random.default_rng(20261218))
+        except Exception:  # a platform where the kernels do not compile: the numpy search
+            _AGREES[key] = False
     return _AGREES[key]
+
+
+def _limit(counter: FlopCounter) -> float:
+    """The counter's limit as the compiled searches compare with it (none: infinite)."""
+    return math.inf if counter.limit is None else float(counter.limit)
 
 
 def _input_derivative_flops(net: Network) -> int:
@@ -406,9 +423,9 @@ class Predictor(PolicySearchLearner):
                           RegularisedQuality.penalty_flops(n, True), 1], dtype=np.int64)
         spent, _, best, found = _qp_search(
             np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.array(start, dtype=np.float64),
-            float(q["gamma"]), float(qp["mu"]), float(qp["eta"]), qp["gradient_term"] == "fahlman",
-            float(q["search_flops"]), costs, dot(n) + 2, quickprop_flops(n), gradient_flops(n))
-        counter.charge(int(spent))
+            float(q["gamma"]), float(qp["mu"]), float(qp["eta"]), qp["gradient_term"] == "fahlman", counter.spent,
+            _limit(counter), costs, dot(n) + 2, quickprop_flops(n), gradient_flops(n))
+        counter.charge(int(spent) - counter.spent)
         return best if found else None
 
     def start_policy(self) -> np.ndarray:

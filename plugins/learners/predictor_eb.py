@@ -39,6 +39,15 @@ Choices (the thesis gives no values):
   evaluation with its gradient about 1.7e4, so a search has about 100 evaluations, comparable to
   `predictor`'s quickprop iterations.
 
+Speed, not a choice: as in `predictor`, the default search (`qp`) runs in one compiled call,
+`_eb_search`: the same arithmetic as `ErrorBarQuality` in the same order (the 2n + 1 points'
+hidden layer as OpenBLAS's dgemm sums it, the triangular solves by the same LAPACK dtrtrs, the
+squared norms in numpy einsum's order), the factor formed once per search in numpy before it and
+its flops charged where the numpy search would charge them (at the first evaluation). It is used
+only where it gives `ErrorBarQuality`'s floats bit for bit (checked once per process); a factor
+that cannot be formed (not positive definite, non-finite) hands the search to the numpy objective,
+which raises as before. Same results (tests/test_predictor_speed.py), several times less wall time.
+
 Flops: once per search J at the training policies (`jacobian`'s count), J^T J (an n x P by
 P x n product), adding alpha (n) and the Cholesky factorisation (n^3 / 3); per evaluation the
 Jacobian at its points (`jacobian`'s count), per point a triangular solve (n^2) and the squared
@@ -63,7 +72,7 @@ from poleharness.nn.derivatives import _jacobian_flops, jacobian
 from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
 from poleharness.plugins.learners.predictor import (
-    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree)
+    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit)
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
 
 #: LAPACK's dtrtrs, the routine `scipy.linalg.lapack.dtrtrs` wraps (scipy's own LAPACK), for the
@@ -257,7 +266,7 @@ def _eb_evaluate(w1, w2, factor, p, fd_step, alpha_eb, limit, spent, costs, firs
 
 
 @njit(cache=True)
-def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman, limit, costs, step_flops,
+def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman, spent, limit, costs, step_flops,
                qp_flops, term_flops, chars, ints):
     """The search of `PredictorEb.propose` with `qp` in one compiled call: `Quickprop.iterate` on
     `ErrorBarQuality`, driven as `Optimizer.minimize` drives it (see `predictor._qp_search`).
@@ -269,7 +278,7 @@ def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman
     lapack = (chars, ints)
     best_p, best = start.copy(), np.zeros(2)
     w = start.copy()
-    spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, 0, costs, True, z1, g, x, zx,
+    spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, True, z1, g, x, zx,
                                     jac, s2, best_p, best, lapack)
     if status != 0:
         return spent, best[0], best_p, best[1] == 1.0, status
@@ -374,10 +383,10 @@ class PredictorEb(Predictor):
         spent, _, best, found, status = _eb_search(
             np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(factor),
             np.array(start, dtype=np.float64), float(q["fd_step"]), float(q["alpha_eb"]), float(qp["mu"]),
-            float(qp["eta"]), qp["gradient_term"] == "fahlman", float(q["search_flops"]), costs, dot(n) + 2,
+            float(qp["eta"]), qp["gradient_term"] == "fahlman", counter.spent, _limit(counter), costs, dot(n) + 2,
             quickprop_flops(n), gradient_flops(n), np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8),
             np.zeros(5, dtype=np.int32))
-        counter.charge(int(spent))
+        counter.charge(int(spent) - counter.spent)
         if status == 2:
             raise ValueError("array must not contain infs or NaNs")
         return best if found else None
