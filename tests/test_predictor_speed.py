@@ -1,4 +1,4 @@
-"""The compiled searches of `predictor` and `predictor-eb` change no result: short runs pinned to
+"""The compiled searches and retrainings of `predictor` and `predictor-eb` change no result: short runs pinned to
 the results of the numpy code before them (commit d4cbf8d), the numpy path forced giving the same,
 the compiled and numpy searches agreeing on random starts and budgets (where a charge is refused
 mid-evaluation too), and the error cases raising as before."""
@@ -18,14 +18,14 @@ from poleharness.nn.network import Network
 from poleharness.registry import Registry
 from poleharness.run import RunSpec, execute
 from poleharness.plugins.learners import predictor_eb
-from poleharness.plugins.learners.predictor import Predictor, _kernels_agree
+from poleharness.plugins.learners.predictor import Predictor, _kernels_agree, _training_agrees
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality, PredictorEb
 from poleharness.plugins.optimizers.qp import Quickprop
 from poleharness.plugins.plants.barto import Barto
 
 NET = Network(5, 5, 1, "logsig")
 needs_kernels = pytest.mark.skipif(
-    not (_kernels_agree(NET) and predictor_eb._eb_kernels_agree(NET)),
+    not (_kernels_agree(NET) and predictor_eb._eb_kernels_agree(NET) and _training_agrees(NET)),
     reason="this machine's numpy/BLAS sums differently from poleharness.nn.compiled: the numpy search runs")
 
 #: (learner, seed, params, trials) -> (last five durations, total flops, digest of every trial's
@@ -60,9 +60,10 @@ def short_run(reg, learner, seed, params, trials):
 
 @pytest.fixture
 def numpy_search(monkeypatch):
-    """Both learners search with the numpy objective and the `qp` optimizer object."""
+    """Both learners search and retrain with the numpy objectives and the optimizer objects."""
     for cls in (Predictor, PredictorEb):
         monkeypatch.setattr(cls, "compiled_search", property(lambda self: False))
+    monkeypatch.setattr(Predictor, "compiled_training", property(lambda self: False))
 
 
 @pytest.mark.parametrize("learner, seed, params, trials, last, flops, pinned", PINNED)
@@ -81,8 +82,9 @@ def test_the_numpy_search_gives_the_same(reg, numpy_search, learner, seed, param
 @pytest.mark.parametrize("cls", [Predictor, PredictorEb])
 def test_the_defaults_search_compiled_here(reg, cls):
     learner = cls(Barto(), np.random.default_rng(0), FlopCounter(), reg)
-    assert learner.compiled_search
+    assert learner.compiled_search and learner.compiled_training
     assert not cls(Barto(), np.random.default_rng(0), FlopCounter(), reg, search_optimizer="scg").compiled_search
+    assert not cls(Barto(), np.random.default_rng(0), FlopCounter(), reg, train_optimizer="scg").compiled_training
 
 
 def trained(reg, cls, trials=15, **params):
@@ -121,6 +123,26 @@ def test_compiled_and_numpy_searches_agree_on_any_start_and_budget(learners, cls
             results.append((counter.spent, None if best is None else best.tobytes()))
     finally:
         learner._compiled, learner.search_optimizer = None, kept
+    assert results[0] == results[1]
+
+
+@needs_kernels
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**31), st.integers(2, 36), st.sampled_from([0.0, 1e-4, 1e-2]), st.floats(0.0, 1.0))
+def test_compiled_and_numpy_retrainings_agree_on_any_history_and_budget(learners, seed, patterns, decay, fraction):
+    learner = Predictor.__new__(Predictor)  # only what `train` reads
+    rng = np.random.default_rng(seed)
+    learner.net, learner.train_optimizer = NET, learners[Predictor].train_optimizer
+    learner.policies = rng.normal(0.0, 1.0, (patterns, 5))
+    learner.log_durations = rng.uniform(0.0, 11.0, patterns)
+    learner.params = {"weight_decay": decay}
+    learner.weights = rng.normal(0.0, 1.0, NET.n_weights)
+    budget = float(int(fraction * 2e5))
+    results = []
+    for use in (True, False):
+        learner._compiled_training = use
+        counter = FlopCounter(budget)
+        results.append((learner.train(counter).tobytes(), counter.spent))
     assert results[0] == results[1]
 
 

@@ -15,6 +15,10 @@ single result:
 - the output z . w2 (a BLAS ddot, summed in order for so few terms) plus the bias;
 - the input derivatives, numpy's einsum over the hidden nodes: sum_h (w2_h sigma'_h) W1_hi in order.
 
+Over many patterns (the predictor's training objective) the kernels below call numpy's own BLAS
+(the OpenBLAS its wheels bundle) with the arguments numpy's matmul passes, so the products are
+numpy's by construction; the rest is elementwise arithmetic and numpy's pairwise summation.
+
 Whether a machine's numpy and BLAS really do this is not taken on trust: `agrees` compares the
 kernels with the numpy passes on random weights and inputs of several scales, and callers use the
 kernels only where it holds (`poleharness.plugins.learners.predictor` checks once per process and
@@ -124,3 +128,145 @@ def agrees(net: Network, rng: np.random.Generator, cases: int = 400) -> bool:
         if (np.float64(got).tobytes() != np.float64(q).tobytes()) or dq.tobytes() != expected.tobytes():
             return False
     return True
+
+
+# --- passes over many patterns, through numpy's own BLAS ------------------------------------------
+#
+# Over P >= 2 patterns numpy's matmul calls its BLAS (cblas_dgemm, cblas_dgemv, cblas_ddot); the
+# kernels below call the same functions of the same library (the OpenBLAS numpy's wheels bundle)
+# with the arguments numpy's matmul passes for these shapes and strides, so each product is
+# numpy's to the bit; everything else is elementwise arithmetic in numpy's order, or numpy's
+# pairwise summation. Without that library (another numpy build) `BLAS` is None and nothing here
+# is used.
+
+ROW_MAJOR, COL_MAJOR, NO_TRANS, TRANS = 101, 102, 111, 112
+
+
+def _numpy_blas() -> dict[str, int] | None:
+    """Addresses of cblas_ddot, cblas_dgemv and cblas_dgemm in the OpenBLAS numpy is linked with."""
+    import ctypes
+    import glob
+    import os
+    found = glob.glob(os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs", "libscipy_openblas64_*.so"))
+    if len(found) != 1:
+        return None
+    try:
+        lib = ctypes.CDLL(found[0])
+        return {name: ctypes.cast(getattr(lib, f"scipy_cblas_{name}64_"), ctypes.c_void_p).value
+                for name in ("ddot", "dgemv", "dgemm")}
+    except (OSError, AttributeError):
+        return None
+
+
+BLAS = _numpy_blas()
+if BLAS is not None:
+    from llvmlite import binding as _binding
+    for _name, _address in BLAS.items():
+        _binding.add_symbol(f"poleharness_cblas_{_name}", _address)
+_i32, _i64, _f64, _ptr = types.int32, types.int64, types.float64, types.voidptr
+_ddot = types.ExternalFunction("poleharness_cblas_ddot", _f64(_i64, _ptr, _i64, _ptr, _i64))
+_dgemv = types.ExternalFunction("poleharness_cblas_dgemv",
+                                types.void(_i32, _i32, _i64, _i64, _f64, _ptr, _i64, _ptr, _i64, _f64, _ptr, _i64))
+_dgemm = types.ExternalFunction("poleharness_cblas_dgemm", types.void(
+    _i32, _i32, _i32, _i64, _i64, _i64, _f64, _ptr, _i64, _ptr, _i64, _f64, _ptr, _i64))
+
+
+@njit(cache=True)
+def ddot(a, b):
+    """float(a @ b) for contiguous vectors: numpy's cblas_ddot."""
+    return _ddot(a.size, a.ctypes, 1, b.ctypes, 1)
+
+
+@njit(cache=True)
+def matvec(m, v, out):
+    """m @ v for a C-ordered square-or-not matrix m and contiguous v, into out (numpy passes a
+    C-ordered matrix to cblas_dgemv as column-major, transposed)."""
+    rows, cols = m.shape
+    _dgemv(COL_MAJOR, TRANS, cols, rows, 1.0, m.ctypes, cols, v.ctypes, 1, 0.0, out.ctypes, 1)
+
+
+@njit(cache=True)
+def pairwise_sum(a, n):
+    """numpy's pairwise sum of a[:n] (contiguous, n <= 128: eight accumulators, then the rest)."""
+    if n < 8:
+        s = 0.0
+        for i in range(n):
+            s += a[i]
+        return s
+    r0, r1, r2, r3, r4, r5, r6, r7 = a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7]
+    stop = n - n % 8
+    for i in range(8, stop, 8):
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+    s = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(stop, n):
+        s += a[i]
+    return s
+
+
+@njit(cache=True)
+def sse_value(w, x, t, alpha, z, o, e):
+    """`Objective.f` for an sse objective with beta 1 (weights w, patterns x, targets t, P >= 2):
+    the forward pass into z (P x H) and o (P), the residuals o - t into e; returns f."""
+    patterns, n_in = x.shape
+    hidden = z.shape[1]
+    w1 = w[:hidden * (n_in + 1)].reshape(hidden, n_in + 1)
+    w2 = w[hidden * (n_in + 1):]
+    _dgemm(ROW_MAJOR, NO_TRANS, TRANS, patterns, hidden, n_in, 1.0, x.ctypes, n_in, w1.ctypes, n_in + 1, 0.0,
+           z.ctypes, hidden)  # x @ W1^T
+    for r in range(patterns):
+        for h in range(hidden):
+            z[r, h] = 1.0 / (1.0 + np.exp(-(z[r, h] + w1[h, n_in])))
+    _dgemv(COL_MAJOR, TRANS, hidden, patterns, 1.0, z.ctypes, hidden, w2.ctypes, 1, 0.0, o.ctypes, 1)  # z @ w2^T
+    for r in range(patterns):
+        o[r] = o[r] + w2[hidden]
+        e[r] = o[r] - t[r]
+    sq = np.empty(patterns)
+    for r in range(patterns):
+        sq[r] = e[r] * e[r]
+    f = 1.0 * (0.5 * pairwise_sum(sq, patterns))
+    if alpha != 0.0:
+        f += 0.5 * alpha * ddot(w, w)
+    return f
+
+
+@njit(cache=True)
+def sse_gradient(w, x, alpha, z, e, g):
+    """`Objective.grad` after `sse_value` at w (z and e from it), into g: back-propagation as
+    `backprop.gradient` does it, then alpha w."""
+    patterns, n_in = x.shape
+    hidden = z.shape[1]
+    a = hidden * (n_in + 1)
+    w2 = w[a:]
+    delta2 = np.empty(patterns)
+    for r in range(patterns):
+        delta2[r] = 1.0 * e[r]
+    out = np.empty(hidden)
+    _dgemv(ROW_MAJOR, TRANS, patterns, hidden, 1.0, z.ctypes, hidden, delta2.ctypes, 1, 0.0, out.ctypes, 1)
+    for h in range(hidden):  # delta2^T z
+        g[a + h] = out[h]
+    g[a + hidden] = pairwise_sum(delta2, patterns)
+    delta1 = np.empty((patterns, hidden))
+    for r in range(patterns):
+        for h in range(hidden):
+            dz = 0.0 + delta2[r] * w2[h]
+            delta1[r, h] = dz * (z[r, h] * (1.0 - z[r, h]))
+    g1 = np.empty((hidden, n_in))
+    _dgemm(ROW_MAJOR, TRANS, NO_TRANS, hidden, n_in, patterns, 1.0, delta1.ctypes, hidden, x.ctypes, n_in, 0.0,
+           g1.ctypes, n_in)  # delta1^T x
+    for h in range(hidden):
+        for i in range(n_in):
+            g[h * (n_in + 1) + i] = g1[h, i]
+        s = delta1[0, h]
+        for r in range(1, patterns):
+            s = s + delta1[r, h]
+        g[h * (n_in + 1) + n_in] = s
+    if alpha != 0.0:
+        for k in range(w.size):
+            g[k] = g[k] + alpha * w[k]

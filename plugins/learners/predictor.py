@@ -37,14 +37,17 @@ chosen start policy. What they spent is then charged to the run's counter; a
 iterations, so a trial's learning costs at most 2.5e5 flops (besides the regulator's 8 flops a
 step, charged by the harness) and the main job runs well within a minute.
 
-Speed, not a choice: with the defaults (`qp` searching q~) the whole search runs in one compiled
-call, `_qp_search`, which does exactly what `Quickprop.iterate` driven by `Optimizer.minimize` does
-on `RegularisedQuality` — the same operations in the same order, the same charges refused at the
-same point — with the predictor's passes from `poleharness.nn.compiled` (numpy's and OpenBLAS's
-summation order). It is used only where those passes give numpy's floats bit for bit on this
-machine (checked once per process, `compiled_search`); elsewhere, and for any other search
-optimizer, the optimizer object searches the numpy objective. Results are the same either way
-(tests/test_predictor_speed.py); only the wall time differs (about 50x less per search).
+Speed, not a choice: with the defaults (`qp` searching q~, `bfgslnsrch` retraining) the whole
+search and the whole retraining each run in one compiled call, `_qp_search` and `_bfgs_train`,
+which do exactly what `Quickprop.iterate` and `VariableMetric.iterate` (with `lnsrch`) driven by
+`Optimizer.minimize` do on `RegularisedQuality` and on the sum-of-squares `Objective` — the same
+operations in the same order, the same charges refused at the same point — with the network's
+passes from `poleharness.nn.compiled` (one pattern: numpy's and OpenBLAS's summation order; many
+patterns: numpy's own BLAS called as numpy calls it). Each is used only where it gives the numpy
+code's floats bit for bit on this machine (checked once per process: `compiled_search`,
+`compiled_training`); elsewhere, for a history of one policy, and for any other optimizer, the
+optimizer objects run on the numpy objectives. Results are the same either way
+(tests/test_predictor_speed.py); only the wall time differs.
 
 Choices where the thesis is silent, documented here: the proposal is the best point the search
 evaluated (quickprop is not monotone, and its last iterate can be worse than its start); a search
@@ -67,7 +70,7 @@ import numpy as np
 from numba import njit
 
 from poleharness import hookimpl
-from poleharness.budget import FlopCounter, axpy, dot
+from poleharness.budget import FlopCounter, axpy, dot, matvec
 from poleharness.errors import HarnessError
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.nn import compiled
@@ -77,7 +80,9 @@ from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
 from poleharness.params import MAX_HIDDEN, Param
 from poleharness.plugins.learners.simplex import initial_simplex
+from poleharness.plugins.optimizers.bfgslnsrch import BfgsLnsrch
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
+from poleharness.plugins.optimizers.variable_metric import bfgs_update_flops
 
 
 class PredictedQuality:
@@ -270,6 +275,184 @@ def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, spent, limit, cost
     return spent, best[0], best_p, best[1] == 1.0
 
 
+
+@njit(cache=True)
+def _sse_point(w, need_grad, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o, e):
+    """`Objective._point` for the sse objective: reuse the last evaluation when w is the same,
+    charge (costs: f, grad) what is computed anew in one charge, refused past limit. last holds
+    (valid, f, has gradient). Returns (spent, completed)."""
+    fresh = last[0] == 0.0
+    if not fresh:
+        for k in range(w.size):
+            if not last_w[k] == w[k]:
+                fresh = True
+                break
+    cost = (costs[0] if fresh else 0) + (costs[1] if need_grad and (fresh or last[2] == 0.0) else 0)
+    if spent + cost > limit:
+        return spent, False
+    spent += cost
+    if fresh:
+        last_w[:] = w
+        last[1] = compiled.sse_value(last_w, x, t, alpha, z, o, e)
+        last[0], last[2] = 1.0, 0.0
+    if need_grad and last[2] == 0.0:
+        compiled.sse_gradient(last_w, x, alpha, z, e, last_g)
+        last[2] = 1.0
+    return spent, True
+
+
+@njit(cache=True)
+def _bfgs_train(w0, x, t, alpha, spent, limit, costs, stpmx, alf, tolx, eps, lnsrch_costs, vm_costs):
+    """The retraining of `Predictor.tell` with `bfgslnsrch` in one compiled call: exactly
+    `VariableMetric.iterate` (BFGS, lnsrch, first_step newton; plugins/optimizers/variable_metric.py)
+    with `poleharness.linesearch.lnsrch` on the sum-of-squares `Objective`, driven as
+    `Optimizer.minimize` drives it (a refused charge or a non-finite value ends it), the network's
+    passes through numpy's own BLAS (`poleharness.nn.compiled`). Returns (spent, the weights
+    `minimize` returns: the last point it recorded)."""
+    n = w0.size
+    patterns, hidden = x.shape[0], (n - 1) // (x.shape[1] + 2)
+    last_w, last, last_g = np.empty(n), np.zeros(3), np.empty(n)
+    z, o, e = np.empty((patterns, hidden)), np.empty(patterns), np.empty(patterns)
+    recorded = w0.copy()
+    w = w0.copy()
+    spent, ok = _sse_point(w, True, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o, e)
+    if not ok:
+        return spent, recorded
+    f, g = last[1], last_g.copy()
+    if not np.isfinite(f):
+        return spent, recorded
+    recorded = w.copy()
+    if spent + vm_costs[0] > limit:  # lnsrch's stpmax from w0
+        return spent, recorded
+    spent += vm_costs[0]
+    root = np.sqrt(compiled.ddot(w0, w0))
+    stpmax = stpmx * (float(n) if float(n) > root else root)  # Python's max(root, n)
+    B = np.eye(n)
+    identity = True
+    p = np.empty(n)
+    while True:
+        if spent + vm_costs[1] > limit:  # p = -B g
+            return spent, recorded
+        spent += vm_costs[1]
+        compiled.matvec(B, g, p)
+        p = -p
+        # --- lnsrch(objective, w, f, g, p, stpmax, alf, tolx) ---
+        w_new, f_new, g_new = w, f, g
+        if spent + lnsrch_costs[0] > limit:
+            return spent, recorded
+        spent += lnsrch_costs[0]
+        length = np.sqrt(compiled.ddot(p, p))
+        if length > stpmax:
+            if spent + n + 1 > limit:
+                return spent, recorded
+            spent += n + 1
+            p = p * (stpmax / length)
+        if spent + lnsrch_costs[1] > limit:
+            return spent, recorded
+        spent += lnsrch_costs[1]
+        slope = compiled.ddot(g, p)
+        if slope < 0.0:
+            if spent + 5 * n > limit:
+                return spent, recorded
+            spent += 5 * n
+            top = np.max(np.abs(p) / np.maximum(np.abs(w), 1.0))
+            lam_min = tolx / top
+            lam, has_previous, lam2, f2 = 1.0, False, 0.0, 0.0
+            while True:
+                if spent + 6 > limit:
+                    return spent, recorded
+                spent += 6
+                if lam < lam_min:
+                    break
+                if spent + 2 * n > limit:
+                    return spent, recorded
+                spent += 2 * n
+                trial = w + lam * p
+                spent, ok = _sse_point(trial, False, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o, e)
+                if not ok:
+                    return spent, recorded
+                f_trial = last[1]
+                if not np.isfinite(f_trial):
+                    f_trial = np.inf
+                elif f_trial <= f + alf * lam * slope:
+                    spent, ok = _sse_point(trial, True, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o,
+                                           e)
+                    if not ok:
+                        return spent, recorded
+                    w_new, f_new, g_new = trial, f_trial, last_g.copy()
+                    break
+                if f_trial == np.inf:
+                    next_lam = 0.1 * lam
+                elif not has_previous:
+                    if spent + 8 > limit:
+                        return spent, recorded
+                    spent += 8
+                    next_lam = -slope * lam * lam / (2.0 * (f_trial - f - slope * lam))
+                else:
+                    if spent + 28 > limit:
+                        return spent, recorded
+                    spent += 28
+                    next_lam = _cubic(f, slope, lam, f_trial, lam2, f2)
+                if spent + 4 > limit:
+                    return spent, recorded
+                spent += 4
+                if f_trial == np.inf:
+                    has_previous = False
+                else:
+                    has_previous, lam2, f2 = True, lam, f_trial
+                capped = 0.5 * lam if 0.5 * lam < next_lam else next_lam  # Python's min(next_lam, 0.5 lam)
+                lam = 0.1 * lam if 0.1 * lam > capped else capped  # and max(., 0.1 lam)
+        # --- back in VariableMetric.iterate ---
+        if not f_new < f:
+            if identity:
+                return spent, recorded  # converged
+            B[:] = np.eye(n)
+            identity = True
+        else:
+            if spent + 2 * n > limit:
+                return spent, recorded
+            spent += 2 * n
+            s, d = w_new - w, g_new - g
+            if spent + vm_costs[2] > limit:  # _update: B d, four dots, the test
+                return spent, recorded
+            spent += vm_costs[2]
+            Bd = np.empty(n)
+            compiled.matvec(B, d, Bd)
+            sd, dBd, ss, dd = compiled.ddot(s, d), compiled.ddot(d, Bd), compiled.ddot(s, s), compiled.ddot(d, d)
+            if sd > np.sqrt(eps * ss * dd):
+                if spent + vm_costs[3] > limit:
+                    return spent, recorded
+                spent += vm_costs[3]
+                u = s / sd
+                c = sd + dBd
+                a = c * u - Bd
+                for i in range(n):
+                    for j in range(n):
+                        B[i, j] += a[i] * u[j] - u[i] * Bd[j]
+                identity = False
+            w, f, g = w_new, f_new, g_new
+        if not np.isfinite(f):
+            return spent, recorded
+        recorded = w.copy()
+
+
+@njit(cache=True)
+def _cubic(f0, slope, lam, f1, lam2, f2):
+    """`poleharness.linesearch._cubic_step`, the same operations."""
+    rhs1, rhs2 = f1 - f0 - slope * lam, f2 - f0 - slope * lam2
+    q1, q2 = rhs1 / (lam * lam), rhs2 / (lam2 * lam2)
+    a = (q1 - q2) / (lam - lam2)
+    b = (lam * q2 - lam2 * q1) / (lam - lam2)
+    if a == 0.0:
+        return -slope / (2.0 * b) if b > 0.0 else 0.5 * lam
+    disc = b * b - 3.0 * a * slope
+    if disc < 0.0:
+        return 0.5 * lam
+    if b <= 0.0:
+        return (-b + np.sqrt(disc)) / (3.0 * a)
+    return -slope / (b + np.sqrt(disc))
+
+
 #: Architectures (inputs, hidden nodes) for which `poleharness.nn.compiled` was checked against numpy.
 _AGREES: dict[tuple[int, int], bool] = {}
 
@@ -284,6 +467,43 @@ def _kernels_agree(net: Network) -> bool:
         except Exception:  # a platform where the kernels do not compile: the numpy search
             _AGREES[key] = False
     return _AGREES[key]
+
+
+#: Architectures for which `_bfgs_train` was checked against `bfgslnsrch` on an `Objective`.
+_TRAINING_AGREES: dict[tuple[int, int], bool] = {}
+
+
+def _training_agrees(net: Network, cases: int = 24) -> bool:
+    """Whether `_bfgs_train` gives `bfgslnsrch`'s weights and flops bit for bit for `net` here:
+    random histories (2 to 36 policies), weights, weight decays and budgets."""
+    key = (net.n_in, net.n_hidden)
+    if key in _TRAINING_AGREES:
+        return _TRAINING_AGREES[key]
+    agree = compiled.BLAS is not None and compiled.supported(net)
+    rng = np.random.default_rng(20261220)
+    optimizer = BfgsLnsrch()
+    learner = Predictor.__new__(Predictor)  # only what `train` reads
+    learner.net, learner.train_optimizer, learner._compiled_training = net, optimizer, True
+    try:
+        for case in range(cases if agree else 0):
+            patterns = int(rng.integers(2, net.n_weights + 1))
+            learner.policies = rng.normal(0.0, 1.0, (patterns, net.n_in))
+            learner.log_durations = rng.uniform(0.0, 11.0, patterns)
+            learner.params = {"weight_decay": (0.0, 1e-2, 1e-4)[case % 3]}
+            learner.weights = rng.normal(0.0, (0.2, 1.0, 3.0)[case // 3 % 3], net.n_weights)
+            budget = (2e5, 2e4, float(rng.integers(100, 60000)))[case % 3]
+            results = []
+            for use in (True, False):
+                learner._compiled_training = use
+                counter = FlopCounter(budget)
+                results.append((learner.train(counter).tobytes(), counter.spent))
+            if results[0] != results[1]:
+                agree = False
+                break
+    except Exception:  # a platform where the kernels do not compile or link: the numpy training
+        agree = False
+    _TRAINING_AGREES[key] = agree
+    return agree
 
 
 def _limit(counter: FlopCounter) -> float:
@@ -357,6 +577,7 @@ class Predictor(PolicySearchLearner):
         self.log_durations = np.empty(0)
         self.trials = 0
         self._compiled: bool | None = None
+        self._compiled_training: bool | None = None
 
     def _optimizer(self, param: str) -> Optimizer:
         """The optimizer the parameter `param` names, looked up in the registry."""
@@ -443,8 +664,40 @@ class Predictor(PolicySearchLearner):
         self.log_durations = np.append(self.log_durations[-keep:], math.log(max(steps, 1)))
         self.trials += 1
         counter = FlopCounter(self.params["train_flops"])
-        self.weights = self.train_optimizer.minimize(self.training_objective(counter), self.weights).w
+        self.weights = self.train(counter)
         self.flops.charge(counter.spent)
+
+    def train(self, counter: FlopCounter) -> np.ndarray:
+        """The predictor's weights retrained on the history from the current ones by the training
+        optimizer, its flops charged to `counter`. With `bfgslnsrch` (the default) on two or more
+        recorded policies, one compiled call does it (`_bfgs_train`, the same arithmetic, where this
+        machine's numpy agrees: `compiled_training`)."""
+        objective = self.training_objective(counter)
+        if self.log_durations.size >= 2 and self.compiled_training:
+            b = self.train_optimizer.params
+            n = self.net.n_weights
+            spent, w = _bfgs_train(
+                np.array(self.weights, dtype=np.float64), objective.x, np.ascontiguousarray(objective.t[:, 0]),
+                objective.alpha, counter.spent, _limit(counter),
+                np.array([objective.f_flops(), objective.grad_flops()], dtype=np.int64), float(b["stpmx"]),
+                float(b["alf"]), float(b["tolx"]), float(b["eps"]), np.array([dot(n) + 2, dot(n) + 1], dtype=np.int64),
+                np.array([dot(n) + 3, matvec(n, n) + n, matvec(n, n) + 4 * dot(n) + 4, bfgs_update_flops(n)],
+                         dtype=np.int64))
+            counter.charge(int(spent) - counter.spent)
+            return w
+        return self.train_optimizer.minimize(objective, self.weights).w
+
+    @property
+    def compiled_training(self) -> bool:
+        """Whether `train` runs compiled: the training optimizer is `bfgslnsrch` itself with its
+        Newton first step, the objective `training_objective`'s, and the compiled training gives
+        the numpy training's results on this machine (checked once per process)."""
+        if self._compiled_training is None:
+            self._compiled_training = (type(self.train_optimizer) is BfgsLnsrch
+                                       and self.train_optimizer.params["first_step"] == "newton"
+                                       and type(self).training_objective is Predictor.training_objective
+                                       and _training_agrees(self.net))
+        return self._compiled_training
 
 
 @hookimpl

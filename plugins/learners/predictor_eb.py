@@ -46,7 +46,8 @@ squared norms in numpy einsum's order), the factor formed once per search in num
 its flops charged where the numpy search would charge them (at the first evaluation). It is used
 only where it gives `ErrorBarQuality`'s floats bit for bit (checked once per process); a factor
 that cannot be formed (not positive definite, non-finite) hands the search to the numpy objective,
-which raises as before. Same results (tests/test_predictor_speed.py), several times less wall time.
+which raises as before. The retraining is `predictor`'s (compiled `bfgslnsrch`). Same results
+(tests/test_predictor_speed.py), several times less wall time.
 
 Flops: once per search J at the training policies (`jacobian`'s count), J^T J (an n x P by
 P x n product), adding alpha (n) and the Cholesky factorisation (n^3 / 3); per evaluation the

@@ -10,9 +10,9 @@ the trials themselves and the harness's loop are included; max_steps 2000 keeps 
 small):
 - `pred-wd0`: `predictor` with weight_decay=0 (the thesis preset), seed 0, 80 trials;
 - `pred-eb`: `predictor-eb` with its defaults, seed 0, 40 trials.
-Sides: `compiled` (the default: `Predictor.search` in one compiled call) and `numpy` (the search
-through the `qp` optimizer object and the numpy objective, as before; forced by patching
-`compiled_search`). The ratio compiled / numpy is in extra_info and the terminal summary (whose
+Sides: `compiled` (the default: `Predictor.search` and `Predictor.train` each in one compiled call)
+and `numpy` (the search and the retraining through the `qp` and `bfgslnsrch` optimizer objects on
+the numpy objectives, as before; forced by patching `compiled_search` and `compiled_training`). The ratio compiled / numpy is in extra_info and the terminal summary (whose
 rates, labelled steps/s there, are trials per second here); nothing asserts a wall time. The numba kernels are compiled (or loaded from the cache) before timing.
 """
 
@@ -39,7 +39,7 @@ def registry() -> Registry:
     reg = Registry.load(strict=False, warn=lambda m: None)
     for cls in (Predictor, PredictorEb):  # compile or load the kernels and run the agreement checks
         learner = cls(Barto(), np.random.default_rng(0), FlopCounter(), reg)
-        assert learner.compiled_search, "the compiled search is not available on this machine"
+        assert learner.compiled_search and learner.compiled_training, "not compiled on this machine"
     return reg
 
 
@@ -50,6 +50,7 @@ def test_trials_per_second(benchmark, record_rate, registry, monkeypatch, case, 
     if side == "numpy":
         for cls in (Predictor, PredictorEb):
             monkeypatch.setattr(cls, "compiled_search", property(lambda self: False))
+        monkeypatch.setattr(Predictor, "compiled_training", property(lambda self: False))
     spec = RunSpec(plant="barto", learner=learner, budget=Budget(max_trials=trials, max_steps=2000), seed=0,
                    learner_params=params, stop_on_success=False)
     doc = benchmark.pedantic(lambda: execute(spec, registry, ["poleharness", "bench"]), rounds=3, iterations=1)
