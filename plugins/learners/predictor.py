@@ -677,7 +677,8 @@ class Predictor(PolicySearchLearner):
             b = self.train_optimizer.params
             n = self.net.n_weights
             spent, w = _bfgs_train(
-                np.array(self.weights, dtype=np.float64), objective.x, np.ascontiguousarray(objective.t[:, 0]),
+                np.array(self.weights, dtype=np.float64), np.ascontiguousarray(objective.x),
+                np.ascontiguousarray(objective.t[:, 0]),
                 objective.alpha, counter.spent, _limit(counter),
                 np.array([objective.f_flops(), objective.grad_flops()], dtype=np.int64), float(b["stpmx"]),
                 float(b["alf"]), float(b["tolx"]), float(b["eps"]), np.array([dot(n) + 2, dot(n) + 1], dtype=np.int64),
