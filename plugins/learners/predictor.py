@@ -453,6 +453,50 @@ def _cubic(f0, slope, lam, f1, lam2, f2):
     return -slope / (b + np.sqrt(disc))
 
 
+#: The process compiling the kernels into numba's cache (see `kernels_ready`), once started.
+_WARMING: dict[tuple[int, int], Any] = {}
+
+
+def kernels_ready(net: Network) -> bool:
+    """Whether the compiled kernels for `net` can be used without compiling them in this process.
+
+    Compiling them takes numba tens of seconds on a busy machine, longer than a short run (the
+    main job) lasts, so the first learner of a process starts a helper process that compiles
+    them into numba's on-disk cache (`warm_up`) and searches and trains with numpy meanwhile (the
+    same results); once the helper has finished, the kernels load from the cache in a moment. In
+    a process that has checked them already (`_kernels_agree`), they are ready at once.
+    """
+    key = (net.n_in, net.n_hidden)
+    if key in _AGREES and key in _TRAINING_AGREES:
+        return True
+    state = _WARMING.get(key)
+    if state is None:
+        import subprocess
+        import sys
+        code = f"from poleharness.plugins.learners import predictor_eb; predictor_eb.warm_up({net.n_in}, {net.n_hidden})"
+        try:
+            state = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        except OSError:
+            state = "failed"
+        _WARMING[key] = state
+        if state != "failed":
+            import atexit
+            atexit.register(_stop_warming, state)
+    if isinstance(state, str):
+        return state == "ready"
+    code = state.poll()
+    if code is None:
+        return False
+    _WARMING[key] = "ready" if code == 0 else "failed"
+    return code == 0
+
+
+def _stop_warming(process: Any) -> None:
+    if process.poll() is None:
+        process.terminate()
+
+
 #: Architectures (inputs, hidden nodes) for which `poleharness.nn.compiled` was checked against numpy.
 _AGREES: dict[tuple[int, int], bool] = {}
 
@@ -632,9 +676,12 @@ class Predictor(PolicySearchLearner):
         the objective `RegularisedQuality`, and `poleharness.nn.compiled` gives numpy's floats for
         the predictor's architecture on this machine (checked once per process)."""
         if self._compiled is None:
-            self._compiled = (type(self.search_optimizer) is Quickprop
-                              and type(self).quality is Predictor.quality
-                              and _kernels_agree(self.net))
+            if not (type(self.search_optimizer) is Quickprop and type(self).quality is Predictor.quality):
+                self._compiled = False
+            elif kernels_ready(self.net):
+                self._compiled = _kernels_agree(self.net)
+            else:
+                return False  # the numpy search until the kernels are compiled (the same results)
         return self._compiled
 
     def _compiled_search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
@@ -694,10 +741,13 @@ class Predictor(PolicySearchLearner):
         Newton first step, the objective `training_objective`'s, and the compiled training gives
         the numpy training's results on this machine (checked once per process)."""
         if self._compiled_training is None:
-            self._compiled_training = (type(self.train_optimizer) is BfgsLnsrch
-                                       and self.train_optimizer.params["first_step"] == "newton"
-                                       and type(self).training_objective is Predictor.training_objective
-                                       and _training_agrees(self.net))
+            if not (type(self.train_optimizer) is BfgsLnsrch and self.train_optimizer.params["first_step"] == "newton"
+                    and type(self).training_objective is Predictor.training_objective):
+                self._compiled_training = False
+            elif kernels_ready(self.net):
+                self._compiled_training = _training_agrees(self.net)
+            else:
+                return False  # the numpy training until the kernels are compiled (the same results)
         return self._compiled_training
 
 

@@ -73,7 +73,8 @@ from poleharness.nn.derivatives import _jacobian_flops, jacobian
 from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
 from poleharness.plugins.learners.predictor import (
-    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit)
+    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit, _training_agrees,
+    kernels_ready)
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
 
 #: LAPACK's dtrtrs, the routine `scipy.linalg.lapack.dtrtrs` wraps (scipy's own LAPACK), for the
@@ -360,9 +361,12 @@ class PredictorEb(Predictor):
     def compiled_search(self) -> bool:
         """As `Predictor.compiled_search`, for `ErrorBarQuality` (`_eb_search`)."""
         if self._compiled is None:
-            self._compiled = (type(self.search_optimizer) is Quickprop
-                              and type(self).quality is PredictorEb.quality
-                              and _kernels_agree(self.net) and _eb_kernels_agree(self.net))
+            if not (type(self.search_optimizer) is Quickprop and type(self).quality is PredictorEb.quality):
+                self._compiled = False
+            elif kernels_ready(self.net):  # the helper compiles predictor-eb's kernels too
+                self._compiled = _kernels_agree(self.net) and _eb_kernels_agree(self.net)
+            else:
+                return False  # the numpy search until the kernels are compiled (the same results)
         return self._compiled
 
     def _compiled_search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
@@ -425,6 +429,19 @@ def _eb_kernels_agree(net: Network, cases: int = 60) -> bool:
             break
     _EB_AGREES[key] = agree
     return agree
+
+
+def warm_up(n_in: int, hidden: int) -> None:
+    """Compile (into numba's cache) and check every kernel of `predictor` and `predictor-eb` for an
+    architecture: what the helper process of `kernels_ready` runs."""
+    net = Network(n_in, hidden, 1, "logsig")
+    _kernels_agree(net) and _training_agrees(net) and _eb_kernels_agree(net)
+    start = np.zeros(n_in)
+    w1, w2 = np.zeros((hidden, n_in + 1)), np.zeros(hidden + 1)
+    from poleharness.plugins.learners.predictor import _qp_search
+    _qp_search(w1, w2, start, 0.0, 1.75, 1.0, True, 0, 0.0, np.ones(4, dtype=np.int64), 1, 1, 1)
+    _eb_search(w1, w2, np.eye(net.n_weights), start, 1e-5, 0.0, 1.75, 1.0, True, 0, 0.0, np.ones(10, dtype=np.int64),
+               1, 1, 1, np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8), np.zeros(5, dtype=np.int32))
 
 
 @hookimpl
