@@ -463,8 +463,9 @@ def kernels_ready(net: Network) -> bool:
     Compiling them takes numba tens of seconds on a busy machine, longer than a short run (the
     main job) lasts, so the first learner of a process starts a helper process that compiles
     them into numba's on-disk cache (`warm_up`) and searches and trains with numpy meanwhile (the
-    same results); once the helper has finished, the kernels load from the cache in a moment. In
-    a process that has checked them already (`_kernels_agree`), they are ready at once.
+    same results); once the helper has finished, the kernels load from the cache in a moment (a
+    helper outliving its process finishes filling the cache for the next). In a process that has
+    checked them already (`_kernels_agree`, `_training_agrees`), they are ready at once.
     """
     key = (net.n_in, net.n_hidden)
     if key in _AGREES and key in _TRAINING_AGREES:
@@ -479,10 +480,7 @@ def kernels_ready(net: Network) -> bool:
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except OSError:
             state = "failed"
-        _WARMING[key] = state
-        if state != "failed":
-            import atexit
-            atexit.register(_stop_warming, state)
+        _WARMING[key] = state  # left to finish if this process ends first: the next one finds the cache warm
     if isinstance(state, str):
         return state == "ready"
     code = state.poll()
@@ -490,11 +488,6 @@ def kernels_ready(net: Network) -> bool:
         return False
     _WARMING[key] = "ready" if code == 0 else "failed"
     return code == 0
-
-
-def _stop_warming(process: Any) -> None:
-    if process.poll() is None:
-        process.terminate()
 
 
 #: Architectures (inputs, hidden nodes) for which `poleharness.nn.compiled` was checked against numpy.
