@@ -3,7 +3,7 @@ search against the numpy search it replaces (the same results, tests/test_predic
 
 Not part of the default run (pyproject ignores tests/benchmarks). Run with
 
-    ./run-tests benchmarks tests/benchmarks/test_predictor_speed_bench.py
+    .venv/bin/python -m pytest tests/benchmarks/test_predictor_speed_bench.py -p no:cacheprovider -o addopts=""
 
 Cases (each a fresh run through `poleharness.run.execute`, so the retraining after every trial,
 the trials themselves and the harness's loop are included; max_steps 2000 keeps the plant's share
@@ -18,13 +18,16 @@ rates, labelled steps/s there, are trials per second here); nothing asserts a wa
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
 from poleharness.registry import Registry
 from poleharness.run import RunSpec, execute
-from poleharness.plugins.learners.predictor import Predictor
+from poleharness.nn.network import Network
+from poleharness.plugins.learners.predictor import Predictor, kernels_ready
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.plants.barto import Barto
 
@@ -37,7 +40,11 @@ CASES = {
 @pytest.fixture(scope="module")
 def registry() -> Registry:
     reg = Registry.load(strict=False, warn=lambda m: None)
-    for cls in (Predictor, PredictorEb):  # compile or load the kernels and run the agreement checks
+    net = Network(5, 5, 1, "logsig")
+    deadline = time.monotonic() + 300
+    while not kernels_ready(net) and time.monotonic() < deadline:  # the helper compiling into numba's cache
+        time.sleep(0.5)
+    for cls in (Predictor, PredictorEb):  # load the kernels and run the agreement checks
         learner = cls(Barto(), np.random.default_rng(0), FlopCounter(), reg)
         assert learner.compiled_search and learner.compiled_training, "not compiled on this machine"
     return reg
