@@ -40,6 +40,16 @@ Choices (the thesis gives no values):
   evaluation with its gradient about 1.7e4, so a search has about 100 evaluations, comparable to
   `predictor`'s quickprop iterations.
 
+Speed, not a choice: as in `predictor`, the default search (`qp`) runs in one compiled call,
+`_eb_search`: the same arithmetic as `ErrorBarQuality` in the same order (the 2n + 1 points'
+hidden layer as OpenBLAS's dgemm sums it, the triangular solves by the same LAPACK dtrtrs, the
+squared norms in numpy einsum's order), the factor formed once per search in numpy before it and
+its flops charged where the numpy search would charge them (at the first evaluation). It is used
+only where it gives `ErrorBarQuality`'s floats bit for bit (checked once per process); a factor
+that cannot be formed (not positive definite, non-finite) hands the search to the numpy objective,
+which raises as before. The retraining is `predictor`'s (compiled `bfgslnsrch`). Same results
+(tests/test_predictor_speed.py), several times less wall time.
+
 Flops: once per search J at the training policies (`jacobian`'s count), J^T J (an n x P by
 P x n product), adding alpha (n) and the Cholesky factorisation (n^3 / 3); per evaluation the
 Jacobian at its points (`jacobian`'s count), per point a triangular solve (n^2) and the squared
@@ -64,7 +74,8 @@ from poleharness.nn.derivatives import _jacobian_flops, jacobian
 from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
 from poleharness.plugins.learners.predictor import (
-    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree)
+    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit, _training_agrees,
+    kernels_ready)
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
 
 #: LAPACK's dtrtrs, the routine `scipy.linalg.lapack.dtrtrs` wraps (scipy's own LAPACK), for the
@@ -258,7 +269,7 @@ def _eb_evaluate(w1, w2, factor, p, fd_step, alpha_eb, limit, spent, costs, firs
 
 
 @njit(cache=True)
-def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman, limit, costs, step_flops,
+def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman, spent, limit, costs, step_flops,
                qp_flops, term_flops, chars, ints):
     """The search of `PredictorEb.propose` with `qp` in one compiled call: `Quickprop.iterate` on
     `ErrorBarQuality`, driven as `Optimizer.minimize` drives it (see `predictor._qp_search`).
@@ -270,7 +281,7 @@ def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman
     lapack = (chars, ints)
     best_p, best = start.copy(), np.zeros(2)
     w = start.copy()
-    spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, 0, costs, True, z1, g, x, zx,
+    spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, True, z1, g, x, zx,
                                     jac, s2, best_p, best, lapack)
     if status != 0:
         return spent, best[0], best_p, best[1] == 1.0, status
@@ -353,9 +364,12 @@ class PredictorEb(Predictor):
     def compiled_search(self) -> bool:
         """As `Predictor.compiled_search`, for `ErrorBarQuality` (`_eb_search`)."""
         if self._compiled is None:
-            self._compiled = (type(self.search_optimizer) is Quickprop
-                              and type(self).quality is PredictorEb.quality
-                              and _kernels_agree(self.net) and _eb_kernels_agree(self.net))
+            if not (type(self.search_optimizer) is Quickprop and type(self).quality is PredictorEb.quality):
+                self._compiled = False
+            elif kernels_ready(self.net):  # the helper compiles predictor-eb's kernels too
+                self._compiled = _kernels_agree(self.net) and _eb_kernels_agree(self.net)
+            else:
+                return False  # the numpy search until the kernels are compiled (the same results)
         return self._compiled
 
     def _compiled_search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
@@ -377,10 +391,10 @@ class PredictorEb(Predictor):
         spent, _, best, found, status = _eb_search(
             np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(factor),
             np.array(start, dtype=np.float64), float(q["fd_step"]), float(q["alpha_eb"]), float(qp["mu"]),
-            float(qp["eta"]), qp["gradient_term"] == "fahlman", float(q["search_flops"]), costs, dot(n) + 2,
+            float(qp["eta"]), qp["gradient_term"] == "fahlman", counter.spent, _limit(counter), costs, dot(n) + 2,
             quickprop_flops(n), gradient_flops(n), np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8),
             np.zeros(5, dtype=np.int32))
-        counter.charge(int(spent))
+        counter.charge(int(spent) - counter.spent)
         if status == 2:
             raise ValueError("array must not contain infs or NaNs")
         return best if found else None
@@ -418,6 +432,19 @@ def _eb_kernels_agree(net: Network, cases: int = 60) -> bool:
             break
     _EB_AGREES[key] = agree
     return agree
+
+
+def warm_up(n_in: int, hidden: int) -> None:
+    """Compile (into numba's cache) and check every kernel of `predictor` and `predictor-eb` for an
+    architecture: what the helper process of `kernels_ready` runs."""
+    net = Network(n_in, hidden, 1, "logsig")
+    _kernels_agree(net) and _training_agrees(net) and _eb_kernels_agree(net)
+    start = np.zeros(n_in)
+    w1, w2 = np.zeros((hidden, n_in + 1)), np.zeros(hidden + 1)
+    from poleharness.plugins.learners.predictor import _qp_search
+    _qp_search(w1, w2, start, 0.0, 1.75, 1.0, True, 0, 0.0, np.ones(4, dtype=np.int64), 1, 1, 1)
+    _eb_search(w1, w2, np.eye(net.n_weights), start, 1e-5, 0.0, 1.75, 1.0, True, 0, 0.0, np.ones(10, dtype=np.int64),
+               1, 1, 1, np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8), np.zeros(5, dtype=np.int32))
 
 
 @hookimpl
