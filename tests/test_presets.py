@@ -15,7 +15,6 @@ from plugin_factory import install_fake_plugin
 #: The entries whose thesis preset changes a default, and what it sets (the issue's examples).
 CHANGES = {
     ("learners", "predictor"): {"weight_decay": 0.0},
-    ("learners", "predictor-eb"): {"weight_decay": 0.0},
     ("learners", "ase-ace"): {"reset_ace_traces": False},
     ("learners", "simplex-sa"): {"block_unit": "iterations"},
 }
@@ -36,8 +35,16 @@ def test_thesis_presets_are_declared_where_the_thesis_is_explicit(registry):
     for name in ["gd", "gdmom", "gdmomB", "deltabardelta", "rprop", "qp", "hscgrbp", "scg", "scgrbp",
                  "bfgslnsrch", "bfgslinmin", "dfplnsrch", "dfplinmin"]:
         assert THESIS in declared(registry.get("optimizers", name))
-    for name in ["linear", "q-boxes", "random-boxes", "random-search", "powell", "simplex"]:
+    for name in ["linear", "q-boxes", "random-boxes", "random-search", "powell", "simplex", "predictor-eb"]:
         assert declared(registry.get("learners", name)) == {THESIS: {}}
+
+
+def test_predictor_eb_keeps_a_positive_weight_decay(cli, tmp_path):
+    """Its error bars (section 3.2) need the prior: weight decay 0 is refused, not a LinAlgError."""
+    result = cli("run", "--learner", "predictor-eb", "--plant", "barto", "--param", "weight_decay=0",
+                 "--out", str(tmp_path))
+    assert result.code == 2
+    assert result.err.strip() == "error: bad value 0.0 for parameter 'weight_decay' of learner 'predictor-eb': must be > 0.0"
 
 
 def test_the_users_values_override_the_presets(registry):

@@ -202,11 +202,10 @@ def test_shipped_control_task_files_expand(registry):
         "simplex-sa block 10", "simplex-sa block 20", "simplex-sa block 10 (thesis preset)",
         "simplex-sa block 20 (thesis preset)"}
     comparison = [j for j in jobs if j.suite == "policy-search-comparison"]
-    assert len(comparison) == 13 * 30
+    assert len(comparison) == 12 * 30
     assert {j.spec.seed for j in comparison} == set(range(2000, 2030))  # held out: no default was tuned on them
     assert {j.optimizer_label for j in comparison if j.spec.preset == "thesis"} == {
-        "simplex-sa block 10 (thesis preset)", "simplex-sa block 20 (thesis preset)", "predictor (thesis preset)",
-        "predictor-eb (thesis preset)"}
+        "simplex-sa block 10 (thesis preset)", "simplex-sa block 20 (thesis preset)", "predictor (thesis preset)"}
     (fig64,) = [j for j in jobs if j.suite == "fig6.4-random-search"]
     assert fig64.spec.budget.max_trials == 50_000 and not fig64.spec.stop_on_success
     fig68 = {p.run_id for p in planned if p.job.suite == "fig6.8-predictor"}

@@ -605,8 +605,8 @@ class Predictor(PolicySearchLearner):
     default_max_wall_s = 55.0
     name = "predictor"
     #: thesis: section 6.3.5 trains the predictor on the trials' samples alone (its regularisation
-    #: is gamma's, on the predicted quality, eq 6.5); predictor-eb inherits it (section 8.1.1
-    #: changes only the quality searched).
+    #: is gamma's, on the predicted quality, eq 6.5). predictor-eb declares its own (its error
+    #: bars need weight decay).
     presets = {THESIS: {"weight_decay": 0.0}}
     description = __doc__
     parameters = PARAMETERS

@@ -73,6 +73,7 @@ from poleharness.nn import compiled
 from poleharness.nn.derivatives import _jacobian_flops, jacobian
 from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
+from poleharness.preset import FOLLOWS_THESIS
 from poleharness.plugins.learners.predictor import (
     PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit, _training_agrees,
     kernels_ready)
@@ -339,9 +340,16 @@ class PredictorEb(Predictor):
 
     default_max_wall_s = None  # its failing runs take 80-120 s: no command-line cut-off
     name = "predictor-eb"
+    #: thesis: section 8.1.1 proposes eq 8.1 with the error bars of section 3.2, whose prior needs
+    #: weight decay alpha > 0 (without it the misfit's Hessian is singular while the trials are
+    #: fewer than the weights); where the text is explicit the defaults follow it, so the preset
+    #: does not take predictor's weight_decay = 0.
+    presets = FOLLOWS_THESIS
     description = __doc__
     parameters = tuple(
-        dataclasses.replace(p, default=2e6) if p.name == "search_flops" else p
+        dataclasses.replace(p, default=2e6) if p.name == "search_flops" else
+        dataclasses.replace(p, low_open=True, doc=p.doc + "; > 0: MacKay's error bars need the prior (section 3.2)")
+        if p.name == "weight_decay" else p
         for p in PARAMETERS if p.name != "gamma"
     ) + (
         Param("alpha_eb", 0.03, "alpha of eq 8.1, q' = q exp(-alpha sigma^2 / 2), per squared log unit",
