@@ -139,12 +139,11 @@ def shipped(learner: str, seed: int) -> dict[str, str]:
 
 
 @pinned_numerics
-@pytest.mark.parametrize("learner, seed", [("bayesopt", 4), ("bayesopt", 14), ("predictor-eb", 4), ("predictor-eb", 19)])
+@pytest.mark.parametrize("learner, seed", [("bayesopt", 2024), ("bayesopt", 2025), ("predictor-eb", 2018), ("predictor-eb", 2002)])
 def test_the_comparison_runs_give_the_shipped_trials_and_flops(registry, learner, seed):
     """The policy-search comparison's runs (same spec as tasks/control/policy-search-comparison.toml)
     reach success at the shipped trial with the shipped total of steps, charging the shipped flops
-    (predictor-eb's as before the cheaper arithmetic, its searches being flop-budgeted; bayesopt's
-    rows were regenerated with its lower charges, with the same trials)."""
+    (bayesopt seed 2025 passes max_points, where refit_every applies)."""
     spec = RunSpec(plant="barto", learner=learner, budget=Budget(max_trials=5000, max_steps=90_000), seed=seed,
                    start="perturbed-barto")
     doc, ref = execute(spec, registry, ["poleharness", "test"]), shipped(learner, seed)
