@@ -307,18 +307,19 @@ def control_documents_from_summary(path: Path, suites: Path | None = None, regis
             continue
         seen.add(row.get("run_id", ""))
         name = row.get("learner_name") or row["learner"]
-        params = None
+        params, preset = None, row.get("preset") or None
         jobs = _suite_jobs(suites, row.get("suite", ""), cache)
         if jobs is not None:
             spec = next((j.spec for j in jobs if j.optimizer_label == row["learner"]), None)
             if spec is None:
                 raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
-            params = _resolved(registry, "learners", spec.learner, dict(spec.learner_params), row.get("preset"))
+            preset = preset or spec.preset
+            params = _resolved(registry, "learners", spec.learner, dict(spec.learner_params), preset)
         if not (row.get("plant") or plant):
             raise HarnessError(f"{path}: no plant column; say which plant its runs are of")
         documents.append({
             "plant": {"name": row.get("plant") or plant}, "learner": {"name": name, "params": params},
-            "label": row["learner"], "preset": row.get("preset") or None, "seed": int(row["seed"]),
+            "label": row["learner"], "preset": preset, "seed": int(row["seed"]),
             "metrics": {"trials": int(row["trials"]),
                         "trials_to_success": int(row["trials_to_success"]) if row["trials_to_success"] else None,
                         "best_duration_s": float(row["best_duration_s"]), "total_steps": int(row["total_steps"]),

@@ -41,9 +41,12 @@ def test_every_claim_row_is_filled_for_chapters_2_3_and_6():
         assert row.verdict in ("reproduces", "partly", "does not")
         assert row.evidence.text and row.why and row.claim.thesis and row.claim.reference
     verdicts = {r.claim.id: r.verdict for r in rows}
-    assert verdicts["simplex-fails"] == "reproduces" and verdicts["simplex-sa-block-10"] == "does not"
+    assert verdicts["simplex-fails"] == "reproduces" and verdicts["q-learning-eq-2.19"] == "does not"
     simplex = next(r for r in rows if r.claim.id == "simplex-fails")
-    assert "deterministic: 20 seeds identical" in simplex.evidence.text and simplex.evidence.runs == 1
+    assert "deterministic: 30 seeds identical" in simplex.evidence.text and simplex.evidence.runs == 1
+    # where the thesis preset differs from the default, both are claims of their own
+    assert {"ase-ace-converges-thesis", "simplex-sa-block-10-thesis", "simplex-sa-block-20-thesis",
+            "predictor-successful-thesis", "predictor-most-efficient-thesis"} <= set(verdicts)
 
 
 def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
