@@ -154,7 +154,7 @@ def test_the_task_file_runs_three_learners_on_held_out_seeds():
     for label in {j.optimizer_label for j in jobs}:
         assert sorted(j.spec.seed for j in jobs if j.optimizer_label == label) == list(range(1000, 1030))
     reported = {j.spec.seed for j in load(ROOT / "tasks/control/policy-search-comparison.toml")}
-    assert reported == set(range(20)) and not reported & {j.spec.seed for j in jobs}
+    assert reported == set(range(2000, 2030)) and not reported & {j.spec.seed for j in jobs}
 
 
 def test_first_seed_in_a_task_file(tmp_path, cli):

@@ -13,6 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.errors import HarnessError
 from poleharness.nn import compiled
 from poleharness.nn.network import Network
 from poleharness.registry import Registry
@@ -22,6 +23,7 @@ from poleharness.plugins.learners.predictor import Predictor, _kernels_agree, _t
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality, PredictorEb
 from poleharness.plugins.optimizers.qp import Quickprop
 from poleharness.plugins.plants.barto import Barto
+from conftest import pinned_numerics
 
 NET = Network(5, 5, 1, "logsig")
 needs_kernels = pytest.mark.skipif(
@@ -29,11 +31,13 @@ needs_kernels = pytest.mark.skipif(
     reason="this machine's numpy/BLAS sums differently from poleharness.nn.compiled: the numpy search runs")
 
 #: (learner, seed, params, trials) -> (last five durations, total flops, digest of every trial's
-#: steps, flops and policy), from commit d4cbf8d (before the compiled searches), max_steps 2000.
+#: steps, flops and policy), from commit d4cbf8d (before the compiled searches; its defaults, weight
+#: decay and alpha_eb 0.01, given), max_steps 2000, computed in results/NUMERICS.json's environment.
 PINNED = [
-    ("predictor", 0, {}, 40, [128, 99, 138, 74, 147], 9670286, "aef59a59792a74b9"),
+    ("predictor", 0, {"weight_decay": 0.01}, 40, [128, 99, 138, 74, 147], 9670286, "aef59a59792a74b9"),
     ("predictor", 3, {"weight_decay": 0.0}, 40, [64, 77, 64, 50, 44], 8907311, "74c31675996fe752"),
-    ("predictor-eb", 0, {}, 25, [36, 24, 47, 113, 92], 42840920, "863b4856a13f8d41"),
+    ("predictor-eb", 0, {"weight_decay": 0.01, "alpha_eb": 0.01}, 25, [36, 24, 47, 113, 92], 42840920,
+     "863b4856a13f8d41"),
     ("predictor-eb", 10000, {"weight_decay": 0.001, "alpha_eb": 0.1}, 25, [35, 36, 36, 37, 37], 42842178,
      "ae303e9970c0a7d9"),
 ]
@@ -66,6 +70,7 @@ def numpy_search(monkeypatch):
     monkeypatch.setattr(Predictor, "compiled_training", property(lambda self: False))
 
 
+@pinned_numerics
 @pytest.mark.parametrize("learner, seed, params, trials, last, flops, pinned", PINNED)
 def test_short_runs_give_the_results_of_the_numpy_code(reg, learner, seed, params, trials, last, flops, pinned):
     doc = short_run(reg, learner, seed, params, trials)
@@ -73,6 +78,7 @@ def test_short_runs_give_the_results_of_the_numpy_code(reg, learner, seed, param
     assert digest(doc) == pinned
 
 
+@pinned_numerics
 @pytest.mark.parametrize("learner, seed, params, trials, last, flops, pinned", PINNED[::2])
 def test_the_numpy_search_gives_the_same(reg, numpy_search, learner, seed, params, trials, last, flops, pinned):
     assert digest(short_run(reg, learner, seed, params, trials)) == pinned
@@ -152,12 +158,11 @@ def test_compiled_passes_are_numpys_for_the_predictor_and_refuse_other_shapes():
     assert not compiled.supported(Network(5, 5, 2, "logsig")) and not compiled.supported(Network(5, 5, 1, "tanh"))
 
 
-def test_the_error_bar_search_without_weight_decay_fails_as_before(reg):
-    """J^T J alone is singular with fewer patterns than weights: the Cholesky factorisation fails
-    at trial 7, as the numpy search did (the compiled search hands such a search to it)."""
-    doc = short_run(reg, "predictor-eb", 0, {"weight_decay": 0.0}, 20)
-    assert doc["stop_reason"] == "error" and len(doc["trials"]) == 7
-    assert "not positive definite" in doc["error"]["message"]
+def test_the_error_bar_search_without_weight_decay_is_refused(reg):
+    """J^T J alone is singular with fewer patterns than weights (d4cbf8d's Cholesky factorisation
+    failed at trial 7): predictor-eb's weight decay must be positive, a user's error."""
+    with pytest.raises(HarnessError, match=r"weight_decay' of learner 'predictor-eb': must be > 0.0"):
+        short_run(reg, "predictor-eb", 0, {"weight_decay": 0.0}, 20)
 
 
 @needs_kernels

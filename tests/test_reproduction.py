@@ -211,7 +211,7 @@ def test_verdicts_follow_the_results(tmp_path):
     path = folder / "control" / "policy-search-summary.csv"
     rows = list(csv.DictReader(path.open()))
     for r in rows:
-        if r["learner"] == "simplex-sa block 10" and int(r["seed"]) < 12:
+        if r["learner"] == "simplex-sa block 10":
             r["trials_to_success"], r["best_duration_s"] = "300", "1800.0"
     with path.open("w", newline="") as handle:
         writer = csv.DictWriter(handle, list(rows[0]))
@@ -219,7 +219,7 @@ def test_verdicts_follow_the_results(tmp_path):
         writer.writerows(rows)
     text = reproduction(folder, tmp_path / "R.md").read_text()
     line = next(x for x in text.splitlines() if x.startswith("| simplex-sa-block-10 |"))
-    assert "12/20 succeed" in line and "**reproduces**" in line  # was 0/20: does not
+    assert "30/30 succeed" in line and "**reproduces**" in line  # was 6/30: partly
 
 
 # ------------------------------------------------------------------ missing evidence
