@@ -19,7 +19,6 @@ summaries without the run documents (tests/test_reproduction.py).
 
 from __future__ import annotations
 
-import csv
 import hashlib
 import io
 import math
@@ -37,7 +36,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from poleharness.errors import HarnessError  # noqa: E402
-from poleharness.results import TEMP_SUFFIX, NotAResult, atomic_write, read, restore_nonfinite, slug  # noqa: E402
+from poleharness.results import TEMP_SUFFIX, NotAResult, atomic_write, read, read_summary, restore_nonfinite, slug  # noqa: E402
 from poleharness.stats import (  # noqa: E402
     CONVERGED_FLOOR, at_floor, bootstrap_median_ci, converged, deterministic, fingerprint, median, trace,
     trials_or_inf,
@@ -266,15 +265,6 @@ def _settings_text(document: dict, others: list[dict]) -> str:
     if _preset(document):
         parts.append(f"preset={_preset(document)}")
     return ", ".join(parts) or "-"
-
-
-def read_summary(path: Path) -> list[dict[str, str]]:
-    """The rows of a summary CSV (bench's summary.csv or control-summary.csv, or a shipped copy)."""
-    try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            return list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise HarnessError(f"cannot read summary {path}: {exc}") from None
 
 
 def _suite_jobs(suites: Path | None, suite: str, cache: dict) -> list | None:

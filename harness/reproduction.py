@@ -25,7 +25,6 @@ the computed half of the "why" line.
 
 from __future__ import annotations
 
-import csv
 import math
 import re
 import tomllib
@@ -39,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from poleharness.errors import HarnessError
-from poleharness.results import atomic_write
+from poleharness.results import atomic_write, read_summary
 from poleharness.stats import (
     CONVERGED_FLOOR, at_floor, bootstrap_median_ci, deterministic, fingerprint, median, trials_or_inf,
     wilson_interval,
@@ -104,7 +103,7 @@ class Inputs:
         inputs = cls(folder)
         seen: set[tuple[str, str, str]] = set()
         for path in sorted(folder.rglob("*.csv")):
-            rows = _read_csv(path)
+            rows = read_summary(path)
             if not rows or not {"suite", "run_id"} <= rows[0].keys():
                 continue
             for row in rows:  # bench's summary.csv repeats its summaries/; one row per suite and run
@@ -119,7 +118,7 @@ class Inputs:
             path = self.folder / name
             if not path.is_file():
                 raise FileNotFoundError(name)
-            self.files[name] = _read_csv(path)
+            self.files[name] = read_summary(path)
         return self.files[name]
 
     def select(self, claim: Claim, selector: Mapping[str, Any] | None = None) -> list[dict[str, str]]:
@@ -136,14 +135,6 @@ class Inputs:
             raise HarnessError(f"claim {claim.id!r}: no rows with {where} in "
                                f"{name or 'the summaries'} of {self.folder}")
         return picked
-
-
-def _read_csv(path: Path) -> list[dict[str, str]]:
-    try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            return list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise HarnessError(f"cannot read {path}: {exc}") from None
 
 
 def _matches(cell: str | None, wanted: Any) -> bool:

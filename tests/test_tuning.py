@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from poleharness.registry import KINDS, Registry
 from poleharness.suite import load
+from test_param_sources import _builtin_parameters
 
 ROOT = Path(__file__).resolve().parents[1]
 TUNING = ROOT / "tasks" / "tuning"
@@ -28,14 +28,9 @@ THESIS = {"weight_decay": 0.0}
 
 
 def _tuned_parameters():
-    registry = Registry.load(strict=True)
-    for kind in KINDS:
-        for name in registry.names(kind):
-            entry = registry.entry(kind, name)
-            if entry.plugin.distribution == "poleharness":
-                for p in getattr(entry.obj, "parameters", ()):
-                    if p.source_kind == "tuned":
-                        yield f"{kind} {name} {p.name}", name, p
+    for where, p in _builtin_parameters():
+        if p.source_kind == "tuned":
+            yield where, where.split()[1], p
 
 
 TUNED = list(_tuned_parameters())

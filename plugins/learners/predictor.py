@@ -217,6 +217,26 @@ def _qp_evaluate(w1, w2, p, gamma, limit, spent, costs, z, g, best_p, best):
 
 
 @njit(cache=True)
+def _quickprop_step(g, g_prev, dw, mu):
+    """qp's `quickprop_step` (eq 3.61, Fahlman's growth bound mu) weight by weight, as the numpy
+    expression computes it: np.maximum(step, -bound), then np.minimum(., bound), NaN propagating."""
+    n = g.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        den = g_prev[i] - g[i]
+        step_i = (g[i] / den if den != 0 else 0.0) * dw[i]
+        growth = mu * dw[i]
+        bound = abs(growth)
+        if den * dw[i] > 0:
+            step_i = growth
+        low = -bound
+        step_i = step_i if (step_i >= low or step_i != step_i) else low
+        step_i = step_i if (step_i <= bound or step_i != step_i) else bound
+        out[i] = step_i
+    return out
+
+
+@njit(cache=True)
 def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, spent, limit, costs, step_flops, qp_flops, term_flops):
     """The search of `Predictor.propose` with the optimizer `qp` in one compiled call: exactly
     `Quickprop.iterate` (eqs 3.60-3.61 as plugins/optimizers/qp.py mends them) on
@@ -247,18 +267,7 @@ def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, spent, limit, cost
         if spent + qp_flops > limit:
             break
         spent += qp_flops
-        dw_qp = np.empty(n)
-        for i in range(n):  # quickprop_step
-            den = g_prev[i] - g[i]
-            step_i = (g[i] / den if den != 0 else 0.0) * dw[i]
-            growth = mu * dw[i]
-            bound = abs(growth)
-            if den * dw[i] > 0:
-                step_i = growth
-            low = -bound  # np.maximum(step, -bound), then np.minimum(., bound), NaN propagating
-            step_i = step_i if (step_i >= low or step_i != step_i) else low
-            step_i = step_i if (step_i <= bound or step_i != step_i) else bound
-            dw_qp[i] = step_i
+        dw_qp = _quickprop_step(g, g_prev, dw, mu)
         if spent + term_flops > limit:
             break
         spent += term_flops

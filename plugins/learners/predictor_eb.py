@@ -75,8 +75,8 @@ from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
 from poleharness.preset import FOLLOWS_THESIS
 from poleharness.plugins.learners.predictor import (
-    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit, _training_agrees,
-    kernels_ready)
+    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit, _quickprop_step,
+    _training_agrees, kernels_ready)
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
 
 #: LAPACK's dtrtrs, the routine `scipy.linalg.lapack.dtrtrs` wraps (scipy's own LAPACK), for the
@@ -303,18 +303,7 @@ def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman
         if spent + qp_flops > limit:
             break
         spent += qp_flops
-        dw_qp = np.empty(n)
-        for i in range(n):  # quickprop_step
-            den = g_prev[i] - g[i]
-            step_i = (g[i] / den if den != 0 else 0.0) * dw[i]
-            growth = mu * dw[i]
-            bound = abs(growth)
-            if den * dw[i] > 0:
-                step_i = growth
-            low = -bound
-            step_i = step_i if (step_i >= low or step_i != step_i) else low
-            step_i = step_i if (step_i <= bound or step_i != step_i) else bound
-            dw_qp[i] = step_i
+        dw_qp = _quickprop_step(g, g_prev, dw, mu)
         if spent + term_flops > limit:
             break
         spent += term_flops
