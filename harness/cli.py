@@ -620,27 +620,35 @@ def compare_command(
     ignore_params: bool = typer.Option(False, "--ignore-params", help="Match runs by everything but the learner's or "
                                        "optimizer's parameters, to compare a deliberate change of a parameter."),
     fail_worse: Optional[float] = typer.Option(None, "--fail-worse", metavar="PCT", help="Exit 1 when a cell is "
-                                               "significantly worse and its median ratio exceeds 1 + PCT/100."),
-    confidence: float = typer.Option(0.95, "--confidence", help="Confidence of the bootstrap intervals."),
+                                               "significantly worse and its median ratio exceeds 1 + PCT/100 or its "
+                                               "success rate fell by more than PCT percentage points."),
+    confidence: float = typer.Option(0.95, "--confidence", help="Confidence of the bootstrap intervals; each of a "
+                                     "control cell's two one-sided tests is at level (1 - confidence)/2."),
     resamples: int = typer.Option(10_000, "--resamples", help="Bootstrap resamples per cell."),
     strict: bool = typer.Option(False, "--strict", help="A rejected result file is an error, not a note."),
     write: Optional[Path] = typer.Option(None, "--write", metavar="FILE", help="Also write the comparison as JSON "
                                          "to FILE (atomically), e.g. for a CI artefact."),
+    markdown: Optional[Path] = typer.Option(None, "--markdown", metavar="FILE", help="Also write the comparison as "
+                                            "Markdown to FILE (atomically), e.g. for a CI job's step summary."),
     as_json: bool = typer.Option(False, "--json", help="Print the comparison as JSON."),
 ) -> None:
     """Compare two result sets cell by cell: success rates, median trials to success (control) or
-    final training error (training), their ratio NEW/BASE with a bootstrap interval and a verdict.
-    Result files are read as untrusted data; a rejected one is named and skipped."""
+    final training error (training), their ratio NEW/BASE with a bootstrap interval, and a verdict:
+    for control cells from one-sided Fisher exact and log-rank tests (trials censored at the
+    budget), for training cells from the interval. Result files are read as untrusted data; a
+    rejected one is named and skipped."""
     from poleharness.compare import compare
+    from poleharness.results import atomic_write
 
     notes = (lambda m: _say(err_console, f"poleharness compare: {m}")) if not as_json else None
-    if write is not None and (write.is_dir() or not write.parent.is_dir()):
-        raise HarnessError(f"--write {write}: needs a file name in an existing folder")
+    for option, path in (("--write", write), ("--markdown", markdown)):
+        if path is not None and (path.is_dir() or not path.parent.is_dir()):
+            raise HarnessError(f"{option} {path}: needs a file name in an existing folder")
     result = compare(base, new, ignore_params, fail_worse, confidence, resamples, strict, notes)
     if write is not None:
-        from poleharness.results import atomic_write
-
         atomic_write(write, json.dumps(result.to_dict(), indent=2, allow_nan=False) + "\n")
+    if markdown is not None:
+        atomic_write(markdown, result.markdown())
     if as_json:
         _print_json(result.to_dict())
     else:
@@ -650,29 +658,17 @@ def compare_command(
 
 
 def _print_comparison(result: Any) -> None:
-    def number(value: float) -> str:
-        return "inf" if value == float("inf") else f"{value:.4g}"
+    from poleharness.compare import COLUMNS
 
-    table = Table("cell", "metric", "base", "new", "new/base [CI]", "verdict")
-    for c in result.cells:
-        def side(s: Any) -> str:
-            rate = f"{s.successes}/{s.runs} " if s.successes is not None else f"{s.runs} runs, "
-            return f"{rate}median {number(s.median)}"
-        mark = " FAIL" if c.failing else ""
-        table.add_row(Text(c.label), c.metric, side(c.base), side(c.new),
-                      f"{number(c.ratio)} [{number(c.ci[0])}, {number(c.ci[1])}]", c.verdict + mark)
+    table = Table(*COLUMNS)
+    for row in result.rows():
+        table.add_row(Text(row[0]), *row[1:])
     out_console.print(table)
     for label in result.only_base:
         _say(out_console, f"only in base: {label}")
     for label in result.only_new:
         _say(out_console, f"only in new: {label}")
-    from poleharness.compare import VERDICTS
-
-    counts = {v: sum(c.verdict == v for c in result.cells) for v in VERDICTS}
-    _say(out_console, f"{len(result.cells)} cells: {counts['better']} better, {counts['worse']} worse, "
-         f"{counts['no significant change']} no significant change; {len(result.only_base)} only in base, "
-         f"{len(result.only_new)} only in new" + (f"; {len(result.failing)} FAIL --fail-worse {result.fail_worse:g}%"
-                                                  if result.failing else ""))
+    _say(out_console, result.summary())
 
 
 @app.command("leaderboard")
@@ -800,6 +796,65 @@ def check_plugin_command(
              + (f"{len(failed)} FAILED" if failed else "all passed or skipped"))
     if failed:
         raise typer.Exit(1)
+
+
+@check_app.command("reference")
+def check_reference_command(
+    file: Path = typer.Argument(None, metavar="[FILE]", help="A reference-runs file (default: the shipped results/reference-runs.json)."),
+    names: list[str] = typer.Option([], "--run", help="Only this reference run (repeatable)."),
+    rewrite: bool = typer.Option(False, "--rewrite", help="Recompute every expected outcome here and write the file (pinned environment only)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """Run the reference runs and check that this machine reproduces them to the last bit (trials,
+    steps, flops, metrics): it must wherever `poleharness numerics` says pinned; exits 1 when a run differs."""
+    from poleharness.reference import SHIPPED, check, rewrite as rewrite_file
+
+    path = file if file is not None else SHIPPED
+    registry = _registry()
+    with _progress() as progress:
+        bar = progress.add_task("reference runs", total=None, status="")
+        on_run = lambda name: progress.update(bar, advance=1, status=name)
+        if rewrite:
+            data = rewrite_file(path, registry, on_run)
+            _say(out_console, f"wrote {len(data['runs'])} reference runs to {path}")
+            return
+        report = check(path, registry, tuple(names), on_run)
+    if as_json:
+        _print_json(report)
+    else:
+        table = Table("run", "outcome", "differences")
+        for r in report["runs"]:
+            table.add_row(r["name"], "equal" if r["equal"] else "DIFFERS", "; ".join(r["differences"][:3]))
+        out_console.print(table)
+        n = report["numerics"]
+        _say(out_console, f"numerics {'pinned' if n['pinned'] else 'NOT pinned'} (numpy {', '.join(n['numpy_dispatch']) or 'baseline'}, "
+             f"OpenBLAS {n['openblas_numpy']}/{n['openblas_scipy']}): " + ("every run equals the file" if report["equal"] else
+             f"{sum(not r['equal'] for r in report['runs'])} of {len(report['runs'])} runs differ"))
+    if not report["equal"]:
+        raise typer.Exit(1)
+
+
+@app.command("numerics")
+def numerics_command(
+    env: bool = typer.Option(False, "--env", help="Print the pin as NAME=VALUE assignments (for `env $(poleharness numerics --env) dask worker ...`)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON."),
+) -> None:
+    """The floating-point environment results computed here record (README, Reproducibility): numpy's
+    dispatch targets, the OpenBLAS cores, and whether they are pinned to the shipped results' own."""
+    import os
+
+    from poleharness.numerics import NUMPY_VARIABLE, OPENBLAS_VARIABLE, fingerprint
+
+    if env:
+        out_console.print(" ".join(f"{k}={os.environ[k]}" for k in (NUMPY_VARIABLE, OPENBLAS_VARIABLE) if k in os.environ),
+                          soft_wrap=True)
+        return
+    info = fingerprint()
+    if as_json:
+        _print_json(info)
+        return
+    for key, value in info.items():
+        _say(out_console, f"{key}: {', '.join(value) if isinstance(value, list) else value}")
 
 
 def main(argv: Optional[list[str]] = None) -> int:

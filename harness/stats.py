@@ -1,10 +1,11 @@
-"""Statistics over seeds: medians with failures as infinity, bootstrap confidence intervals."""
+"""Statistics over seeds: medians with failures as infinity, bootstrap confidence intervals, and the
+one-sided tests of censored trials-to-success that `compare` judges a control cell by."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -148,3 +149,40 @@ def bootstrap_ratio_ci(
     alpha = 1.0 - confidence
     return (float(np.quantile(ratios, alpha / 2, method="lower")),
             float(np.quantile(ratios, 1 - alpha / 2, method="higher")))
+
+
+class OneSided(NamedTuple):
+    """The two one-sided p-values of a test of new against base: that new is worse, that it is better."""
+
+    worse: float
+    better: float
+
+
+def fisher_rates(base_successes: int, base_runs: int, new_successes: int, new_runs: int) -> OneSided:
+    """Fisher's exact test of two success counts (the hypergeometric tail given the table's
+    margins, exact at any number of seeds), one-sided each way: `worse` is the probability of as
+    few new successes as seen if both sides had one success rate."""
+    from scipy.stats import fisher_exact
+
+    table = [[base_successes, base_runs - base_successes], [new_successes, new_runs - new_successes]]
+    return OneSided(float(fisher_exact(table, alternative="greater").pvalue),
+                    float(fisher_exact(table, alternative="less").pvalue))
+
+
+def logrank_trials(base_trials: Sequence[float], base_succeeded: Sequence[bool],
+                   new_trials: Sequence[float], new_succeeded: Sequence[bool]) -> OneSided:
+    """The log-rank test (Mantel 1966; `scipy.stats.logrank`, its normal approximation) of trials to
+    success right-censored where no success came (`trials` is then the trial budget), one-sided
+    each way: `worse` tests that new's rate of success per trial at risk is lower than base's.
+    Success is the event, so a later or lost success is worse. With no information (no success on
+    either side, or every success at one trial count with nobody left at risk) both are 1."""
+    from scipy.stats import CensoredData, logrank
+
+    def data(trials: Sequence[float], succeeded: Sequence[bool]) -> CensoredData:
+        t, ok = np.asarray(trials, dtype=float), np.asarray(succeeded, dtype=bool)
+        return CensoredData(uncensored=t[ok], right=t[~ok])
+
+    new, base = data(new_trials, new_succeeded), data(base_trials, base_succeeded)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        worse, better = (float(logrank(new, base, alternative=a).pvalue) for a in ("less", "greater"))
+    return OneSided(1.0, 1.0) if math.isnan(worse) else OneSided(worse, better)

@@ -1,5 +1,7 @@
-"""`poleharness compare`: cells matched by what defines a run, verdicts from bootstrap intervals
-of the median ratio, --ignore-params, --fail-worse, and result files read as untrusted data."""
+"""`poleharness compare`: cells matched by what defines a run; control verdicts from one-sided
+Fisher exact and log-rank tests of censored trials to success, training verdicts from bootstrap
+intervals of the median ratio; --ignore-params, --fail-worse (ratio or success rate), the Markdown
+summary, and result files read as untrusted data."""
 
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from poleharness.budget import Budget
-from poleharness.compare import cell_of, compare, label_of, score
+from poleharness.compare import Side, cell_of, compare, control_tests, fails, label_of, score
 from poleharness.results import write_run
 from poleharness.run import RunSpec, execute
 from poleharness.stats import bootstrap_ratio_ci, median_ratio
@@ -163,3 +165,113 @@ def test_median_ratios_of_infinite_medians():
     assert median_ratio(5.0, math.inf) == 0.0
     assert median_ratio(math.inf, 5.0) == math.inf
     assert median_ratio(10.0, 5.0) == 2.0
+
+
+#: `ase-ace` on `barto` from the barto start, 8 seeds (0-7), at most 200 trials of 100,000 steps:
+#: each seed's trials to success (None: none within the budget) with the defaults and with
+#: gamma = 0.5, as `poleharness run --learner ase-ace --plant barto --seed 0 --runs 8
+#: --max-trials 200 [--param gamma=0.5]` gives (issue 21: the old gate said "no significant change").
+ASE_ACE_DEFAULT = (71, 77, None, 148, None, 154, None, 79)
+ASE_ACE_GAMMA_HALF = (None,) * 8
+
+
+@pytest.fixture(scope="module")
+def template(registry) -> dict:
+    """A real ase-ace run document (one short trial) that `_recorded` rewrites into recorded outcomes."""
+    return execute(RunSpec("barto", "ase-ace", Budget(max_trials=1, max_steps=10), seed=0, start="barto"),
+                   registry, ["test"])
+
+
+def _recorded(template: dict, out: Path, outcomes: tuple[int | None, ...], max_trials: int = 200,
+              **params: float) -> Path:
+    """A result set of `template`'s cell holding one sealed document per seed with these outcomes."""
+    out.mkdir()
+    for seed, trials_to_success in enumerate(outcomes):
+        document = json.loads(json.dumps(template))
+        document["seed"], document["run_id"] = seed, f"{seed:016x}"
+        document["budget"].update(max_trials=max_trials, max_steps=100_000)
+        document["learner"]["params"].update(params)
+        trials = trials_to_success if trials_to_success is not None else max_trials
+        document["metrics"].update(trials=trials, trials_to_success=trials_to_success)
+        document["stop_reason"] = "success" if trials_to_success is not None else "max_trials"
+        write_run(document, out)
+    return out
+
+
+def test_gamma_half_on_ase_ace_is_worse_and_fails_the_gate(cli, template, tmp_path):
+    """Issue 21's case: 5/8 successes (median 151) against 0/8, which the paired median-ratio
+    interval [1, 2.61] called no change. Fisher's one-sided p is C(8,5) / C(16,5) = 56/4368."""
+    base = _recorded(template, tmp_path / "base", ASE_ACE_DEFAULT)
+    new = _recorded(template, tmp_path / "new", ASE_ACE_GAMMA_HALF, gamma=0.5)
+    r = cli("compare", str(base), str(new), "--ignore-params", "--fail-worse", "5", "--json")
+    [cell] = r.json()["cells"]
+    assert r.code == 1 and cell["verdict"] == "worse" and cell["failing"]
+    assert cell["ci"][0] == 1.0 and math.isclose(cell["ratio"], 201 / 151)  # the effect size, as before
+    assert math.isclose(cell["p"]["fisher"]["worse"], 56 / 4368) and cell["p"]["fisher"]["better"] == 1.0
+    assert cell["p"]["logrank"]["worse"] < 0.025 < cell["p"]["logrank"]["better"] and cell["p"]["alpha"] == 0.025
+    assert (cell["base"]["success_rate"], cell["new"]["success_rate"]) == (0.625, 0.0)
+    r = cli("compare", str(base), str(new), "--ignore-params", "--fail-worse", "5")
+    assert r.code == 1 and "1 worse" in r.out and "1 FAIL --fail-worse 5%" in r.out
+    r = cli("compare", str(new), str(base), "--ignore-params", "--fail-worse", "5", "--json")
+    assert r.code == 0 and r.json()["cells"][0]["verdict"] == "better"
+
+
+def _control(trials_to_success: list[int | None], max_trials: int = 100) -> Side:
+    return Side.control(list(range(len(trials_to_success))), trials_to_success, max_trials)
+
+
+def test_doubled_trials_with_every_seed_succeeding_are_worse_by_the_log_rank_test():
+    """Success counts alone (Fisher) cannot see slower learning; the censoring-aware test does."""
+    base = _control([10, 12, 14, 15, 17, 20, 22, 25, 30, 40])
+    new = _control([2 * t for t in base.trials])
+    tests = control_tests(base, new)
+    assert tests.fisher == (1.0, 1.0) and tests.logrank.worse < 0.025 and tests.verdict == "worse"
+    assert control_tests(new, base).verdict == "better"
+
+
+def test_failures_are_censored_at_the_trial_budget():
+    """A seed that never succeeded is at risk up to the budget, not a success one trial later:
+    later successes than the base's and failures on both sides are no evidence of worse."""
+    base = _control([90, 95, None, None], max_trials=100)
+    assert base.trials == [90.0, 95.0, 100.0, 100.0] and base.scores[2] == 101.0
+    same = control_tests(base, _control([95, 90, None, None], max_trials=100))
+    assert same.verdict == "no significant change" and same.logrank.worse > 0.4
+    nothing = control_tests(_control([None] * 5), _control([None] * 5))
+    assert nothing.fisher == (1.0, 1.0) and nothing.logrank == (1.0, 1.0)  # no success: no information
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.one_of(st.none(), st.integers(1, 50)), min_size=2, max_size=10),
+       st.lists(st.one_of(st.none(), st.integers(1, 50)), min_size=2, max_size=10))
+def test_swapping_the_sides_swaps_worse_and_better(base, new):
+    forward, backward = control_tests(_control(base, 50), _control(new, 50)), control_tests(_control(new, 50),
+                                                                                             _control(base, 50))
+    for there, back in ((forward.fisher, backward.fisher), (forward.logrank, backward.logrank)):
+        assert math.isclose(there.worse, back.better, abs_tol=1e-12)
+        assert math.isclose(there.better, back.worse, abs_tol=1e-12)
+    assert 0.0 <= min(forward.fisher + forward.logrank) and max(forward.fisher + forward.logrank) <= 1.0 + 1e-12
+
+
+def test_fail_worse_fails_a_worse_cell_by_its_ratio_or_its_success_rate():
+    base, new = _control([1] * 10), _control([1] * 8 + [None] * 2)  # 10/10 -> 8/10, median ratio 1
+    assert fails("worse", 1.0, base, new, 19.0) and not fails("worse", 1.0, base, new, 20.0)
+    assert not fails("worse", 1.0, base, _control([1] * 9 + [None]), 10.0)  # 10 points is not more than 10
+    assert fails("worse", 1.11, base, base, 10.0) and not fails("worse", 1.1, base, base, 10.0)
+    assert not fails("no significant change", 5.0, base, new, 0.0) and not fails("worse", 5.0, base, new, None)
+
+
+def test_the_markdown_summary_escapes_labels_and_says_fail(cli, template, tmp_path):
+    base = _recorded(template, tmp_path / "base", ASE_ACE_DEFAULT)
+    new = _recorded(template, tmp_path / "new", ASE_ACE_GAMMA_HALF, gamma=0.5)
+    summary = tmp_path / "summary.md"
+    assert cli("compare", str(base), str(new), "--ignore-params", "--fail-worse", "5", "--markdown",
+               str(summary)).code == 1
+    text = summary.read_text()
+    assert text.startswith("### poleharness compare: FAIL\n")
+    [row] = [line for line in text.splitlines() if line.startswith("| ase-ace")]
+    assert row.split(" | ")[2:] == ["5/8 median 151", "0/8 median 201", "1.331 \\[1, 2.61]", "0.013, 0.0042", "1, 1",
+                                    "worse FAIL |"]
+    assert "p < 0.025" in text and "1 FAIL --fail-worse 5%" in text
+    escaped = _recorded(template, tmp_path / "odd", ASE_ACE_DEFAULT, decoder="a|b<script>")
+    assert cli("compare", str(base), str(escaped), "--markdown", str(summary)).code == 0
+    assert "a\\|b&lt;script&gt;" in summary.read_text() and "<script>" not in summary.read_text()
