@@ -7,6 +7,12 @@ import os
 # up to 100-fold on a loaded machine. One thread unless the user says otherwise (before numpy).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+# numpy's SIMD dispatch and OpenBLAS's kernels held to the reference environment of the shipped
+# results (before numpy's first import: both read their choice from the environment at load).
+from poleharness import numerics  # noqa: E402
+
+numerics.pin()
+
 # numba's and matplotlib's caches go to the per-user cache folder, never into the installation
 # (before either is imported: both read their folder from the environment).
 from poleharness import cache  # noqa: E402

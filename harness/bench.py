@@ -55,6 +55,7 @@ from poleharness.claims import HOST, Claims, Owner, locked
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
 from poleharness.registry import Registry
+from poleharness import numerics
 from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
 from poleharness.suite import Job
 from poleharness.run import Setup, setup, spec_id
@@ -417,6 +418,8 @@ class _Runner:
             self.failed(p, {"type": "LinkFailed", "message": str(link.get("failure", "the link to the rig was lost"))},
                         trace)
             return
+        if (document.get("numerics") or {}).get("pinned") is False:
+            numerics.note_unpinned("a result was computed unpinned; Dask workers: docs/dask.md")
         p.failure_path.unlink(missing_ok=True)
         self.results[p.run_id] = document
         self.result.ran += 1

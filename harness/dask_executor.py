@@ -35,6 +35,7 @@ from contextlib import contextmanager
 from typing import Any
 from urllib.parse import urlsplit
 
+from poleharness import numerics
 from poleharness.bench import harness_fingerprint
 from poleharness.claims import HOST
 from poleharness.errors import HarnessError
@@ -70,6 +71,7 @@ def run_remote(spec: RunSpec | TrainSpec, command: list[str], strict: bool,
         registry = _registries.get(key)
         if registry is None:
             registry = _registries[key] = Registry.load(strict=strict, warn=lambda _m: None, disable=disabled)
+            numerics.leave_note_to_caller()
     document, trace = run_spec(spec, registry, command)
     return document, trace, harness_fingerprint(), f"{HOST} pid {os.getpid()}"
 

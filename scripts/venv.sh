@@ -1,5 +1,6 @@
 # Sourced by ./poleharness and ./run-tests: create or reuse .venv and install the project into it.
-# Usage: ensure_venv EXTRAS   (EXTRAS is "" for the runtime, "dev" for tests and benchmarks)
+# Usage: ensure_venv EXTRAS   (EXTRAS is "" for the runtime, "dev" for tests and benchmarks);
+#        ensure_browser       (the page tests' chromium and chromedriver, tests/browser.py)
 # Dependencies are installed at the versions of constraints.txt (those the shipped results used).
 set -euo pipefail
 
@@ -28,4 +29,19 @@ ensure_venv() {
     exit 1
   fi
   echo "$want" > "$VENV/.installed"
+}
+
+ensure_browser() {
+  command -v chromium >/dev/null && command -v chromedriver >/dev/null && return 0
+  if [ "$(id -u)" != 0 ]; then
+    echo "poleharness: the page tests need Debian's chromium and chromium-driver: sudo apt-get install chromium chromium-driver" >&2
+    exit 2
+  fi
+  echo "poleharness: installing Debian's chromium and chromium-driver for the page tests..." >&2
+  if ! { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver; } \
+      >"$VENV/apt.log" 2>&1; then
+    tail -n 20 "$VENV/apt.log" >&2
+    echo "poleharness: installing chromium failed (full log: $VENV/apt.log)" >&2
+    exit 1
+  fi
 }

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
 from hypothesis import settings
 
 from poleharness.cli import main
 from poleharness.numerics import fingerprint
+from poleharness.reference import SHIPPED, load as load_reference
 from poleharness.link.server import Faults, RigCore, RigServer
 from poleharness.plugins.plants.rig import Rig
 from poleharness.registry import Registry
@@ -30,22 +30,19 @@ class CliResult:
         return json.loads(self.out)
 
 
-SHIPPED_NUMERICS = Path(__file__).resolve().parents[1] / "results" / "NUMERICS.json"
-
-
 def shipped_numerics() -> bool:
-    """Whether this machine's floating-point environment is the one the shipped results were
-    computed in (results/NUMERICS.json): only then can a long run be expected to give the shipped
-    trials to the last bit (poleharness.numerics). Elsewhere tests check what still holds: the
-    run is a pure function of its inputs there too (the same run twice is the same)."""
-    return json.loads(SHIPPED_NUMERICS.read_text()) == fingerprint()
+    """Whether this process computes in the floating-point environment the shipped results were
+    computed in: `poleharness.numerics` pinned it, with the numerical packages of the reference
+    runs (results/reference-runs.json). Only then can a long run be expected to give the shipped
+    trials to the last bit; elsewhere tests check what still holds (the same run twice is the same)."""
+    here, reference = fingerprint(), load_reference(SHIPPED)["numerics"]
+    return here["pinned"] and all(here[k] == reference[k] for k in ("machine", "numpy", "scipy", "numba"))
 
 
-#: Marks a test that compares a long run with values pinned to the last bit: it holds only in the
-#: floating-point environment of results/NUMERICS.json; elsewhere the determinism tests still run.
-pinned_numerics = pytest.mark.skipif(
-    not SHIPPED_NUMERICS.exists() or not shipped_numerics(),
-    reason="values pinned in another floating-point environment (results/NUMERICS.json; poleharness.numerics)")
+#: Marks a test that compares a long run with values pinned to the last bit: it runs wherever the
+#: pin holds (poleharness.numerics), and skips only where it cannot (another architecture, a CPU
+#: without x86-64-v3, POLEHARNESS_NATIVE_NUMERICS=1).
+pinned_numerics = pytest.mark.skipif(not shipped_numerics(), reason="numerics not pinned here (poleharness numerics)")
 
 
 @pytest.fixture(scope="session")

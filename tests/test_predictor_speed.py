@@ -32,7 +32,7 @@ needs_kernels = pytest.mark.skipif(
 
 #: (learner, seed, params, trials) -> (last five durations, total flops, digest of every trial's
 #: steps, flops and policy), from commit d4cbf8d (before the compiled searches; its defaults, weight
-#: decay and alpha_eb 0.01, given), max_steps 2000, computed in results/NUMERICS.json's environment.
+#: decay and alpha_eb 0.01, given), max_steps 2000, computed in the pinned environment (poleharness.numerics).
 PINNED = [
     ("predictor", 0, {"weight_decay": 0.01}, 40, [128, 99, 138, 74, 147], 9670286, "aef59a59792a74b9"),
     ("predictor", 3, {"weight_decay": 0.0}, 40, [64, 77, 64, 50, 44], 8907311, "74c31675996fe752"),
