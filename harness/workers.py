@@ -23,6 +23,7 @@ from typing import Any, Protocol
 
 from poleharness.errors import HarnessError, unknown_name
 
+from poleharness import numerics
 from poleharness.registry import Registry
 from poleharness.run import RunSpec, execute
 from poleharness.suite import Job
@@ -80,6 +81,7 @@ def _init(strict: bool, disabled: tuple[str, ...], parent: int) -> None:
     global _worker_registry
     _die_with(parent)
     _worker_registry = Registry.load(strict=strict, warn=lambda _m: None, disable=disabled)
+    numerics.leave_note_to_caller()
 
 
 class Inline:
