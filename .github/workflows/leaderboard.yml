@@ -1,6 +1,8 @@
-# The regression gate and the leaderboard page. On a pull request: run the gate suite with the
-# main branch's code and with the pull request's, compare them (scripts/ci-gate) and fail on a
-# regression; on a push to main: publish the leaderboard page (GitHub Pages).
+# The regression gate and the leaderboard page. On a pull request: run the gate suite (tasks/ci)
+# with the main branch's code and with the pull request's, compare them (scripts/ci-gate: the
+# comparison lands in the job's summary) and fail on a regression; on a push to main: publish the
+# leaderboard page (GitHub Pages, SITE/index.html). pip's downloads are cached, keyed on the
+# constraints files both checkouts install under.
 name: leaderboard
 on:
   pull_request:
@@ -23,6 +25,10 @@ jobs:
       - uses: actions/setup-python@v5
         with:
           python-version: "3.11"
+          cache: pip
+          cache-dependency-path: |
+            new/constraints.txt
+            base/constraints.txt
       - name: The main branch's results of the gate suite
         run: base/poleharness bench base/tasks/ci --out base-out
       - name: Gate (bench, leaderboard, compare --ignore-params --fail-worse 10)
