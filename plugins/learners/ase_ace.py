@@ -149,10 +149,21 @@ def step_flops(decoder: Decoder, queue: int = 0, learning: bool = True) -> int:
 @njit(cache=True)
 def learning(k: np.ndarray, mem: np.ndarray) -> bool:
     """Whether the learner learns: `learn`, and no `stop_learning_after` or fewer collapses so far."""
-    return k[LEARN] != 0.0 and (k[STOP_AFTER] == 0.0 or mem[COLLAPSES] < k[STOP_AFTER])
+    return _learns(k[LEARN], k[STOP_AFTER], mem[COLLAPSES])
 
 
+# Speed (b32c47e lost 28x here): a compiled call that passes arrays costs numba an atomic
+# reference-count increment and decrement per array (NRT_incref/NRT_decref, which LLVM does not
+# remove). So the per-box helper `_updated` and `_learns` take scalars, `act_step` and
+# `learn_step` are inlined into the trial kernel, and the queue's loop is a function of its own,
+# so that the loop over every box (the default) compiles as tight as before the queue existed.
 @njit(cache=True)
+def _learns(learn: float, stop_after: float, collapses: float) -> bool:
+    """`learning` from the three numbers it reads."""
+    return learn != 0.0 and (stop_after == 0.0 or collapses < stop_after)
+
+
+@njit(cache=True, inline="always")
 def act_step(box: int, z: float, w: np.ndarray, v: np.ndarray, e: np.ndarray, xbar: np.ndarray, k: np.ndarray,
              queue: np.ndarray, mem: np.ndarray):
     """Step 1 of the update order: (y, p(t - 1)). Eqs 2.11-2.12 give y = f(w_b + sigma z) (z a
@@ -165,7 +176,7 @@ def act_step(box: int, z: float, w: np.ndarray, v: np.ndarray, e: np.ndarray, xb
     y = 1.0 if s >= 0.0 else -1.0
     if box < 0:
         return y, 0.0
-    if learning(k, mem):
+    if _learns(k[LEARN], k[STOP_AFTER], mem[COLLAPSES]):
         e[box] += k[ONE_MINUS_DELTA] * y
         xbar[box] += k[ONE_MINUS_LAMBDA]
         if queue.shape[0] > 0:
@@ -176,21 +187,27 @@ def act_step(box: int, z: float, w: np.ndarray, v: np.ndarray, e: np.ndarray, xb
 
 
 @njit(cache=True)
-def _update(i: int, a: float, b: float, w: np.ndarray, v: np.ndarray, e: np.ndarray, xbar: np.ndarray,
-            k: np.ndarray) -> None:
-    """Box i's share of eqs 2.17 and 2.14 (w_i += a e_i, v_i += b x_bar_i), then the decay halves
-    of eqs 2.18 and 2.15, traces below `TINY` flushed to 0."""
-    w[i] += a * e[i]
-    v[i] += b * xbar[i]
-    e[i] *= k[DELTA]
-    if abs(e[i]) < TINY:
-        e[i] = 0.0
-    xbar[i] *= k[LAMBDA]
-    if xbar[i] < TINY:
-        xbar[i] = 0.0
+def _updated(w: float, v: float, e: float, xbar: float, a: float, b: float, delta: float,
+             lam: float) -> tuple[float, float, float, float]:
+    """One box's share of eqs 2.17 and 2.14 (w += a e, v += b x_bar), then the decay halves of
+    eqs 2.18 and 2.15, traces below `TINY` flushed to 0: the box's new (w, v, e, x_bar)."""
+    e_new = e * delta
+    xbar_new = xbar * lam
+    return (w + a * e, v + b * xbar, 0.0 if abs(e_new) < TINY else e_new, 0.0 if xbar_new < TINY else xbar_new)
 
 
 @njit(cache=True)
+def _update_queue(queue: np.ndarray, a: float, b: float, w: np.ndarray, v: np.ndarray, e: np.ndarray,
+                  xbar: np.ndarray, delta: float, lam: float) -> None:
+    """`_updated` for each filled entry of the update queue, in queue order (a box entered k times
+    is updated k times)."""
+    for j in range(queue.shape[0]):
+        i = queue[j]
+        if i >= 0:
+            w[i], v[i], e[i], xbar[i] = _updated(w[i], v[i], e[i], xbar[i], a, b, delta, lam)
+
+
+@njit(cache=True, inline="always")
 def learn_step(p_prev: float, box: int, collapsed: bool, failed: bool, r: float, w: np.ndarray, v: np.ndarray,
                e: np.ndarray, xbar: np.ndarray, k: np.ndarray, queue: np.ndarray, mem: np.ndarray) -> None:
     """Step 3 of the update order: r_hat = r + gamma p(t) - p(t - 1) (eq 2.16) with p(t) = v_box
@@ -198,7 +215,7 @@ def learn_step(p_prev: float, box: int, collapsed: bool, failed: bool, r: float,
     (eq 2.17) and v (eq 2.14) and the traces' decay over every box or over the queue's entries;
     after a collapse the traces reset (x_bar only with `reset_ace_traces`) and a plant collapse
     (`failed`) is counted. Nothing at all once learning has stopped."""
-    if not learning(k, mem):
+    if not _learns(k[LEARN], k[STOP_AFTER], mem[COLLAPSES]):
         return
     if collapsed:
         p = v[box] if k[COLLAPSE_BOX] != 0.0 and box >= 0 else 0.0
@@ -207,13 +224,12 @@ def learn_step(p_prev: float, box: int, collapsed: bool, failed: bool, r: float,
     r_hat = r + k[GAMMA] * p - p_prev
     a = k[ALPHA] * r_hat
     b = k[BETA] * r_hat
+    delta, lam = k[DELTA], k[LAMBDA]
     if queue.shape[0] == 0:
         for i in range(w.shape[0]):
-            _update(i, a, b, w, v, e, xbar, k)
+            w[i], v[i], e[i], xbar[i] = _updated(w[i], v[i], e[i], xbar[i], a, b, delta, lam)
     else:
-        for j in range(queue.shape[0]):
-            if queue[j] >= 0:
-                _update(queue[j], a, b, w, v, e, xbar, k)
+        _update_queue(queue, a, b, w, v, e, xbar, delta, lam)
     if collapsed:
         reset_ace = k[RESET_ACE] != 0.0
         for i in range(w.shape[0]):
