@@ -3,7 +3,7 @@
 
     .venv/bin/python scripts/ase-ace-speed-history.py [--rev REV ...] [--rounds N] [--seeds N] [--trials N]
 
-Each REV's `plugins/learners/ase_ace.py` (`git show REV:plugins/learners/ase_ace.py`; `WORKTREE`
+Each REV's `harness/plugins/learners/ase_ace.py` (`git show REV:harness/plugins/learners/ase_ace.py`; `WORKTREE`
 is the file as it stands) is written into a temporary folder and imported as a module of its own
 beside today's harness (the decoder, the plant, the boxes base class and the rest are today's), so
 only the learner's own compiled code differs between the columns. Each version runs the same
@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-MODULE = "plugins/learners/ase_ace.py"
+MODULE = "harness/plugins/learners/ase_ace.py"
 DEFAULT_REVS = ("b32c47e~1", "b32c47e", "WORKTREE")
 MAX_STEPS = 100_000
 

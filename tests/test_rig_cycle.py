@@ -1,4 +1,4 @@
-"""The rig's trial cycle (section 5.3.1; plugins/plants/rig_cycle.py) and the --max-samples budget."""
+"""The rig's trial cycle (section 5.3.1; harness/plugins/plants/rig_cycle.py) and the --max-samples budget."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Learner `predictor-eb`: the predictor network search with error bars in place of the gamma
 penalty (section 8.1.1, eq 8.1).
 
-Everything is `predictor`'s (section 6.3.5; see plugins/learners/predictor.py) except the quality
+Everything is `predictor`'s (section 6.3.5; see harness/plugins/learners/predictor.py) except the quality
 the search maximises: q' = q exp(-alpha_eb sigma^2 / 2) (eq 8.1), where q is the predicted log
 duration and sigma^2(p) = g^T H^-1 g is MacKay's error bar of the predictor at the policy p
 (eq 3.2: g = d q / d w at p, H the Hessian of the misfit at its minimum). Section 8.1.1 argues

@@ -239,7 +239,7 @@ def _quickprop_step(g, g_prev, dw, mu):
 @njit(cache=True)
 def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, spent, limit, costs, step_flops, qp_flops, term_flops):
     """The search of `Predictor.propose` with the optimizer `qp` in one compiled call: exactly
-    `Quickprop.iterate` (eqs 3.60-3.61 as plugins/optimizers/qp.py mends them) on
+    `Quickprop.iterate` (eqs 3.60-3.61 as harness/plugins/optimizers/qp.py mends them) on
     `RegularisedQuality`, driven as `Optimizer.minimize` drives it on a counter of budget `limit`
     (a refused charge ends the search; so does a non-finite value), `spent` flops already spent.
     Returns the flops spent then, the best value and point evaluated, and whether there was one."""
@@ -316,7 +316,7 @@ def _sse_point(w, need_grad, x, t, alpha, limit, spent, costs, last_w, last, las
 @njit(cache=True)
 def _bfgs_train(w0, x, t, alpha, spent, limit, costs, stpmx, alf, tolx, eps, lnsrch_costs, vm_costs):
     """The retraining of `Predictor.tell` with `bfgslnsrch` in one compiled call: exactly
-    `VariableMetric.iterate` (BFGS, lnsrch, first_step newton; plugins/optimizers/variable_metric.py)
+    `VariableMetric.iterate` (BFGS, lnsrch, first_step newton; harness/plugins/optimizers/variable_metric.py)
     with `poleharness.linesearch.lnsrch` on the sum-of-squares `Objective`, driven as
     `Optimizer.minimize` drives it (a refused charge or a non-finite value ends it), the network's
     passes through numpy's own BLAS (`poleharness.nn.compiled`). Returns (spent, the weights
