@@ -3,8 +3,9 @@
 
     .venv/bin/python scripts/ase-ace-speed-history.py [--rev REV ...] [--rounds N] [--seeds N] [--trials N]
 
-Each REV's `harness/plugins/learners/ase_ace.py` (`git show REV:harness/plugins/learners/ase_ace.py`; `WORKTREE`
-is the file as it stands) is written into a temporary folder and imported as a module of its own
+Each REV's `ase_ace.py` (`git show REV:PATH`, PATH `harness/plugins/learners/ase_ace.py`, or
+`plugins/learners/ase_ace.py` before the built-in plugins moved into harness/; `WORKTREE` is the
+file as it stands) is written into a temporary folder and imported as a module of its own
 beside today's harness (the decoder, the plant, the boxes base class and the rest are today's), so
 only the learner's own compiled code differs between the columns. Each version runs the same
 work: 162 boxes (`barto162`) on `barto`, from the `barto` start, for each of `--seeds` seeds
@@ -35,6 +36,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 MODULE = "harness/plugins/learners/ase_ace.py"
+OLD_MODULE = "plugins/learners/ase_ace.py"  # its path before the move into harness/
 DEFAULT_REVS = ("b32c47e~1", "b32c47e", "WORKTREE")
 MAX_STEPS = 100_000
 
@@ -42,8 +44,11 @@ MAX_STEPS = 100_000
 def source(rev: str) -> str:
     if rev == "WORKTREE":
         return (ROOT / MODULE).read_text()
-    return subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{MODULE}"], check=True, capture_output=True,
-                          text=True).stdout
+    for path in (MODULE, OLD_MODULE):
+        shown = subprocess.run(["git", "-C", str(ROOT), "show", f"{rev}:{path}"], capture_output=True, text=True)
+        if shown.returncode == 0:
+            return shown.stdout
+    raise SystemExit(f"ase-ace-speed-history: {rev} has neither {MODULE} nor {OLD_MODULE}")
 
 
 def load(rev: str, folder: Path, index: int):
