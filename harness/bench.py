@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import csv
 import hashlib
-import importlib.util
 import json
 import os
 import re
@@ -47,11 +46,11 @@ from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
-from functools import cache
 from pathlib import Path
 from typing import Any
 
 from poleharness.claims import HOST, Claims, Owner, locked
+from poleharness.code_hash import code_hash
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
 from poleharness.registry import Registry
@@ -161,25 +160,6 @@ class BenchResult:
         return f"{jobs} jobs, {self.runs} distinct runs: {', '.join(parts)}; summaries: {', '.join(written) or 'none'}"
 
 
-@cache
-def harness_fingerprint() -> str:
-    """A hash of the installed harness's own code: every .py file and schema of `poleharness`
-    and of its built-in plugins (`poleharness.plugins`), whatever the installation's layout.
-    Computed once per process."""
-    digest = hashlib.sha256()
-    seen: set[Path] = set()
-    for label, package in (("plugins", "poleharness.plugins"), ("core", "poleharness")):
-        spec = importlib.util.find_spec(package)  # finds, without importing, the built-in plugins
-        for root in map(Path, spec.submodule_search_locations or ()):
-            for path in sorted([*root.rglob("*.py"), *root.glob("schemas/*.json")]):
-                real = path.resolve()
-                if real not in seen:
-                    seen.add(real)
-                    digest.update(f"{label}/{path.relative_to(root).as_posix()}\0".encode())
-                    digest.update(real.read_bytes())
-    return digest.hexdigest()[:16]
-
-
 def _provider(registry: Registry, kind: str, name: str) -> dict[str, str]:
     """Who provides entry `name` of `kind` now (distribution "(missing)" when nobody does)."""
     try:
@@ -204,7 +184,7 @@ def resume_key(rid: str, providers: Iterable[dict[str, str]]) -> str:
     """The key bench resumes by: the run id, the providers' distributions and versions, and the
     harness's fingerprint (the run id alone is version-free, so results of versions compare)."""
     canon = json.dumps({"run_id": rid, "providers": sorted({json.dumps(p, sort_keys=True) for p in providers}),
-                        "harness": harness_fingerprint()}, sort_keys=True, separators=(",", ":"))
+                        "harness": code_hash()}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()[:32]
 
 

@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Any, Optional
 
 import typer
 from typer.exceptions import TyperException
-from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 from rich.text import Text
 
 import poleharness
 from poleharness.budget import Budget
+from poleharness.console import err_console, out_console, say
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.preset import declared
@@ -46,8 +46,6 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
-out_console = Console()
-err_console = Console(stderr=True)
 _options: dict[str, Any] = {"strict": False, "disable": [], "argv": [], "debug": False}
 DEBUG_ENV = "POLEHARNESS_DEBUG"
 
@@ -59,7 +57,7 @@ PLANT_PARAM_HELP = "Plant parameter NAME=VALUE (repeatable), e.g. mu_r=0 or fric
 
 def _version(value: bool) -> None:
     if value:
-        _say(out_console, f"poleharness {poleharness.__version__}")
+        say(out_console, f"poleharness {poleharness.__version__}")
         raise typer.Exit(0)
 
 
@@ -85,14 +83,9 @@ def _root(
     _options["disable"] = disable_plugin
 
 
-def _say(console: Console, text: str) -> None:
-    """Print plain text as one unwrapped line (no markup, no highlighting)."""
-    console.print(text, markup=False, highlight=False, soft_wrap=True)
-
-
 def _report_failure(failure: PluginFailure, context: str = "") -> None:
     """One line naming the plugin, entry and message; with --debug the traceback too."""
-    _say(err_console, f"error: {context}{describe(failure.record)}"
+    say(err_console, f"error: {context}{describe(failure.record)}"
          + ("" if _options["debug"] else " (--debug shows the traceback)"))
     if _options["debug"]:
         sys.stderr.write("".join(traceback.format_exception(failure.error)))
@@ -102,7 +95,7 @@ def _registry(strict: Optional[bool] = None) -> Registry:
     """The plugins' registry, loaded as the root options say (`strict` overrides theirs)."""
     return Registry.load(strict=_options["strict"] if strict is None else strict,
                          disable=[*disabled_from_env(), *_options["disable"]],
-                         warn=lambda m: _say(err_console, f"poleharness: {m}"))
+                         warn=lambda m: say(err_console, f"poleharness: {m}"))
 
 
 def _print_json(data: Any) -> None:
@@ -178,8 +171,8 @@ def show_command(
     if as_json:
         _print_json(info)
         return
-    _say(out_console, f"{entry.name} ({entry.kind[:-1]}, plugin {entry.plugin.name}, {entry.plugin.distribution} {entry.plugin.version})")
-    _say(out_console, info["description"])
+    say(out_console, f"{entry.name} ({entry.kind[:-1]}, plugin {entry.plugin.name}, {entry.plugin.distribution} {entry.plugin.version})")
+    say(out_console, info["description"])
     if params:
         names = sorted(presets)
         table = Table("parameter", "default", "source", *(f"preset {n}" for n in names), "type", "allowed", "meaning")
@@ -189,7 +182,7 @@ def show_command(
         out_console.print(table)
     for n in sorted(presets):
         changed = ", ".join(f"{k}={v!r}" for k, v in presets[n].items()) or "the defaults (they already follow it)"
-        _say(out_console, f"--preset {n}: {changed}")
+        say(out_console, f"--preset {n}: {changed}")
 
 
 @app.command("plugins")
@@ -291,7 +284,7 @@ def run_command(
     def on_note(text: str) -> None:
         if text not in notes:  # once per command, not per seed
             notes.add(text)
-            _say(err_console, text)
+            say(err_console, text)
 
     with _progress() as progress:
         seeds = progress.add_task("seeds", total=runs, status="", visible=runs > 1)
@@ -307,7 +300,7 @@ def run_command(
             document = execute(spec, registry if prepared is None else recording, _command(), on_trial, on_note,
                                lambda failure, seed=spec.seed: _report_failure(failure, f"seed {seed}: "), prepared)
             if document["stop_reason"] == "link":
-                _say(err_console, f"error: seed {spec.seed}: {document['link']['failure']} (the trials so far are kept)")
+                say(err_console, f"error: seed {spec.seed}: {document['link']['failure']} (the trials so far are kept)")
             progress.remove_task(task)
             progress.advance(seeds)
             documents.append(document)
@@ -376,10 +369,10 @@ def _print_run_table(documents: list[dict], files: list[tuple[Path, Path]], summ
     if summary is not None:
         show = lambda v: "inf" if v is None else f"{v:g}"
         med, (low, high) = summary["median_trials_to_success"], summary["ci"]
-        _say(out_console, f"{summary['successes']} of {len(documents)} seeds succeeded; median trials to success "
+        say(out_console, f"{summary['successes']} of {len(documents)} seeds succeeded; median trials to success "
              f"{show(med)} (95% bootstrap CI {show(low)} to {show(high)})")
     written = [str(files[0][0])] if len(files) == 1 else [f"{len(files)} runs and summary.json in {files[0][0].parent}"]
-    _say(out_console, "results: " + written[0])
+    say(out_console, "results: " + written[0])
 
 
 @app.command("trajectory")
@@ -420,7 +413,7 @@ def trajectory_command(
     if as_json:
         _print_json(info)
     else:
-        _say(out_console, f"wrote {len(rows)} steps to {out}" + (" (collapsed)" if collapsed else ""))
+        say(out_console, f"wrote {len(rows)} steps to {out}" + (" (collapsed)" if collapsed else ""))
 
 
 @app.command("train")
@@ -495,11 +488,11 @@ def _print_train_table(documents: list[dict], files: list[tuple[Path, Path]], su
     if summary is not None:
         errors = f"; {summary['errors']} of {len(documents)} runs ended in an error" if summary["errors"] else ""
         if summary["median_final_error"] is None:
-            _say(out_console, "no median final error: every run ended in an error")
+            say(out_console, "no median final error: every run ended in an error")
         else:
             low, high = summary["ci"]
-            _say(out_console, f"median final error {summary['median_final_error']:.4g} (95% bootstrap CI {low:.4g} to {high:.4g})" + errors)
-    _say(out_console, "results: " + (str(files[0][0]) if len(files) == 1 else f"{len(files)} runs and summary.json in {files[0][0].parent}"))
+            say(out_console, f"median final error {summary['median_final_error']:.4g} (95% bootstrap CI {low:.4g} to {high:.4g})" + errors)
+    say(out_console, "results: " + (str(files[0][0]) if len(files) == 1 else f"{len(files)} runs and summary.json in {files[0][0].parent}"))
 
 
 def _train_summary(documents: list[dict], files: list[tuple[Path, Path]]) -> dict:
@@ -540,7 +533,7 @@ def bench_command(
     from poleharness.bench import plan, run_planned
     from poleharness.results import ensure_out_dir
     from poleharness.suite import discover, load
-    from poleharness.workers import check_executor, executors
+    from poleharness.executors import check_executor, executors
 
     if seeds is not None and seeds < 1:
         raise HarnessError(f"--seeds must be positive, got {seeds}")
@@ -553,7 +546,7 @@ def bench_command(
     with executors(executor, address, registry) as where, _progress() as progress:  # a scheduler reached before --out too
         ensure_out_dir(out)
         if executor != "processes":
-            _say(err_console, f"bench: running on the {where.describe()}")
+            say(err_console, f"bench: running on the {where.describe()}")
         bar = progress.add_task("bench", total=len({p.run_id for p in planned}), status="")
         notes = {"reused": " (done before)", "other": " (done by another bench)", "failed": " FAILED", "ran": ""}
 
@@ -561,13 +554,13 @@ def bench_command(
             progress.update(bar, advance=1, status=f"{p.subject} {p.job.optimizer_label} seed {p.job.spec.seed}{notes[status]}")
 
         result = run_planned(planned, registry, out, _command(), jobs, on_done,
-                             lambda m: _say(err_console, f"bench: {m}"), reuse_stale, where)
+                             lambda m: say(err_console, f"bench: {m}"), reuse_stale, where)
     for failure in result.failures:
-        _say(err_console, f"failed: {failure.line(out)}")
+        say(err_console, f"failed: {failure.line(out)}")
     if as_json:
         _print_json(result.to_dict(len(all_jobs)))
     else:
-        _say(out_console, result.sentence(len(all_jobs), out))
+        say(out_console, result.sentence(len(all_jobs), out))
     if result.failures:
         raise typer.Exit(1)
 
@@ -599,7 +592,7 @@ def report_command(
         if as_json:
             _print_json([str(p) for p in written])
         else:
-            _say(out_console, f"wrote {written[0]}")
+            say(out_console, f"wrote {written[0]}")
         return
     if out is None:
         raise HarnessError("report needs --out FOLDER for the figures (or --reproduction)")
@@ -610,7 +603,7 @@ def report_command(
     if as_json:
         _print_json([str(p) for p in written])
     else:
-        _say(out_console, f"wrote {len(written)} figures to {out}")
+        say(out_console, f"wrote {len(written)} figures to {out}")
 
 
 @app.command("compare")
@@ -640,7 +633,7 @@ def compare_command(
     from poleharness.compare import compare
     from poleharness.results import atomic_write
 
-    notes = (lambda m: _say(err_console, f"poleharness compare: {m}")) if not as_json else None
+    notes = (lambda m: say(err_console, f"poleharness compare: {m}")) if not as_json else None
     for option, path in (("--write", write), ("--markdown", markdown)):
         if path is not None and (path.is_dir() or not path.parent.is_dir()):
             raise HarnessError(f"{option} {path}: needs a file name in an existing folder")
@@ -665,10 +658,10 @@ def _print_comparison(result: Any) -> None:
         table.add_row(Text(row[0]), *row[1:])
     out_console.print(table)
     for label in result.only_base:
-        _say(out_console, f"only in base: {label}")
+        say(out_console, f"only in base: {label}")
     for label in result.only_new:
-        _say(out_console, f"only in new: {label}")
-    _say(out_console, result.summary())
+        say(out_console, f"only in new: {label}")
+    say(out_console, result.summary())
 
 
 @app.command("leaderboard")
@@ -693,14 +686,14 @@ def leaderboard_command(
             raise HarnessError(f"no such results folder: {folder}")
     if suites is not None and not suites.is_dir():
         raise HarnessError(f"no such folder for --suites: {suites}")
-    notes = lambda m: _say(err_console, f"poleharness leaderboard: {m}")  # noqa: E731
+    notes = lambda m: say(err_console, f"poleharness leaderboard: {m}")  # noqa: E731
     ranked = boards(gather(folders, suites, _registry(), strict, notes))
     with _new_out_dir(out):
         written = write(ranked, [str(f) for f in folders], out, gallery)
     if as_json:
         _print_json([str(p) for p in written])
     else:
-        _say(out_console, f"wrote {len(ranked)} boards to {out}: leaderboard.md, leaderboard.json, leaderboard.html")
+        say(out_console, f"wrote {len(ranked)} boards to {out}: leaderboard.md, leaderboard.json, leaderboard.html")
 
 
 @contextmanager
@@ -759,7 +752,7 @@ def check_derivatives_command(
     if as_json:
         _print_json(info)
         return
-    _say(out_console, f"{info['network']} on {task}: gradient {result.gradient:.2e}, Hv {result.hvp:.2e}, "
+    say(out_console, f"{info['network']} on {task}: gradient {result.gradient:.2e}, Hv {result.hvp:.2e}, "
          f"Hessian asymmetry {result.hessian_asymmetry:.2e} (largest relative errors against central differences)")
 
 
@@ -792,7 +785,7 @@ def check_plugin_command(
         for o in outcomes:
             table.add_row(o.entry, o.check, o.status, o.detail)
         out_console.print(table)
-        _say(out_console, f"{len(entries)} entries, {len(outcomes)} checks: "
+        say(out_console, f"{len(entries)} entries, {len(outcomes)} checks: "
              + (f"{len(failed)} FAILED" if failed else "all passed or skipped"))
     if failed:
         raise typer.Exit(1)
@@ -816,7 +809,7 @@ def check_reference_command(
         on_run = lambda name: progress.update(bar, advance=1, status=name)
         if rewrite:
             data = rewrite_file(path, registry, on_run)
-            _say(out_console, f"wrote {len(data['runs'])} reference runs to {path}")
+            say(out_console, f"wrote {len(data['runs'])} reference runs to {path}")
             return
         report = check(path, registry, tuple(names), on_run)
     if as_json:
@@ -827,7 +820,7 @@ def check_reference_command(
             table.add_row(r["name"], "equal" if r["equal"] else "DIFFERS", "; ".join(r["differences"][:3]))
         out_console.print(table)
         n = report["numerics"]
-        _say(out_console, f"numerics {'pinned' if n['pinned'] else 'NOT pinned'} (numpy {', '.join(n['numpy_dispatch']) or 'baseline'}, "
+        say(out_console, f"numerics {'pinned' if n['pinned'] else 'NOT pinned'} (numpy {', '.join(n['numpy_dispatch']) or 'baseline'}, "
              f"OpenBLAS {n['openblas_numpy']}/{n['openblas_scipy']}): " + ("every run equals the file" if report["equal"] else
              f"{sum(not r['equal'] for r in report['runs'])} of {len(report['runs'])} runs differ"))
     if not report["equal"]:
@@ -854,7 +847,7 @@ def numerics_command(
         _print_json(info)
         return
     for key, value in info.items():
-        _say(out_console, f"{key}: {', '.join(value) if isinstance(value, list) else value}")
+        say(out_console, f"{key}: {', '.join(value) if isinstance(value, list) else value}")
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -864,7 +857,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     try:
         result = app(args=argv, prog_name="poleharness", standalone_mode=False)
     except HarnessError as exc:
-        _say(err_console, f"error: {exc}")
+        say(err_console, f"error: {exc}")
         return 2
     except PluginFailure as failure:  # a plugin raised outside a run's trial loop (set-up, trajectory)
         _report_failure(failure)
@@ -872,13 +865,13 @@ def main(argv: Optional[list[str]] = None) -> int:
     except TyperException as exc:  # usage errors: unknown option, missing value, bad type
         message = exc.format_message()
         if type(exc).__name__ == "NoArgsIsHelpError":
-            _say(err_console, message)
+            say(err_console, message)
             return 2
         ctx = getattr(exc, "ctx", None)
         command = ctx.command_path if ctx is not None else "poleharness"
-        _say(err_console, f"error: {message} (see '{command} --help')")
+        say(err_console, f"error: {message} (see '{command} --help')")
         return 2 if exc.exit_code in (1, 2) else exc.exit_code
     except (typer.Abort, KeyboardInterrupt):
-        _say(err_console, "aborted")
+        say(err_console, "aborted")
         return 130
     return result if isinstance(result, int) else 0

@@ -36,8 +36,8 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from poleharness import numerics
-from poleharness.bench import harness_fingerprint
 from poleharness.claims import HOST
+from poleharness.code_hash import code_hash
 from poleharness.errors import HarnessError
 from poleharness.registry import Registry
 from poleharness.run import RunSpec
@@ -73,7 +73,7 @@ def run_remote(spec: RunSpec | TrainSpec, command: list[str], strict: bool,
             registry = _registries[key] = Registry.load(strict=strict, warn=lambda _m: None, disable=disabled)
             numerics.leave_note_to_caller()
     document, trace = run_spec(spec, registry, command)
-    return document, trace, harness_fingerprint(), f"{HOST} pid {os.getpid()}"
+    return document, trace, code_hash(), f"{HOST} pid {os.getpid()}"
 
 
 def parse_address(address: str) -> tuple[str, str, int]:
@@ -115,7 +115,7 @@ class DaskExecutor:
 
         self.client, self.address, self.killed = client, address, KilledWorker
         self.options = (registry.strict, tuple(registry.disabled))
-        self.fingerprint = harness_fingerprint()
+        self.fingerprint = code_hash()
         self.inflight: set[Any] = set()
         self.lock = threading.Lock()
 

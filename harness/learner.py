@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 
@@ -29,8 +29,15 @@ from poleharness.params import MAX_HIDDEN, Param, resolve
 from poleharness.plant import Plant, SimulatedPlant
 from poleharness.regulator import Regulator
 
-if TYPE_CHECKING:
-    from poleharness.registry import Registry
+
+class Lookup(Protocol):
+    """What a learner may ask of the registry it is given: the object registered as `name` of a
+    kind (recorded in the run's provenance as used), and every object of a kind by name (not
+    recorded: for listing choices)."""
+
+    def get(self, kind: str, name: str) -> Any: ...
+
+    def registered(self, kind: str) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -60,8 +67,8 @@ class TrialKernel:
 
 class Learner:
     """What every registered learner class has; configured by
-    `__init__(plant, rng, flops, registry, **overrides)` (the registry lets a learner look up what
-    it builds on by name: a decoder, an optimizer)."""
+    `__init__(plant, rng, flops, registry, **overrides)` (the registry, a `Lookup`, lets a learner
+    look up what it builds on by name: a decoder, an optimizer)."""
 
     name: ClassVar[str]
     description: ClassVar[str]
@@ -77,7 +84,7 @@ class Learner:
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
 
     def __init__(
-        self, plant: Plant, rng: np.random.Generator, flops: FlopCounter, registry: Registry | None = None,
+        self, plant: Plant, rng: np.random.Generator, flops: FlopCounter, registry: Lookup | None = None,
         **overrides: Any,
     ) -> None:
         self.plant = plant
@@ -138,7 +145,7 @@ class PolicySearchLearner(Learner):
     default_max_trials: ClassVar[int] = 5000
 
     def __init__(
-        self, plant: Plant, rng: np.random.Generator, flops: FlopCounter, registry: Registry | None = None,
+        self, plant: Plant, rng: np.random.Generator, flops: FlopCounter, registry: Lookup | None = None,
         **overrides: Any,
     ) -> None:
         super().__init__(plant, rng, flops, registry, **overrides)

@@ -294,10 +294,20 @@ class Registry:
     def get(self, kind: str, name: str) -> Any:
         return self.entry(kind, name).obj
 
+    def registered(self, kind: str) -> dict[str, Any]:
+        """Every object of `kind` by name, without recording any as used."""
+        return {name: entry.obj for name, entry in self.entries[kind].items()}
+
+    def extended(self) -> "Registry":
+        """A view of this registry with entry tables of its own (the entries themselves shared), so
+        that what is added to it (a task file's decoders) stays in it; it records into the same
+        `used` as this registry."""
+        return replace(self, entries={kind: dict(table) for kind, table in self.entries.items()})
+
     def recording(self) -> "Registry":
-        """A view of this registry (sharing its entries) that records every entry looked up
-        through it in `used`, for `provenance`."""
-        return replace(self, used=[])
+        """A view of this registry (as `extended`) that records every entry looked up through it
+        in `used`, for `provenance`."""
+        return replace(self.extended(), used=[])
 
     def provenance(self, **roles: str) -> dict[str, Any]:
         """A result document's `provenance`: for each role given (``plant=NAME``, ``learner=``,

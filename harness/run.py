@@ -229,6 +229,8 @@ def setup(spec: RunSpec, registry: Registry) -> Setup:
     `PluginFailure`, attributed."""
     if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
         raise HarnessError(f"--seed must be a non-negative integer, got {spec.seed!r}")
+    if spec.decoders:  # the task file's own decoders, for this run only (the learner's view)
+        registry = registry.extended()
     for name, table in spec.decoders.items():
         registry.add("decoders", Decoder.from_table(name, f"defined in a task file: {dict(table)}", table), TASK_FILE)
     plant_cls = registry.get("plants", spec.plant)

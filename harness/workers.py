@@ -3,7 +3,7 @@
 on Linux by PR_SET_PDEATHSIG, elsewhere by a thread in each worker watching its parent's pid;
 or, with `--executor dask`, on an existing Dask cluster (`poleharness.dask_executor`). Every
 executor returns `concurrent.futures.Future`s of (result document, traceback); `Executors`
-makes them for bench (`executors` picks one by the command's `--executor`).
+makes them for bench (`poleharness.executors` picks one by the command's `--executor`).
 """
 
 from __future__ import annotations
@@ -16,12 +16,10 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import contextmanager
 from typing import Any, Protocol
 
-from poleharness.errors import HarnessError, unknown_name
+from poleharness.errors import HarnessError
 
 from poleharness import numerics
 from poleharness.registry import Registry
@@ -145,36 +143,3 @@ class Executors:
 
     def describe(self) -> str:
         return "local worker processes"
-
-
-EXECUTORS = ("processes", "dask")
-
-
-def check_executor(name: str, address: str | None) -> None:
-    """`bench --executor NAME [--address ADDRESS]` as given: a HarnessError when they do not fit."""
-    if name not in EXECUTORS:
-        raise unknown_name("executor", name, EXECUTORS)
-    if name == "processes" and address is not None:
-        raise HarnessError("--address names a Dask scheduler: it goes with --executor dask")
-    if name == "dask":
-        from poleharness.dask_executor import parse_address
-
-        if address is None:
-            raise HarnessError("--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see docs/dask.md)")
-        parse_address(address)
-
-
-@contextmanager
-def executors(name: str, address: str | None, registry: Registry) -> Iterator[Executors]:
-    """The executors `bench --executor NAME [--address ADDRESS]` runs its jobs with: local
-    processes, or a connection to the Dask scheduler at `address` (closed on exit). A bad
-    choice, a malformed or unreachable address is a HarnessError, raised before any work."""
-    check_executor(name, address)
-    if name == "processes":
-        yield Executors(registry)
-        return
-    from poleharness.dask_executor import DaskExecutors
-
-    assert address is not None
-    with DaskExecutors.connect(address, registry) as found:
-        yield found

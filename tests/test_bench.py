@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 
 from plugin_factory import install_fake_plugin
-from poleharness.bench import Planned, bench, harness_fingerprint, plan, stored_key
+from poleharness.bench import Planned, bench, plan, stored_key
+from poleharness.code_hash import code_hash
 from poleharness.claims import HOST, Claims, Owner
 from poleharness.registry import Registry
 from poleharness.results import read
@@ -233,9 +234,9 @@ def test_a_change_of_the_harness_code_reruns_everything(registry, tmp_path, monk
     jobs = load(write_suite(tmp_path, ["gd"], 2))
     assert bench(jobs, registry, tmp_path / "out", ["test"], workers=1).ran == 2
     assert bench(jobs, registry, tmp_path / "out", ["test"], workers=1).reused == 2
-    fingerprint = harness_fingerprint()
-    assert len(fingerprint) == 16 and int(fingerprint, 16) >= 0 and harness_fingerprint() is fingerprint
-    monkeypatch.setattr(bench_module, "harness_fingerprint", lambda: "0" * 16)
+    fingerprint = code_hash()
+    assert len(fingerprint) == 16 and int(fingerprint, 16) >= 0 and code_hash() is fingerprint
+    monkeypatch.setattr(bench_module, "code_hash", lambda: "0" * 16)
     result = bench(jobs, registry, tmp_path / "out", ["test"], workers=1)
     assert (result.ran, result.stale, result.reused) == (2, 2, 0)
 

@@ -244,7 +244,7 @@ def test_executor_options_that_do_not_fit_are_one_line_exit_2(cli, tmp_path, opt
 def test_a_worker_running_other_harness_code_fails_its_jobs(cli, cluster, tmp_path, monkeypatch):
     import poleharness.dask_executor as dask_executor
 
-    monkeypatch.setattr(dask_executor, "harness_fingerprint", lambda: "0" * 16)  # this client's code "changed"
+    monkeypatch.setattr(dask_executor, "code_hash", lambda: "0" * 16)  # this client's code "changed"
     folder = suites(tmp_path / "suites", ["gd"], 1, control=False)
     r = cli("bench", str(folder), "--out", str(tmp_path / "out"), "--executor", "dask", "--address", cluster.address,
             "--json")

@@ -110,11 +110,46 @@ x_dot_m = [0]
 
     (job,) = load(suite)
     registry = Registry.load(strict=True)
-    setup(job.spec, registry)
-    assert registry.get("decoders", "mine").n_boxes == 4 * 3 * 2 * 2
+    s = setup(job.spec, registry)
+    assert s.learner.registry.get("decoders", "mine").n_boxes == 4 * 3 * 2 * 2
+    assert "mine" not in registry.names("decoders")  # the run's own, not the registry's it was given
     bad = tmp_path / "bad.toml"
     bad.write_text(suite.read_text().replace("[-6, 0, 6]", "[6, 0, -6]"))
     r = cli("bench", str(bad), "--out", str(tmp_path / "o"))
     assert r.code == 2 and "decoder 'mine': theta_deg edges must be finite and strictly increasing" in r.err
     assert r.err.count("\n") == 1
-    assert np.isfinite(registry.get("decoders", "mine").edges[0]).all()
+    assert np.isfinite(s.learner.registry.get("decoders", "mine").edges[0]).all()
+
+
+def test_two_task_files_may_define_one_decoder_name_differently(cli, tmp_path):
+    """A task file's decoder belongs to its runs only: in one bench, a later suite neither sees an
+    earlier suite's decoder nor conflicts with its own definition of the name."""
+    suites = tmp_path / "suites"
+    suites.mkdir()
+    for stem, edges, first in (("a", "[-6, 0, 6]", 0), ("b", "[-1, 1]", 1)):
+        (suites / f"{stem}.toml").write_text(f"""
+kind = "control"
+plant = "barto"
+learner = "ase-ace"
+seeds = 1
+first_seed = {first}
+max_trials = 1
+max_steps = 10
+[params]
+decoder = "mine"
+[decoders.mine]
+theta_deg = {edges}
+theta_dot_deg = [-50, 50]
+x_m = [0]
+x_dot_m = [0]
+""")
+    (suites / "c.toml").write_text('kind = "control"\nplant = "barto"\nlearner = "ase-ace"\nseeds = 1\n'
+                                   'max_trials = 1\nmax_steps = 10\n[params]\ndecoder = "mine"\n')
+    r = cli("bench", str(suites / "a.toml"), "--out", str(tmp_path / "one"))
+    assert r.code == 0, r.err
+    r = cli("bench", str(suites), "--out", str(tmp_path / "all"))
+    assert r.code == 2 and "unknown decoder 'mine'" in r.err  # c.toml defines none: a's does not leak into it
+    (suites / "c.toml").unlink()
+    r = cli("bench", str(suites), "--out", str(tmp_path / "all"))
+    assert r.code == 0, r.err  # before the fix: "decoder 'mine' is already registered" at planning
+    assert "2 jobs, 2 distinct runs" in r.out

@@ -66,7 +66,7 @@ def serve_command(
     with that rig_seed (the other parameters kept); its CATCH runs the rig's own trial cycle
     (section 5.3.1: kick, catch by table E.1, hand-over; park and pause after PARK), in real time
     (or at once with --lockstep). Ctrl-C stops it."""
-    from poleharness.cli import _say, err_console
+    from poleharness.console import err_console, say
     from poleharness.link.protocol import VERSION
     from poleharness.link.server import Faults, RigCore, RigServer
     from poleharness.plugins.plants.rig import Rig
@@ -82,16 +82,16 @@ def serve_command(
     plant = Rig(**parse_assignments(plant_param, "--plant-param"))
     core = RigCore(plant, faults, lockstep=lockstep, watchdog=watchdog, park_seconds=park_seconds)
     try:
-        server = RigServer(core, host, port, connections, log=lambda text: _say(err_console, f"rig: {text}"))
+        server = RigServer(core, host, port, connections, log=lambda text: say(err_console, f"rig: {text}"))
     except OSError as exc:
         raise HarnessError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
-    _say(err_console, f"rig: serving the simulated rig on {server.address} (protocol poleharness-rig "
+    say(err_console, f"rig: serving the simulated rig on {server.address} (protocol poleharness-rig "
          f"{faults.version}, dt {plant.dt:g} s{', lockstep' if lockstep else ', real time'}); Ctrl-C stops")
     sys.stderr.flush()
     try:
         server.serve()
     except KeyboardInterrupt:
-        _say(err_console, "rig: stopped")
+        say(err_console, "rig: stopped")
     if as_json:
         sys.stdout.write(json.dumps({"address": server.address, "controllers": server.served,
                                      "samples": core.samples, **core.counts}, indent=2) + "\n")

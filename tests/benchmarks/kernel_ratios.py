@@ -34,7 +34,7 @@ from typing import Any, TextIO
 
 # poleharness first: importing it pins the floating-point environment before numpy loads.
 from poleharness import numerics
-from poleharness.bench import harness_fingerprint
+from poleharness.code_hash import code_hash
 from poleharness.budget import FlopCounter, dot
 from poleharness.learner import OnlineLearner
 from poleharness.nn import compiled
@@ -487,7 +487,7 @@ def read_baseline(path: Path = BASELINE) -> dict[str, Any]:
 
 def write_baseline(measurements: Iterable[Measurement], path: Path = BASELINE) -> None:
     """Record `measurements` in the baseline at `path` (other cases kept), with this machine's
-    fingerprint and the harness's code hash (`harness_fingerprint`, for the record), atomically:
+    fingerprint and the harness's code hash (`code_hash`, for the record), atomically:
     a temporary file beside it, then os.replace."""
     try:
         cases = read_baseline(path)["cases"]
@@ -497,7 +497,7 @@ def write_baseline(measurements: Iterable[Measurement], path: Path = BASELINE) -
         cases[m.case] = {"ratio": round(m.ratio, 4), "kernel_rate": round(m.kernel_rate), "reference_rate":
                          round(m.reference_rate), "unit": m.unit, "rounds": m.rounds}
     doc = {"recorded": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
-           "harness": harness_fingerprint(), "cases": {name: cases[name] for name in sorted(cases, key=_order)}}
+           "harness": code_hash(), "cases": {name: cases[name] for name in sorted(cases, key=_order)}}
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as out:

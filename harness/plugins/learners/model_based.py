@@ -192,9 +192,9 @@ class ModelBased(OnlineLearner):
     def _searchers(self) -> list[str]:
         """search:NAME for every registered policy-search learner (read from the registry's entries,
         so that a run's provenance does not list them as used)."""
-        entries = {} if self.registry is None else self.registry.entries["learners"]
-        return [SEARCH + name for name, entry in sorted(entries.items())
-                if isinstance(entry.obj, type) and issubclass(entry.obj, PolicySearchLearner)]
+        learners = {} if self.registry is None else self.registry.registered("learners")
+        return [SEARCH + name for name, obj in sorted(learners.items())
+                if isinstance(obj, type) and issubclass(obj, PolicySearchLearner)]
 
     # --- between trials ----------------------------------------------------------------------
 

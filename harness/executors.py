@@ -1,0 +1,64 @@
+"""Where `bench --executor NAME` runs its jobs, by name: the one table that knows every executor
+(local worker processes, `poleharness.workers`; a Dask cluster, `poleharness.dask_executor`,
+imported only when chosen, so that a bench without Dask never loads it)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
+
+from poleharness.errors import HarnessError, unknown_name
+from poleharness.registry import Registry
+from poleharness.workers import Executors
+
+
+def _check_processes(address: str | None) -> None:
+    if address is not None:
+        raise HarnessError("--address names a Dask scheduler: it goes with --executor dask")
+
+
+@contextmanager
+def _processes(address: str | None, registry: Registry) -> Iterator[Executors]:
+    yield Executors(registry)
+
+
+def _check_dask(address: str | None) -> None:
+    from poleharness.dask_executor import parse_address
+
+    if address is None:
+        raise HarnessError("--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see docs/dask.md)")
+    parse_address(address)
+
+
+@contextmanager
+def _dask(address: str | None, registry: Registry) -> Iterator[Executors]:
+    from poleharness.dask_executor import DaskExecutors
+
+    assert address is not None
+    with DaskExecutors.connect(address, registry) as found:
+        yield found
+
+
+Connect = Callable[[str | None, Registry], AbstractContextManager[Executors]]
+#: executor name -> (the check of its --address, the context that makes its executors).
+EXECUTORS: dict[str, tuple[Callable[[str | None], None], Connect]] = {
+    "processes": (_check_processes, _processes),
+    "dask": (_check_dask, _dask),
+}
+
+
+def check_executor(name: str, address: str | None) -> None:
+    """`bench --executor NAME [--address ADDRESS]` as given: a HarnessError when they do not fit."""
+    if name not in EXECUTORS:
+        raise unknown_name("executor", name, tuple(EXECUTORS))
+    EXECUTORS[name][0](address)
+
+
+@contextmanager
+def executors(name: str, address: str | None, registry: Registry) -> Iterator[Executors]:
+    """The executors `bench --executor NAME [--address ADDRESS]` runs its jobs with: local
+    processes, or a connection to the Dask scheduler at `address` (closed on exit). A bad
+    choice, a malformed or unreachable address is a HarnessError, raised before any work."""
+    check_executor(name, address)
+    with EXECUTORS[name][1](address, registry) as found:
+        yield found
