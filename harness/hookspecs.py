@@ -57,3 +57,12 @@ def register_tasks(register: Callable[[object], None]) -> None:
 @hookspec
 def register_decoders(register: Callable[[object], None]) -> None:
     """Register state-space decoders (instances of `poleharness.decoder.Decoder`) for the boxes learners."""
+
+
+@hookspec(firstresult=True)
+def resolve_entry(kind: str, name: str) -> object | None:
+    """Resolve a name of `kind` that no plugin registered (e.g. the plant ``gym:CartPole-v1``):
+    return the object to use, or None to pass. The first plugin that returns one answers (later
+    registered plugins first, as pluggy calls hooks); the entry is that plugin's, unless the object
+    names its own provider in a `provided_by` mapping (distribution, version, module). The entry
+    is looked up, never listed."""

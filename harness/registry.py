@@ -139,6 +139,8 @@ class Registry:
     #: The names asked to be disabled (as given to `load`, so a worker process can load alike).
     disabled: tuple[str, ...] = ()
     used: list[Entry] | None = None
+    #: The plugins' `resolve_entry` hooks, each with its plugin, in the order they are asked.
+    resolvers: list[tuple[Callable[..., Any], PluginInfo]] = field(default_factory=list)
 
     @classmethod
     def load(
@@ -167,6 +169,9 @@ class Registry:
             hook = getattr(pm.hook, f"register_{kind}")
             for impl in hook.get_hookimpls():
                 registry._call(kind, impl.function, loaded[impl.plugin_name])
+        # resolve_entry is firstresult: tried in pluggy's calling order, the last registered first
+        registry.resolvers = [(impl.function, loaded[impl.plugin_name])
+                              for impl in reversed(pm.hook.resolve_entry.get_hookimpls())]
         return registry
 
     def _to_disable(self, infos: list[PluginInfo], names: Iterable[str]) -> set[int]:
@@ -281,22 +286,32 @@ class Registry:
             raise HarnessError(f"{self._conflict((kind, name))}; disable one with --disable-plugin NAME "
                                f"(or {DISABLE_ENV}), NAME an entry point or distribution")
         found = self.entries[kind].get(name)
-        if found is None and kind == "plants" and name.startswith("gym:"):
-            from poleharness.gym.adapter import plant_entry  # a Gymnasium environment (docs/gymnasium.md)
-
-            found = plant_entry(name)
+        if found is None:
+            found = self._resolve(kind, name)
         if found is None:
             raise unknown_name(_SINGULAR[kind], name, self.entries[kind])
         if self.used is not None:
             self.used.append(found)
         return found
 
+    def _resolve(self, kind: str, name: str) -> Entry | None:
+        """The entry a plugin's `resolve_entry` hook gives for an unregistered name, if one does."""
+        for function, info in self.resolvers:
+            obj = function(kind=kind, name=name)
+            if obj is not None:
+                provider = getattr(obj, "provided_by", None)
+                if provider:
+                    info = replace(info, distribution=provider["distribution"], version=provider["version"],
+                                   module=provider["module"])
+                return Entry(kind, name, obj, info)
+        return None
+
     def get(self, kind: str, name: str) -> Any:
         return self.entry(kind, name).obj
 
     def registered(self, kind: str) -> dict[str, Any]:
-        """Every object of `kind` by name, without recording any as used."""
-        return {name: entry.obj for name, entry in self.entries[kind].items()}
+        """Every object of `kind` by name (a name in conflict left out), none recorded as used."""
+        return {name: entry.obj for name, entry in self.entries[kind].items() if (kind, name) not in self.conflicts}
 
     def extended(self) -> "Registry":
         """A view of this registry with entry tables of its own (the entries themselves shared), so

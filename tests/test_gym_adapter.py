@@ -1,4 +1,4 @@
-"""Any Gymnasium environment as a plant, ``--plant gym:ID`` (poleharness.gym.adapter, issue 14 item 7)."""
+"""Any Gymnasium environment as a plant, ``--plant gym:ID`` (the built-in plugin poleharness.plugins.plants.gym_adapter)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.gym import adapter
+from poleharness.plugins.plants import gym_adapter as adapter
 from poleharness.plugins.plants.barto import Barto
 from poleharness.results import read, validate
 from poleharness.run import RunSpec, execute
@@ -163,3 +163,29 @@ def test_an_environment_that_raises_ends_the_run_attributed_to_the_plant(registr
     assert doc["stop_reason"] == "error" and [t["ended"] for t in doc["trials"]] == ["max_steps", "max_steps"]
     assert doc["error"]["kind"] == "plant" and doc["error"]["entry"] == "gym:poleharness-test/Failing-v0"
     assert doc["error"]["message"] == "the simulator lost its licence"
+
+
+def test_a_gym_name_resolves_through_the_plugins_hook_without_a_second_registry():
+    """The registry knows no gym: prefix: the `gym` plugin's resolve_entry answers, and resolving
+    an outside environment neither loads another registry nor imports poleharness.gym."""
+    import subprocess
+
+    code = """
+import sys
+from poleharness.registry import Registry
+loads = []
+original = Registry.load.__func__
+Registry.load = classmethod(lambda cls, *a, **k: loads.append(1) or original(cls, *a, **k))
+registry = Registry.load(strict=True)
+entry = registry.entry("plants", "gym:CartPole-v1")
+print(len(loads), "poleharness.gym" in sys.modules, entry.plugin.name, entry.plugin.distribution)
+off = Registry.load(strict=True, disable=["gym"])
+try:
+    off.entry("plants", "gym:CartPole-v1")
+except Exception as err:
+    print(type(err).__name__, str(err).split(";")[0][:40])
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    first, second = done.stdout.splitlines()
+    assert first == "1 False gym gymnasium"
+    assert second.startswith("HarnessError unknown plant 'gym:CartPole-v1'")

@@ -4,12 +4,12 @@
   environment, ``poleharness/NAME-v0`` (Discrete(2), ±10 N) and ``poleharness/NAME-continuous-v0``
   (a Box force); importing this package registers them, so
   ``gymnasium.make("poleharness.gym:poleharness/barto-v0")`` works from a fresh interpreter.
-- `poleharness.gym.adapter`: any installed Gymnasium environment with a Box observation and a
-  Discrete(2) or one-dimensional Box action as a plant, ``--plant gym:CartPole-v1``, which the
-  registry resolves here.
+- the other way, any installed Gymnasium environment with a Box observation and a Discrete(2)
+  or one-dimensional Box action as a plant, ``--plant gym:CartPole-v1``, is the built-in plugin
+  `poleharness.plugins.plants.gym_adapter` (its `resolve_entry` hook).
 
 Gymnasium is an optional dependency (``pip install 'poleharness[gym]'``); the core never imports
-this package unless a plant name starts with ``gym:``.
+this package (the adapter does, for a plant named ``gym:poleharness/...``).
 """
 
 try:

@@ -1,6 +1,7 @@
 """Any installed Gymnasium environment as a plant: ``--plant gym:ID`` (docs/gymnasium.md).
 
-The registry resolves a plant name ``gym:ID`` here (`plant_entry`): ID is a Gymnasium id as
+A built-in plugin (entry point ``gym``) whose `resolve_entry` hook answers the registry for a
+plant name ``gym:ID``, which no plugin registers: ID is a Gymnasium id as
 `gymnasium.make` takes it (``CartPole-v1``, ``poleharness/barto-v0``, ``my_package:MyEnv-v0``).
 The environment must have a `Box` observation and a ``Discrete(2)`` or one-dimensional `Box`
 action; anything else, or an id Gymnasium does not know, is one line (exit 2).
@@ -55,12 +56,14 @@ from typing import Any
 
 import numpy as np
 
+from poleharness import hookimpl
 from poleharness.errors import HarnessError, close_matches
 from poleharness.failure import PluginFailure
 from poleharness.params import Param
 from poleharness.plant import Plant, Start, TrialAborted
 
 PREFIX = "gym:"
+NAMESPACE = "poleharness"  # the ids of the harness's own environments (poleharness.gym.env)
 #: The force whose sign or size becomes the action: the thesis's bang-bang ±10 N (table B.3).
 FORCE = 10.0
 
@@ -109,7 +112,7 @@ def _gymnasium():
 
 def _spec(env_id: str):
     """Gymnasium's EnvSpec of `env_id`, or one line naming the unknown id and close matches."""
-    gymnasium = _gymnasium()  # (the package's import registered the poleharness/ environments)
+    gymnasium = _gymnasium()
     try:
         return gymnasium.spec(env_id)
     except (gymnasium.error.Error, ModuleNotFoundError, ValueError) as exc:
@@ -131,11 +134,9 @@ def make(env_id: str):
 
 
 def _state_map(env, spec) -> StateMap:
-    from poleharness.gym.env import PlantEnv
-
     n = int(np.prod(env.observation_space.shape))
     unwrapped = env.unwrapped
-    if isinstance(unwrapped, PlantEnv):
+    if spec.namespace == NAMESPACE:  # a plant of the harness as an environment (poleharness.gym.env)
         plant = unwrapped.plant
         return StateMap.identity(n, tuple(plant.state_names), tuple(map(tuple, plant.bounds.tolist())))
     known = KNOWN.get(spec.name) if spec.namespace is None else None
@@ -304,21 +305,24 @@ def plant_class(name: str) -> type[GymPlant]:
         parameters.append(Param("force", FORCE, "the force |u| (N) that maps onto the Box action's bounds",
                                 low=0.0, low_open=True,
                                 source="thesis: table B.3 (the bang-bang force F = 10 N of Barto et al.)"))
-    description = (f"Gymnasium environment {env_id} as a plant (poleharness.gym.adapter): state "
+    description = (f"Gymnasium environment {env_id} as a plant (poleharness.plugins.plants.gym_adapter): state "
                    f"({', '.join(state_map.names)}), action {env.action_space}, its time limit removed")
     start = Start("env", f"the environment's own reset distribution, env.reset(seed) with a seed drawn from the run's")
     return type(f"Gym[{env_id}]", (GymPlant,), {
         "name": name, "description": description, "parameters": tuple(parameters), "env_id": env_id,
         "state_names": state_map.names, "state_map": state_map, "starts": MappingProxyType({"env": start}),
         "bounds": np.array(state_map.bounds, dtype=np.float64), "__module__": __name__, **attributes,
+        "provided_by": MappingProxyType(dict(zip(("distribution", "version", "module"), _provider(spec)))),
     })
 
 
-@lru_cache(maxsize=None)
-def plant_entry(name: str):
-    """The registry's entry for plant `name` (``gym:ID``), its provider the environment's package."""
-    from poleharness.registry import Entry, PluginInfo
-
-    cls = plant_class(name)
-    distribution, version, module = _provider(_spec(cls.env_id))
-    return Entry("plants", name, cls, PluginInfo(name="gym", distribution=distribution, version=version, module=module))
+@hookimpl
+def resolve_entry(kind: str, name: str) -> type[GymPlant] | None:
+    """The plant class of a name ``gym:ID`` (module docstring), its provider the package that
+    ships the environment. Only for an environment of the harness's own (``poleharness/NAME-v0``)
+    is `poleharness.gym` imported, which registers those with Gymnasium (from a registry of its own)."""
+    if kind != "plants" or not name.startswith(PREFIX):
+        return None
+    if name[len(PREFIX):].startswith(f"{NAMESPACE}/"):
+        import poleharness.gym  # noqa: F401
+    return plant_class(name)
