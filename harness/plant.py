@@ -16,7 +16,8 @@ The two shapes, and how a trial ends with each:
   switches). A session that cannot finish a step — a link's missed deadline, a fault — raises
   `TrialAborted(reason)` from `reset` or `apply` after parking the device: the trial is recorded
   as ``ended: "aborted"`` (never a collapse), the step that failed is not learned from, and the
-  run goes on with the next trial. A session may have `close()`, called once at the end of a run.
+  run goes on with the next trial; one that has lost the plant for good raises `SessionLost`,
+  which stops the run. A session may have `close()`, called once at the end of a run.
 - *Simulated* (`SimulatedPlant`): the same session over `step_one`, plus the compiled fast paths
   when `step_one` is numba-compiled (`compiled`); a plain-Python `step_one` is legal and runs
   step by step.
@@ -121,6 +122,12 @@ class TrialAborted(Exception):
     """Raised by a session's `reset` or `apply` when it cannot complete the step (a live link's
     deadline missed, a device fault): the trial is aborted, not collapsed. `str(exc)` is the
     reason recorded in the trial (``aborted_reason``)."""
+
+
+class SessionLost(ConnectionError):
+    """Raised by a live session that lost its plant and could not get it back (a link lost and
+    not re-established): the run stops (stop_reason "link"), the trials so far kept, `str(exc)`
+    recorded as the reason (the document's ``link.failure``)."""
 
 
 class PlantSession(Protocol):

@@ -44,8 +44,9 @@ called once after construction with the run's plant seed (a third child of the r
 true: before the first trial a throwaway learner of the same class and parameters acts and learns
 once (`warm_up`), so compilation and first-call costs fall outside the link's sample periods;
 `link_record()`, recorded as the document's `link` (counts and decision latency). A session's
-`LinkFailed` (the link lost and not re-established) stops the run with `stop_reason` "link", the
-reason in `link.failure`, the trials so far kept.
+`SessionLost` (`poleharness.plant`; the rig link's `LinkFailed`: the link lost and not
+re-established) stops the run with `stop_reason` "link", the reason in `link.failure`, the trials
+so far kept.
 """
 
 from __future__ import annotations
@@ -68,9 +69,9 @@ from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCount
 from poleharness.errors import HarnessError
 from poleharness.failure import PluginFailure
 from poleharness.learner import OnlineLearner, PolicySearchLearner
-from poleharness.link.protocol import LinkFailed
 from poleharness.numerics import fingerprint
-from poleharness.plant import LEARNER_PHASE, CycleStart, Plant, PlantSession, SimulatedPlant, TrialAborted, TrialCycle, outside
+from poleharness.plant import (LEARNER_PHASE, CycleStart, Plant, PlantSession, SessionLost, SimulatedPlant, TrialAborted,
+                               TrialCycle, outside)
 from poleharness.decoder import Decoder
 from poleharness.registry import PluginInfo, Registry
 from poleharness.regulator import Fixed, linear_force
@@ -82,7 +83,7 @@ TASK_FILE = PluginInfo(name="task-file", distribution="task-file", version="-", 
 WALL_CHECK_STEPS = 4096
 
 #: Exceptions that are the trial loop's own control flow, passed through by `guarded`.
-_CONTROL = (FlopBudgetExhausted, TrialAborted, PluginFailure, LinkFailed)
+_CONTROL = (FlopBudgetExhausted, TrialAborted, PluginFailure, SessionLost)
 
 
 def guarded(kind: str, function: Callable[..., Any], *args: Any) -> Any:
@@ -608,7 +609,7 @@ def execute(
             break
     except PluginFailure as exc:
         failure = exc
-    except LinkFailed as exc:  # the trial that could not start is not recorded
+    except SessionLost as exc:  # the trial that could not start is not recorded
         running, stop_reason, link_failure = 0, "link", str(exc)
     except Exception as exc:  # the trial loop's own bug: still a document, attributed to the harness
         failure = PluginFailure("harness", exc)

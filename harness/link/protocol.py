@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Union
 
 from poleharness.errors import HarnessError
+from poleharness.plant import SessionLost
 
 PROTOCOL = "poleharness-rig"
 VERSION = 3
@@ -48,9 +49,9 @@ class LinkLost(ConnectionError):
     """The link is gone: the peer closed it, or a send or receive failed."""
 
 
-class LinkFailed(ConnectionError):
-    """The link was lost and could not be re-established: the run stops (stop_reason "link",
-    `poleharness.run`) with this reason, the trials so far kept."""
+class LinkFailed(SessionLost):
+    """The link was lost and could not be re-established: the plant's `SessionLost`, so the run
+    stops (stop_reason "link") with this reason, the trials so far kept."""
 
 
 def number(text: str) -> float:
