@@ -679,7 +679,8 @@ def leaderboard_command(
     """Rank every learner (per plant, start and success criterion) and every optimizer (per task,
     network and flop budget) found in the folders: success rate, median and interquartile mean
     with bootstrap intervals, and performance profiles; Markdown, JSON and a static HTML page."""
-    from poleharness.leaderboard import boards, gather, write
+    from poleharness.leaderboard import boards, gather
+    from poleharness.leaderboard_figures import write
 
     for folder in folders:
         if not folder.is_dir():

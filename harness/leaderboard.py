@@ -29,7 +29,6 @@ entries of one name differ, and its preset). Per entry, over its seeds:
 from __future__ import annotations
 
 import html
-import io
 import json
 import math
 from collections import defaultdict
@@ -43,7 +42,7 @@ import numpy as np
 from poleharness.errors import HarnessError
 from poleharness.index import CURVE_GRID
 from poleharness.labels import distinct, name_part, settings, unusual
-from poleharness.results import atomic_write, read_summary
+from poleharness.results import read_summary
 from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, median, wilson_interval
 
 #: The training target of a board's profile: this many times its best entry's median final error.
@@ -175,7 +174,7 @@ def _is_summary(path: Path) -> str | None:
 def gather(folders: Sequence[Path], suites: Path | None, registry, strict: bool = False,
            note: Callable[[str], None] | None = None) -> list[Run]:
     """Every run of the folders (documents and summary rows; see the module docstring)."""
-    from poleharness.report import control_documents_from_summary, training_documents_from_summary
+    from poleharness.summary_documents import control_documents_from_summary, training_documents_from_summary
     from poleharness.resultset import load
 
     runs: list[Run] = []
@@ -439,45 +438,3 @@ def html_page(boards: list[Board], sources: Sequence[str], gallery: str | None =
                       "</section>"]
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
-
-
-def figure(board: Board) -> bytes:
-    """The board's performance profile as PNG bytes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from poleharness.styles import COLOURS, figure_styles
-
-    styles = figure_styles([(e.label, e.name) for e in board.entries],
-                           "learners" if board.kind == "control" else "optimizers")
-    many = len(board.entries) > len(COLOURS)  # markers too where lines are many
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for e in board.entries:
-        ax.step(board.profile_x, e.profile, where="post", label=e.label, markevery=max(1, len(board.profile_x) // 8),
-                markersize=4, **styles[e.label].kwargs(markers=many))
-    ax.set_xscale("log")
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel(f"{board.profile_label} (log scale)")
-    ax.set_ylabel("fraction of runs solved")
-    ax.set_title(board.title, fontsize=9)
-    ax.legend(fontsize=6, loc="best")
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return buffer.getvalue()
-
-
-def write(boards: list[Board], sources: Sequence[str], out: Path, gallery: str | None = None) -> list[Path]:
-    """Write leaderboard.md, leaderboard.json, leaderboard.html and figures/ into `out` (the pages
-    linking to `gallery` if given)."""
-    if not boards:
-        raise HarnessError("no runs to rank: the folders hold no run documents or summaries")
-    (out / "figures").mkdir(parents=True, exist_ok=True)
-    written = [atomic_write(out / "leaderboard.md", markdown(boards, sources, gallery)),
-               atomic_write(out / "leaderboard.json", json.dumps(to_dict(boards, sources), indent=1) + "\n"),
-               atomic_write(out / "leaderboard.html", html_page(boards, sources, gallery))]
-    written += [atomic_write(out / "figures" / b.name, figure(b)) for b in boards]
-    return written

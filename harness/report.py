@@ -16,8 +16,8 @@ atomically; temporary files a killed report left in `--out` are removed first. A
 value (null in the document, listed in its `nonfinite`) shows as NONFINITE_MARK in tables and as
 a gap in curves.
 
-The tables also build from bench's summary CSVs alone (`training_documents_from_summary`,
-`control_documents_from_summary`, resolving labels through the suite files), so the shipped
+The tables also build from bench's summary CSVs alone (`poleharness.summary_documents`,
+resolving labels through the suite files), so the shipped
 results/training/medians.md and results/control/*-table.md regenerate from the shipped
 summaries without the run documents (tests/test_reproduction.py).
 """
@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import io
 import math
-import re
 import sys
 import textwrap
 import warnings
@@ -47,6 +46,7 @@ from poleharness.errors import HarnessError  # noqa: E402
 from poleharness.results import TEMP_SUFFIX, atomic_write, read, read_summary, restore_nonfinite  # noqa: E402
 from poleharness import gallery  # noqa: E402
 from poleharness.gallery import Drawn  # noqa: E402
+from poleharness.summary_documents import float_or_nan  # noqa: E402
 from poleharness.labels import name_part  # noqa: E402
 from poleharness.styles import COLOURS, LINESTYLES, figure_styles  # noqa: E402
 from poleharness.stats import (  # noqa: E402
@@ -537,83 +537,6 @@ def _settings_text(document: dict, others: list[dict], exclude: Sequence[str] = 
     return ", ".join(parts) or "-"
 
 
-def _suite_jobs(suites: Path | None, suite: str, cache: dict) -> list | None:
-    """The jobs of suite file `suites/<suite>.toml` (found anywhere below `suites`), or None."""
-    if suites is None:
-        return None
-    if suite not in cache:
-        from poleharness.suite import load
-
-        found = sorted(suites.rglob(f"{suite}.toml")) if suites.is_dir() else []
-        cache[suite] = load(found[0]) if found else None
-    return cache[suite]
-
-
-def control_documents_from_summary(path: Path, suites: Path | None = None, registry=None,
-                                   plant: str | None = None) -> list[dict]:
-    """The control runs of a control summary CSV as control_table takes them (bench's
-    control-summary.csv or a shipped `*-summary.csv`; the result documents are not needed).
-
-    A summary row holds the learner's label, not its parameters: they are resolved from the
-    row's suite file (`<suite>.toml` below `suites`, e.g. the repository's tasks/) with the
-    learner's declared parameters, as the run did, so the table matches the one built from the
-    documents; without it a configuration is named by its label. A row's `preset` column, if
-    any, is its preset. `plant` names the plant of a summary without a plant column."""
-    cache: dict = {}
-    documents = []
-    seen: set[str] = set()
-    for row in read_summary(path):
-        if row.get("run_id") and row["run_id"] in seen:  # one run, listed by several suites
-            continue
-        seen.add(row.get("run_id", ""))
-        name = row.get("learner_name") or row["learner"]
-        params, preset = None, row.get("preset") or None
-        jobs = _suite_jobs(suites, row.get("suite", ""), cache)
-        setting: dict[str, Any] = {}
-        if jobs is not None:
-            spec = next((j.spec for j in jobs if j.optimizer_label == row["learner"]), None)
-            if spec is None:
-                raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
-            preset = preset or spec.preset
-            params = _resolved(registry, "learners", spec.learner, dict(spec.learner_params), preset)
-            setting = _setting(registry, spec)
-        if not (row.get("plant") or plant):
-            raise HarnessError(f"{path}: no plant column; say which plant its runs are of")
-        documents.append({
-            "plant": {"name": row.get("plant") or plant, **setting.pop("plant_params", {})},
-            **setting, "learner": {"name": name, "params": params}, "run_id": row.get("run_id") or None,
-            "label": row["learner"], "preset": preset, "seed": int(row["seed"]),
-            "metrics": {"trials": int(row["trials"]),
-                        "trials_to_success": int(row["trials_to_success"]) if row["trials_to_success"] else None,
-                        "best_duration_s": float(row["best_duration_s"]), "total_steps": int(row["total_steps"]),
-                        "flops": int(row["flops"])},
-        })
-    return documents
-
-
-def _setting(registry, spec) -> dict[str, Any]:
-    """What a summary row's suite job says of its run beyond the learner: the plant's resolved
-    parameters, the start state (the learner's default resolved as `run.setup` does) and the
-    budget, as a run document records them."""
-    plant_cls, learner_cls = registry.get("plants", spec.plant), registry.get("learners", spec.learner)
-    start = spec.start
-    if start is None:
-        start = learner_cls.default_start if learner_cls.default_start in plant_cls.starts else plant_cls.default_start
-    return {"plant_params": {"params": _resolved(registry, "plants", spec.plant, dict(spec.plant_params))},
-            "start": {"name": start}, "budget": {**spec.budget.to_dict(), "stop_on_success": spec.stop_on_success}}
-
-
-def _resolved(registry, kind: str, name: str, overrides: dict, preset: str | None = None) -> dict:
-    """An entry's parameters as a run of it resolves them: its defaults, its preset's values,
-    then `overrides`."""
-    from poleharness.params import resolve
-
-    cls = registry.get(kind, name)
-    presets = getattr(cls, "presets", None) or {}
-    merged = {**(presets.get(preset, {}) if preset else {}), **overrides}
-    return dict(resolve(cls.parameters, merged, f"{kind[:-1]} {name!r}"))
-
-
 #: A one-axes figure's margins, inches: left, bottom, right, top (room for the tick labels, the
 #: axis labels and a one-line title of fontsize 9).
 MARGINS = (0.8, 0.55, 0.15, 0.3)
@@ -687,50 +610,6 @@ def training_panels(documents: list[dict]) -> dict[tuple[str, str, float], dict[
                 label += " " + _params_text(d)
             panels[key][label].append(d)
     return panels
-
-
-def training_documents_from_summary(path: Path, suites: Path, registry) -> list[dict]:
-    """The training runs of a summary.csv as training_panels takes them (the result documents are
-    not needed): one per run id (a run several suites share is one run). A row names its suite's
-    network variant and optimizer by label; the network (n_in-n_hidden-n_out, activation,
-    connectivity) and the optimizer's resolved parameters come from the row's suite file
-    (`<suite>.toml` below `suites`) and the task and optimizer entries, as the run resolved them."""
-    cache: dict = {}
-    tasks: dict[tuple[str, str], Any] = {}
-    documents, seen = [], set()
-    for row in read_summary(path):
-        if row["run_id"] in seen:
-            continue
-        seen.add(row["run_id"])
-        jobs = _suite_jobs(suites, row["suite"], cache)
-        if jobs is None:
-            raise HarnessError(f"{path}: no task file {row['suite']}.toml below {suites} for its rows")
-        spec = next((j.spec for j in jobs if (j.variant, j.optimizer_label, j.spec.task)
-                     == (row["variant"], row["optimizer"], row["task"])), None)
-        if spec is None:
-            raise HarnessError(f"{path}: suite {row['suite']!r} has no {row['task']} / {row['variant']} / "
-                               f"{row['optimizer']} job")
-        key = (spec.task, repr(sorted(spec.task_params.items())))
-        if key not in tasks:
-            tasks[key] = registry.get("tasks", spec.task)(**spec.task_params)
-        task = tasks[key]
-        network = {"n_in": task.n_in, "n_hidden": spec.hidden, "n_out": task.n_out, "activation": spec.activation,
-                   "connectivity": spec.connectivity or task.default_connectivity}
-        documents.append({
-            "run_id": row["run_id"], "seed": int(row["seed"]), "task": {"name": spec.task}, "network": network,
-            "budget": {"max_flops": float(row["max_flops"])},
-            "optimizer": {"name": spec.optimizer,
-                          "params": _resolved(registry, "optimizers", spec.optimizer, dict(spec.optimizer_params))},
-            "metrics": {"final_error": _float(row["final_error"]), "flops": int(row["flops"])},
-        })
-    return documents
-
-
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        return math.nan
 
 
 def training_figures(documents: list[dict], out: Path, drawn: list[Drawn] | None = None) -> list[Path]:
@@ -870,7 +749,7 @@ def chapter4_table(results_dir: Path, out: Path) -> Path:
             groups[(row.get("suite", ""), row["learner"])].append(row)
         for (suite, label), rows in groups.items():
             values = trials_or_inf([int(r["trials_to_success"]) if r["trials_to_success"] else None for r in rows])
-            per_run = [float(np.median([_float(r[k]) for r in rows]))
+            per_run = [float(np.median([float_or_nan(r[k]) for r in rows]))
                        for k in ("best_duration_s", "total_steps", "flops", "wall_s")]
             learner = rows[0].get("learner_name") or label
             literature = _cell(next((text for key, text in LITERATURE.items()  # "anderson-ac (authors' setting)" too

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from poleharness import report
+from poleharness import report, summary_documents
 from poleharness.errors import HarnessError
 from poleharness.reproduction import Claim, Evidence, Inputs, VERDICTS, evaluate, load_claims, reproduction
 from poleharness.stats import CONVERGED_FLOOR, deterministic, fingerprint, wilson_interval
@@ -50,7 +50,7 @@ def test_every_claim_row_is_filled_for_chapters_2_3_and_6():
 
 
 def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
-    documents = report.training_documents_from_summary(RESULTS / "training" / "summary.csv", TASKS / "training",
+    documents = summary_documents.training_documents_from_summary(RESULTS / "training" / "summary.csv", TASKS / "training",
                                                        registry)
     written = report.write_medians(report.training_panels(documents), tmp_path)
     assert written.read_bytes() == (RESULTS / "training" / "medians.md").read_bytes()
@@ -62,7 +62,7 @@ def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
     ("chapter2-summary.csv", "chapter2-table.md", None),
 ])
 def test_control_tables_regenerate_from_the_shipped_summaries(tmp_path, registry, summary, table, plant):
-    documents = report.control_documents_from_summary(RESULTS / "control" / summary, TASKS / "control", registry,
+    documents = summary_documents.control_documents_from_summary(RESULTS / "control" / summary, TASKS / "control", registry,
                                                       plant=plant)
     written = report.control_table(report.control_groups(documents), tmp_path).read_text()
     shipped = (RESULTS / "control" / table).read_text()

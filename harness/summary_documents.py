@@ -1,0 +1,135 @@
+"""Result documents rebuilt from bench's summary CSVs alone (bench's summary.csv and
+control-summary.csv, or a shipped `*-summary.csv`): each row's labels resolved through its suite
+file and the entries' declared parameters, as the run resolved them, so that the tables and the
+leaderboard can be made from the shipped summaries without the runs' documents."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+from poleharness.errors import HarnessError
+from poleharness.results import read_summary
+
+
+def _suite_jobs(suites: Path | None, suite: str, cache: dict) -> list | None:
+    """The jobs of suite file `suites/<suite>.toml` (found anywhere below `suites`), or None."""
+    if suites is None:
+        return None
+    if suite not in cache:
+        from poleharness.suite import load
+
+        found = sorted(suites.rglob(f"{suite}.toml")) if suites.is_dir() else []
+        cache[suite] = load(found[0]) if found else None
+    return cache[suite]
+
+
+def control_documents_from_summary(path: Path, suites: Path | None = None, registry=None,
+                                   plant: str | None = None) -> list[dict]:
+    """The control runs of a control summary CSV as control_table takes them (bench's
+    control-summary.csv or a shipped `*-summary.csv`; the result documents are not needed).
+
+    A summary row holds the learner's label, not its parameters: they are resolved from the
+    row's suite file (`<suite>.toml` below `suites`, e.g. the repository's tasks/) with the
+    learner's declared parameters, as the run did, so the table matches the one built from the
+    documents; without it a configuration is named by its label. A row's `preset` column, if
+    any, is its preset. `plant` names the plant of a summary without a plant column."""
+    cache: dict = {}
+    documents = []
+    seen: set[str] = set()
+    for row in read_summary(path):
+        if row.get("run_id") and row["run_id"] in seen:  # one run, listed by several suites
+            continue
+        seen.add(row.get("run_id", ""))
+        name = row.get("learner_name") or row["learner"]
+        params, preset = None, row.get("preset") or None
+        jobs = _suite_jobs(suites, row.get("suite", ""), cache)
+        setting: dict[str, Any] = {}
+        if jobs is not None:
+            spec = next((j.spec for j in jobs if j.optimizer_label == row["learner"]), None)
+            if spec is None:
+                raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
+            preset = preset or spec.preset
+            params = _resolved(registry, "learners", spec.learner, dict(spec.learner_params), preset)
+            setting = _setting(registry, spec)
+        if not (row.get("plant") or plant):
+            raise HarnessError(f"{path}: no plant column; say which plant its runs are of")
+        documents.append({
+            "plant": {"name": row.get("plant") or plant, **setting.pop("plant_params", {})},
+            **setting, "learner": {"name": name, "params": params}, "run_id": row.get("run_id") or None,
+            "label": row["learner"], "preset": preset, "seed": int(row["seed"]),
+            "metrics": {"trials": int(row["trials"]),
+                        "trials_to_success": int(row["trials_to_success"]) if row["trials_to_success"] else None,
+                        "best_duration_s": float(row["best_duration_s"]), "total_steps": int(row["total_steps"]),
+                        "flops": int(row["flops"])},
+        })
+    return documents
+
+
+def _setting(registry, spec) -> dict[str, Any]:
+    """What a summary row's suite job says of its run beyond the learner: the plant's resolved
+    parameters, the start state (the learner's default resolved as `run.setup` does) and the
+    budget, as a run document records them."""
+    plant_cls, learner_cls = registry.get("plants", spec.plant), registry.get("learners", spec.learner)
+    start = spec.start
+    if start is None:
+        start = learner_cls.default_start if learner_cls.default_start in plant_cls.starts else plant_cls.default_start
+    return {"plant_params": {"params": _resolved(registry, "plants", spec.plant, dict(spec.plant_params))},
+            "start": {"name": start}, "budget": {**spec.budget.to_dict(), "stop_on_success": spec.stop_on_success}}
+
+
+def _resolved(registry, kind: str, name: str, overrides: dict, preset: str | None = None) -> dict:
+    """An entry's parameters as a run of it resolves them: its defaults, its preset's values,
+    then `overrides`."""
+    from poleharness.params import resolve
+
+    cls = registry.get(kind, name)
+    presets = getattr(cls, "presets", None) or {}
+    merged = {**(presets.get(preset, {}) if preset else {}), **overrides}
+    return dict(resolve(cls.parameters, merged, f"{kind[:-1]} {name!r}"))
+
+
+def training_documents_from_summary(path: Path, suites: Path, registry) -> list[dict]:
+    """The training runs of a summary.csv as training_panels takes them (the result documents are
+    not needed): one per run id (a run several suites share is one run). A row names its suite's
+    network variant and optimizer by label; the network (n_in-n_hidden-n_out, activation,
+    connectivity) and the optimizer's resolved parameters come from the row's suite file
+    (`<suite>.toml` below `suites`) and the task and optimizer entries, as the run resolved them."""
+    cache: dict = {}
+    tasks: dict[tuple[str, str], Any] = {}
+    documents, seen = [], set()
+    for row in read_summary(path):
+        if row["run_id"] in seen:
+            continue
+        seen.add(row["run_id"])
+        jobs = _suite_jobs(suites, row["suite"], cache)
+        if jobs is None:
+            raise HarnessError(f"{path}: no task file {row['suite']}.toml below {suites} for its rows")
+        spec = next((j.spec for j in jobs if (j.variant, j.optimizer_label, j.spec.task)
+                     == (row["variant"], row["optimizer"], row["task"])), None)
+        if spec is None:
+            raise HarnessError(f"{path}: suite {row['suite']!r} has no {row['task']} / {row['variant']} / "
+                               f"{row['optimizer']} job")
+        key = (spec.task, repr(sorted(spec.task_params.items())))
+        if key not in tasks:
+            tasks[key] = registry.get("tasks", spec.task)(**spec.task_params)
+        task = tasks[key]
+        network = {"n_in": task.n_in, "n_hidden": spec.hidden, "n_out": task.n_out, "activation": spec.activation,
+                   "connectivity": spec.connectivity or task.default_connectivity}
+        documents.append({
+            "run_id": row["run_id"], "seed": int(row["seed"]), "task": {"name": spec.task}, "network": network,
+            "budget": {"max_flops": float(row["max_flops"])},
+            "optimizer": {"name": spec.optimizer,
+                          "params": _resolved(registry, "optimizers", spec.optimizer, dict(spec.optimizer_params))},
+            "metrics": {"final_error": float_or_nan(row["final_error"]), "flops": int(row["flops"])},
+        })
+    return documents
+
+
+def float_or_nan(text: str) -> float:
+    """A summary cell as a float: NaN where it is not a number (an empty cell)."""
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
