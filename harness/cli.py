@@ -27,9 +27,8 @@ from poleharness.console import err_console, out_console, say
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.preset import declared
-from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, disabled_from_env
+from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, commands, disabled_from_env
 from poleharness.failure import PluginFailure, describe
-from poleharness.link.command import rig_app
 
 if TYPE_CHECKING:
     from poleharness.run import RunSpec
@@ -718,7 +717,27 @@ def _new_out_dir(out: Path) -> Iterator[Path]:
 
 check_app = typer.Typer(help="Checks for plugin authors.", no_args_is_help=True)
 app.add_typer(check_app, name="check")
-app.add_typer(rig_app, name="rig")
+_BUILT_IN_GROUPS = len(app.registered_groups)
+
+
+def _disabled_in(argv: list[str]) -> list[str]:
+    """The --disable-plugin values of a command line (before typer parses it, so that a disabled
+    plugin's sub-command is never mounted)."""
+    names = []
+    for i, arg in enumerate(argv):
+        if arg == "--disable-plugin" and i + 1 < len(argv):
+            names.append(argv[i + 1])
+        elif arg.startswith("--disable-plugin="):
+            names.append(arg.split("=", 1)[1])
+    return names
+
+
+def _mount_commands(argv: list[str]) -> None:
+    """Mount the sub-commands plugins add (`poleharness.registry.commands`), afresh for each
+    command line: e.g. `rig` from the built-in rig plugin, absent under --disable-plugin rig."""
+    del app.registered_groups[_BUILT_IN_GROUPS:]
+    for name, sub in commands(disabled_from_env() + _disabled_in(argv)):
+        app.add_typer(sub, name=name)
 
 
 @check_app.command("derivatives")
@@ -855,6 +874,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     """Entry point: runs the app and turns user errors into one line and exit code 2."""
     argv = sys.argv[1:] if argv is None else list(argv)
     _options["argv"] = argv
+    _mount_commands(argv)
     try:
         result = app(args=argv, prog_name="poleharness", standalone_mode=False)
     except HarnessError as exc:

@@ -45,6 +45,8 @@ from poleharness.errors import HarnessError, close_matches, unknown_name
 KINDS = ("plants", "learners", "optimizers", "tasks", "decoders")
 STRICT_ENV = "POLEHARNESS_STRICT_PLUGINS"
 DISABLE_ENV = "POLEHARNESS_DISABLE_PLUGINS"
+#: The entry-point group through which a plugin adds a sub-command (a typer app).
+COMMANDS = "poleharness.commands"
 _SINGULAR = {"plants": "plant", "learners": "learner", "optimizers": "optimizer", "tasks": "task", "decoders": "decoder"}
 #: The roles of a result document's `provenance` that a run uses directly, and their kinds.
 ROLES = {"plant": "plants", "learner": "learners", "task": "tasks", "optimizer": "optimizers"}
@@ -178,10 +180,7 @@ class Registry:
         """The indices of `infos` that `names` disable (see the module docstring)."""
         off: set[int] = set()
         for name in dict.fromkeys(names):
-            dist, sep, point = name.partition(":")
-            hits = [i for i, p in enumerate(infos)
-                    if (sep and _canonical(p.distribution) == _canonical(dist) and p.name == point)
-                    or (not sep and (p.name == name or _canonical(p.distribution) == _canonical(name)))]
+            hits = [i for i, p in enumerate(infos) if names_plugin(name, p)]
             providers = {infos[i].distribution for i in hits}
             if not hits:
                 known = {p.name for p in infos} | {p.distribution for p in infos}
@@ -366,6 +365,31 @@ class Registry:
             for p in self.plugins
             if p.error is None and not p.disabled
         ]
+
+
+def names_plugin(name: str, info: PluginInfo) -> bool:
+    """Whether a `--disable-plugin` NAME names this plugin: its entry point's name, its
+    distribution's (compared as PEP 503 normalises them) or DISTRIBUTION:ENTRY_POINT."""
+    dist, sep, point = name.partition(":")
+    if sep:
+        return _canonical(info.distribution) == _canonical(dist) and info.name == point
+    return info.name == name or _canonical(info.distribution) == _canonical(name)
+
+
+def commands(disable: Iterable[str]) -> list[tuple[str, Any]]:
+    """The sub-commands plugins add (entry-point group ``poleharness.commands``: name -> a typer
+    app), loaded, but those `disable` names (as `names_plugin`); one that fails to load is said in
+    one line and left out."""
+    names = list(disable)
+    found = []
+    for point in sorted(entry_points(group=COMMANDS), key=lambda p: p.name):
+        if any(names_plugin(n, _info(point)) for n in names):
+            continue
+        try:
+            found.append((point.name, point.load()))
+        except Exception as exc:  # a third party's import can fail any way at all
+            _stderr(f"command {point.name!r} ({point.value}) failed to load: {type(exc).__name__}: {exc} — skipped")
+    return found
 
 
 def _info(point: EntryPoint) -> PluginInfo:

@@ -11,8 +11,8 @@ from hypothesis import settings
 from poleharness.cli import main
 from poleharness.numerics import fingerprint
 from poleharness.reference import SHIPPED, load as load_reference
-from poleharness.link.server import Faults, RigCore, RigServer
-from poleharness.plugins.plants.rig import Rig
+from poleharness.plugins.rig.server import Faults, RigCore, RigServer
+from poleharness.plugins.rig.rig import Rig
 from poleharness.registry import Registry
 
 # numba compiles on first call, so a first example can take far longer than later ones.

@@ -25,7 +25,8 @@ from poleharness.run import RunSpec, execute
 from poleharness.suite import load
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import RIG, AseAce
-from poleharness.plugins.plants.rig import BANG_BANG, TABLE_E1, Rig
+from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1
+from poleharness.plugins.rig.rig import Rig
 
 CMD = ["poleharness", "test"]
 #: Table D.3's 864 boxes' candidate points (section 5.2.2), worked out by hand from its edges:
@@ -257,7 +258,7 @@ def test_the_chapter5_task_files_are_the_thesis_settings():
 def test_the_imperfections_task_turns_each_off_in_turn():
     """Each variant's rig has exactly its imperfection off (read from the packed rig), the first
     variant is figure 5.8's runs."""
-    from poleharness.plugins.plants import rig
+    from poleharness.plugins.rig import physics as rig
 
     def imperfections(plant_params) -> dict[str, bool]:
         p = Rig(**plant_params).packed()

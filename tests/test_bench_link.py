@@ -12,8 +12,8 @@ from pathlib import Path
 from poleharness import bench as bench_module
 from poleharness import workers
 from poleharness.bench import bench, plan
-from poleharness.link.server import RigCore, RigServer
-from poleharness.plugins.plants.rig import Rig
+from poleharness.plugins.rig.server import RigCore, RigServer
+from poleharness.plugins.rig.rig import Rig
 from poleharness.results import read
 from poleharness.suite import load
 

@@ -20,12 +20,13 @@ import pytest
 from plant_shapes import add
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.link.protocol import (VERSION, Aborted, Address, Bye, Catch, Error, Heartbeat, Hello, Park, Parked,
+from poleharness.plugins.rig.protocol import (VERSION, Aborted, Address, Bye, Catch, Error, Heartbeat, Hello, Park, Parked,
                                        Phases, ProtocolError, Reset, Sample, Seed, Torque, parse, parse_address)
-from poleharness.link.server import Faults, RigCore, RigServer
+from poleharness.plugins.rig.server import Faults, RigCore, RigServer
 from poleharness.plugins.learners.linear import Linear
-from poleharness.plugins.plants.rig import TABLE_E1, Rig
-from poleharness.plugins.plants.rig_link import RigLink, rig_seed_of
+from poleharness.plugins.rig.physics import TABLE_E1
+from poleharness.plugins.rig.rig import Rig
+from poleharness.plugins.rig.link import RigLink, rig_seed_of
 from poleharness.registry import Registry
 from poleharness.results import read, validate
 from poleharness.run import RunSpec, execute

@@ -12,9 +12,9 @@ import pytest
 
 from plant_shapes import add
 from poleharness.budget import Budget
-from poleharness.link.server import Faults
+from poleharness.plugins.rig.server import Faults
 from poleharness.plugins.learners.linear import Linear
-from poleharness.plugins.plants.rig import TABLE_E1
+from poleharness.plugins.rig.physics import TABLE_E1
 from poleharness.registry import Registry
 from poleharness.results import validate
 from poleharness.run import RunSpec, execute

@@ -12,8 +12,8 @@ import pytest
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.plugins.plants.rig import (BANG_BANG, TABLE_E1, TABLE_E1_PRINTED, E_TO_HARNESS, Rig,
-                                            accelerations, closed_loop_eigenvalues, linearised)
+from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1, TABLE_E1_PRINTED, accelerations
+from poleharness.plugins.rig.rig import E_TO_HARNESS, Rig, closed_loop_eigenvalues, linearised
 from poleharness.run import RunSpec, execute
 
 #: Every imperfection off except the symmetric ones (quantisation, delay).

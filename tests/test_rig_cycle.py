@@ -1,4 +1,4 @@
-"""The rig's trial cycle (section 5.3.1; harness/plugins/plants/rig_cycle.py) and the --max-samples budget."""
+"""The rig's trial cycle (section 5.3.1; harness/plugins/rig/cycle.py) and the --max-samples budget."""
 
 from __future__ import annotations
 
@@ -14,8 +14,9 @@ from poleharness.budget import Budget
 from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner
 from poleharness.plant import LEARNER_PHASE
-from poleharness.plugins.plants.rig import TABLE_E1, Rig
-from poleharness.plugins.plants.rig_cycle import ABORTS, PHASES
+from poleharness.plugins.rig.physics import TABLE_E1
+from poleharness.plugins.rig.rig import Rig
+from poleharness.plugins.rig.cycle import ABORTS, PHASES
 from poleharness.registry import Registry
 from poleharness.results import validate
 from poleharness.run import RunSpec, execute, trajectory

@@ -21,7 +21,8 @@ import pytest
 from poleharness.budget import FlopCounter
 from poleharness.plugins.learners.ase_ace import AseAce
 from poleharness.plugins.plants.barto import Barto
-from poleharness.plugins.plants.rig import TABLE_E1, Rig
+from poleharness.plugins.rig.physics import TABLE_E1
+from poleharness.plugins.rig.rig import Rig
 from poleharness.registry import Registry
 from poleharness.regulator import linear_trial
 

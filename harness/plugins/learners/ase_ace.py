@@ -67,7 +67,7 @@ The rig's options (chapter 5; all off by default, on in preset `rig`):
   reinforcement over time"). `box` does that; `zero` (the default) is Barto et al.'s. A state
   in no box (a bounded decoder) has p = 0 either way. The state learned from at a collapse is the
   one `learn` is given, the plant's first sample out of bounds (the rig's trial cycle learns its
-  -1 at that step too, before the park: `poleharness.plugins.plants.rig_cycle`).
+  -1 at that step too, before the park: `poleharness.plugins.rig.cycle`).
 - `stop_learning_after` (figure 5.3: learning stopped after 200 collapses): once the learner has
   learned from that many collapses (steps with `failed`, the plant's collapses that end trials),
   no weight, trace or queue entry changes again; the ASE goes on acting with its weights. 0 never
@@ -119,7 +119,7 @@ from poleharness.preset import THESIS
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 from poleharness.plugins.learners.prefill import prefilled_weights
-from poleharness.plugins.plants.rig import BANG_BANG, TABLE_E1
+from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1
 
 #: N(0, 1) exploration draws taken from the run's generator at a time.
 NOISE_BLOCK = 16384

@@ -73,7 +73,57 @@ import numpy as np
 from numba import njit
 
 from poleharness.plant import LEARNER_PHASE, Postlude, Prelude
-from poleharness.plugins.plants.rig import (HAS_OUTPUT, LATCH, MEASURED, TABLE_E1, TRUE, rig_step)
+from poleharness.params import Param
+from poleharness.plugins.rig.physics import HAS_OUTPUT, LATCH, MEASURED, TABLE_E1, TRUE, rig_step
+
+_CYCLE = "harness: the thesis gives none (section 5.3.1); "
+#: The trial cycle's parameters (the rig's, `poleharness.plugins.rig.rig`; this module's note explains each).
+CYCLE_PARAMS = (
+    Param("hang_s", 0.2, "cycle: time hanging at rest, motor off, before the kick, s", low=0.0, high=60.0,
+          source=_CYCLE + "'started with the pendulum stationary, hanging down'"),
+    Param("kick_torque", 0.4, "cycle: the kick's torque, N m (at most the torque limit acts)", low=0.0, high=10.0,
+          source=_CYCLE + "'a strong kick from the torque motor': the torque limit"),
+    Param("kick_back_s", 0.06, "cycle: the kick's back-swing, -kick_torque for this long, s", low=0.0, high=2.0,
+          source=_CYCLE + "a profile found by a search over whole samples at the default constants"),
+    Param("kick_push_s", 0.16, "cycle: the kick's push, +kick_torque for this long, s", low=0.0, high=2.0,
+          source=_CYCLE + "a profile found by a search over whole samples at the default constants"),
+    Param("kick_brake_s", 0.14, "cycle: the kick's brake, -kick_torque for this long, s", low=0.0, high=2.0,
+          source=_CYCLE + "a profile found by a search over whole samples at the default constants"),
+    Param("swing_timeout", 1.0, "cycle: the pendulum must rise to the catch within this, s (else aborted)",
+          low=0.02, high=60.0, source=_CYCLE + "a pendulum's swing takes about 0.7 s"),
+    Param("catch_theta", 30.0, "cycle: table E.1's feedback catches the pendulum within this of upright, degrees",
+          low=0.0, low_open=True, high=90.0, source=_CYCLE + "where table E.1's feedback catches the kicked pendulum"),
+    Param("catch_lost_theta", 45.0, "cycle: the catch is lost (aborted) beyond this, degrees", low=0.0, low_open=True,
+          high=180.0, source=_CYCLE + "half-way to horizontal"),
+    Param("catch_timeout", 10.0, "cycle: the catch must hand over within this, s (else aborted)", low=0.02,
+          high=600.0, source=_CYCLE + "the catch settles in 1-2 s"),
+    Param("handover_theta", 2.0, "cycle: hand-over when |theta| is below this (upright), degrees", low=0.0,
+          low_open=True, high=90.0, source=_CYCLE + "'upright, stationary and close enough to the centre'"),
+    Param("handover_theta_dot", 0.5, "cycle: ... and |theta_dot| below this (still), rad/s", low=0.0, low_open=True,
+          high=20.0, source=_CYCLE + "'upright, stationary and close enough to the centre'"),
+    Param("handover_x", 0.05, "cycle: ... and |x| below this (centred), m", low=0.0, low_open=True, high=1.0,
+          source=_CYCLE + "'upright, stationary and close enough to the centre'"),
+    Param("handover_x_dot", 0.1, "cycle: ... and |x_dot| below this (still), m/s", low=0.0, low_open=True, high=10.0,
+          source=_CYCLE + "'upright, stationary and close enough to the centre'"),
+    Param("handover_hold", 5, "cycle: ... for this many samples in a row", kind=int, low=1, high=10_000,
+          source=_CYCLE + "0.1 s, so noise alone does not hand over"),
+    Param("park_omega", 4.0, "cycle: the park's carriage servo, a double pole at -park_omega, rad/s", low=0.0,
+          low_open=True, high=100.0, source=_CYCLE + "'like a critically damped crane'; 4 rad/s stays within the "
+                                                     "working track after a fall"),
+    Param("park_swing", 2.0, "cycle: the park's swing damper, carriage acceleration per unit of theta_dot cos(theta), "
+          "m/s^2 per rad/s", low=0.0, high=100.0, source=_CYCLE + "the pendulum has no pivot friction in the model"),
+    Param("rest_theta_dot", 0.1, "cycle: at rest when |theta_dot| is below this, rad/s", low=0.0, low_open=True,
+          high=20.0, source=_CYCLE + "'with the pendulum at rest'"),
+    Param("rest_x_dot", 0.01, "cycle: ... and |x_dot| below this, m/s", low=0.0, low_open=True, high=10.0,
+          source=_CYCLE + "'with the pendulum at rest'"),
+    Param("rest_hold", 10, "cycle: ... for this many samples in a row", kind=int, low=1, high=10_000,
+          source=_CYCLE + "0.2 s"),
+    Param("park_timeout", 60.0, "cycle: the park ends after this even if not at rest, s", low=0.02, high=3600.0,
+          source=_CYCLE + "parks take 15-30 s at the defaults"),
+    Param("pause_s", 1.0, "cycle: the logging pause after the park, s", low=0.0, high=600.0,
+          source=_CYCLE + "'the output of trial data to the host system for logging' took at least a sample"),
+)
+
 
 #: The phases of a trial, in order; a row's phase is its index here.
 PHASES = ("hang", "kick", "swing", "catch", LEARNER_PHASE, "park", "pause")

@@ -9,7 +9,7 @@ in-process `sim:` link, or `rig serve --lockstep`) the rig steps as soon as the 
 latest sample arrives, so a run does not depend on the machine's timing.
 
 A trial begun by CATCH (protocol version 3) runs the rig's own trial cycle of section 5.3.1 on
-the simulated rig, the compiled phases of `poleharness.plugins.plants.rig_cycle` (`RigCycle`):
+the simulated rig, the compiled phases of `poleharness.plugins.rig.cycle` (`RigCycle`):
 hang, kick, swing and table E.1's catch, reported as PHASES, then S 0, the handed-over state, and
 samples from there, as after RESET; a PARK in such a trial runs the park and the pause (PHASES,
 then PARKED). In real time the rig's phases take their time (S 0 comes after the catch's samples'
@@ -35,11 +35,12 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from poleharness.errors import HarnessError
-from poleharness.link.protocol import (FLAG_CUTOUT, FLAG_LATE_COMMAND, VERSION, Aborted, Bye, Catch, Error,
+from poleharness.plugins.rig.protocol import (FLAG_CUTOUT, FLAG_LATE_COMMAND, VERSION, Aborted, Bye, Catch, Error,
                                        Heartbeat, Hello, Park, Parked, Phases, ProtocolError, Reset, Sample, Seed,
                                        Torque, parse, shown)
-from poleharness.plugins.plants.rig import HAS_OUTPUT, LATCH, MEASURED, Rig
-from poleharness.plugins.plants.rig_cycle import PHASES, RigCycle
+from poleharness.plugins.rig.physics import HAS_OUTPUT, LATCH, MEASURED
+from poleharness.plugins.rig.rig import Rig
+from poleharness.plugins.rig.cycle import PHASES, RigCycle
 
 #: Periods without a command after which a streaming rig parks itself.
 WATCHDOG_PERIODS = 10

@@ -12,8 +12,8 @@ phases), ABORTED (its catch failed), S (a sample), PARKED, HB, ERROR.
 Version 2 added SEED (version 1 had no way to give a simulated rig the run's seed); version 3
 added CATCH, PHASES and ABORTED (the trial cycle of section 5.3.1 run by the rig).
 
-This module only formats and parses; `poleharness.link.server` is the rig's side and
-`poleharness.plugins.plants.rig_link` the controller's.
+This module only formats and parses; `poleharness.plugins.rig.server` is the rig's side and
+`poleharness.plugins.rig.link` the controller's.
 """
 
 from __future__ import annotations

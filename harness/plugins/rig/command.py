@@ -1,4 +1,6 @@
-"""`poleharness rig ...`: the rig's commands (a typer sub-app that harness/cli.py mounts)."""
+"""`poleharness rig ...`: the rig plugin's commands, a typer app the command line mounts through
+the entry-point group ``poleharness.commands`` (this module imports neither numpy nor numba, so
+`poleharness --help` stays fast)."""
 
 from __future__ import annotations
 
@@ -67,9 +69,9 @@ def serve_command(
     (section 5.3.1: kick, catch by table E.1, hand-over; park and pause after PARK), in real time
     (or at once with --lockstep). Ctrl-C stops it."""
     from poleharness.console import err_console, say
-    from poleharness.link.protocol import VERSION
-    from poleharness.link.server import Faults, RigCore, RigServer
-    from poleharness.plugins.plants.rig import Rig
+    from poleharness.plugins.rig.protocol import VERSION
+    from poleharness.plugins.rig.server import Faults, RigCore, RigServer
+    from poleharness.plugins.rig.rig import Rig
 
     if not 0 <= port <= 65535:
         raise HarnessError(f"--port must be in 0-65535, got {port}")

@@ -61,14 +61,14 @@ import numpy as np
 
 from poleharness import hookimpl
 from poleharness.errors import HarnessError
-from poleharness.link.protocol import (FLAG_CUTOUT, FLAG_LATE_COMMAND, VERSION, Aborted, Bye, Catch, Error,
+from poleharness.plugins.rig.protocol import (FLAG_CUTOUT, FLAG_LATE_COMMAND, VERSION, Aborted, Bye, Catch, Error,
                                        Heartbeat, Hello, LinkFailed, LinkLost, Park, Parked, Phases, ProtocolError,
                                        Reset, Sample, Seed, Torque, parse, parse_address, shown)
-from poleharness.link.transport import open_transport
+from poleharness.plugins.rig.transport import open_transport
 from poleharness.params import Param
 from poleharness.plant import CycleStart, Plant, Postlude, Prelude, Start, TrialAborted
-from poleharness.plugins.plants.rig import _SEED_HIGH as RIG_SEED_HIGH
-from poleharness.plugins.plants.rig_cycle import PHASES, ROW
+from poleharness.plugins.rig.physics import SEED_HIGH as RIG_SEED_HIGH
+from poleharness.plugins.rig.cycle import PHASES, ROW
 
 #: What the client counts (see the module note).
 COUNTS = ("samples", "deadline_misses", "late_samples", "missing_samples", "garbled_lines", "rig_parked",
@@ -143,8 +143,8 @@ class RigLink(Plant):
         self.transport = self._connect()
 
     def _sim_core(self):
-        from poleharness.link.server import RigCore
-        from poleharness.plugins.plants.rig import Rig
+        from poleharness.plugins.rig.server import RigCore
+        from poleharness.plugins.rig.rig import Rig
 
         if self._core is None:
             self._core = RigCore(Rig(dt=self.params["dt"]), lockstep=True)

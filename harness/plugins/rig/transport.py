@@ -15,10 +15,10 @@ from collections import deque
 from typing import TYPE_CHECKING, Any
 
 from poleharness.errors import HarnessError
-from poleharness.link.protocol import MAX_LINE, Address, LinkLost
+from poleharness.plugins.rig.protocol import MAX_LINE, Address, LinkLost
 
 if TYPE_CHECKING:
-    from poleharness.link.server import RigCore
+    from poleharness.plugins.rig.server import RigCore
 
 
 class LineTransport:
