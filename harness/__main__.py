@@ -1,5 +1,5 @@
 """`python -m poleharness` runs the command-line interface."""
 
-from poleharness.cli import main
+from poleharness.cli.app import main
 
 raise SystemExit(main())

@@ -2,7 +2,7 @@
 
 A plugin is a module named by an entry point in the group ``poleharness``. Each hook is handed a
 ``register`` callable; calling it with an object adds that object under its ``name``. What is
-registered is checked at once (`poleharness.registration`: names, descriptions, a `parameters`
+registered is checked at once (`poleharness.registry.registration`: names, descriptions, a `parameters`
 tuple of `poleharness.params.Param` whose defaults validate, the methods of its kind); an entry
 that fails is reported by plugin and entry name and skipped. Two plugins registering one name
 make that name unusable until one is disabled (``--disable-plugin NAME``). The author's guide,

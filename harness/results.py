@@ -215,7 +215,7 @@ def _index(node: Any, token: str) -> str | int:
 
 def restore_nonfinite(document: Mapping[str, Any]) -> dict[str, Any]:
     """The document with its `nonfinite` values restored as floats, for computing with it
-    (`poleharness.report` shows them as its NONFINITE_MARK). Containers on the way to a restored
+    (`poleharness.analysis.report` shows them as its NONFINITE_MARK). Containers on the way to a restored
     value are copied, the rest is shared with `document`, which is left unchanged."""
     out = dict(document)
     copied = {id(out)}

@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     revs = tuple(args.rev or DEFAULT_REVS)
 
-    from poleharness.registry import Registry
+    from poleharness.registry.manager import Registry
 
     registry = Registry.load(strict=False, warn=lambda m: None)
     with tempfile.TemporaryDirectory(prefix="ase-ace-speed-") as tmp:

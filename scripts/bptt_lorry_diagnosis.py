@@ -13,7 +13,7 @@ import numpy as np
 from poleharness.budget import FlopCounter
 from poleharness.plugins.learners.bptt import BPTT, RolloutObjective, _forward, rollout
 from poleharness.plugins.plants.lorry import Lorry
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 
 
 def explored(seed: int, **overrides) -> BPTT:

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from poleharness.compare import Side, control_tests, fails
+from poleharness.analysis.compare import Side, control_tests, fails
 from poleharness.results import atomic_write, csv_text, read_summary
 from poleharness.stats import median_ratio, wilson_interval
-from poleharness.suite import discover, load
+from poleharness.bench.suite import discover, load
 
 ROOT = Path(__file__).resolve().parents[1]
 

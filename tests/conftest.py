@@ -8,12 +8,12 @@ from dataclasses import dataclass
 import pytest
 from hypothesis import settings
 
-from poleharness.cli import main
+from poleharness.cli.app import main
 from poleharness.numerics import fingerprint
-from poleharness.reference import SHIPPED, load as load_reference
+from poleharness.checks.reference import SHIPPED, load as load_reference
 from poleharness.plugins.rig.server import Faults, RigCore, RigServer
 from poleharness.plugins.rig.rig import Rig
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 
 # numba compiles on first call, so a first example can take far longer than later ones.
 settings.register_profile("poleharness", deadline=None)

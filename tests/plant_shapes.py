@@ -19,7 +19,7 @@ import numpy as np
 
 from poleharness.params import Param
 from poleharness.plant import Plant, Start, TrialAborted
-from poleharness.registry import Entry, PluginInfo, Registry
+from poleharness.registry.manager import Entry, PluginInfo, Registry
 from poleharness.plugins.plants.barto import Barto, accelerations
 
 #: The provider the test entries are registered under.

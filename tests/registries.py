@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from poleharness.registry import Entry, Registry
+from poleharness.registry.manager import Entry, Registry
 
 
 def registry_with(*learners: type) -> Registry:

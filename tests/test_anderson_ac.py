@@ -13,9 +13,9 @@ import pytest
 from poleharness.budget import Budget, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn.network import Network
-from poleharness.registry import Entry, Registry
+from poleharness.registry.manager import Entry, Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import anderson_ac
 from poleharness.plugins.learners.anderson_ac import AndersonAC, BartoAnderson
 from poleharness.plugins.plants.barto import Barto

@@ -14,8 +14,8 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn import backprop
 from poleharness.nn.network import Network
-from poleharness.registry import Entry, Registry
-from poleharness.run import RunSpec, execute
+from poleharness.registry.manager import Entry, Registry
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import anderson_q
 from poleharness.plugins.learners.anderson_q import AndersonQ
 from poleharness.plugins.plants.barto import Barto

@@ -16,9 +16,9 @@ from registries import registry_with
 from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
 from poleharness.errors import HarnessError
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import AseAce
 from poleharness.plugins.plants.barto import Barto

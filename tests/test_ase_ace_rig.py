@@ -20,9 +20,9 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
 from poleharness.errors import HarnessError
 from poleharness.preset import apply, problems
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
-from poleharness.suite import load
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
+from poleharness.bench.suite import load
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import RIG, AseAce
 from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1

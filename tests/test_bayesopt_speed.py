@@ -16,7 +16,7 @@ from scipy.optimize import minimize
 from scipy.special import ndtr
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.learners.bayesopt import (
     HYPER_BOUNDS, HYPER_HIGH, HYPER_LOW, HYPER_START, REFIT_EVERY, SQRT5, BayesOpt, GaussianProcess, distances,

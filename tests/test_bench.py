@@ -17,13 +17,13 @@ from pathlib import Path
 import pytest
 
 from plugin_factory import install_fake_plugin
-from poleharness.bench import Planned, bench, plan, stored_key
-from poleharness.code_hash import code_hash
-from poleharness.claims import HOST, Claims, Owner
-from poleharness.registry import Registry
+from poleharness.bench.runner import Planned, bench, plan, stored_key
+from poleharness.bench.code_hash import code_hash
+from poleharness.bench.claims import HOST, Claims, Owner
+from poleharness.registry.manager import Registry
 from poleharness.results import read
-from poleharness.suite import load
-from poleharness import workers
+from poleharness.bench.suite import load
+from poleharness.bench import workers
 
 # Optimizers of a fake third-party distribution. `slow` waits for the file $PH_BARRIER (if set),
 # sleeps $PH_SLEEP seconds, then waits while the file $PH_HOLD exists (at most 60 s), and appends a
@@ -229,7 +229,7 @@ def test_a_plugin_version_bump_reruns_exactly_its_jobs(cli, site, tmp_path):
 
 
 def test_a_change_of_the_harness_code_reruns_everything(registry, tmp_path, monkeypatch):
-    import poleharness.bench as bench_module
+    import poleharness.bench.runner as bench_module
 
     jobs = load(write_suite(tmp_path, ["gd"], 2))
     assert bench(jobs, registry, tmp_path / "out", ["test"], workers=1).ran == 2
@@ -253,7 +253,7 @@ def test_the_stored_key_follows_the_documents_provenance(registry, tmp_path):
                   "uses": [entry("optimizers", "scg", current)]}
     key = stored_key(p, {"provenance": provenance}, registry)
     assert key != p.resume_key  # the inner optimizer counts
-    from poleharness.bench import resume_key, _recorded
+    from poleharness.bench.runner import resume_key, _recorded
 
     provenance["uses"][0] = entry("optimizers", "scg", "0.0.1")  # written by an older version
     assert resume_key(p.run_id, _recorded({"provenance": provenance})) != key
@@ -474,7 +474,7 @@ def test_a_worker_death_found_at_the_next_submit_is_contained(site, tmp_path, mo
     from concurrent.futures import Future
     from concurrent.futures.process import BrokenProcessPool
 
-    import poleharness.bench as bench_module
+    import poleharness.bench.runner as bench_module
 
     registry = Registry.load(strict=True)
 
@@ -539,7 +539,7 @@ from pathlib import Path
 
 def child(parent, armed):
     sys.platform = "other"  # not Linux: the portable way, a thread watching the parent's pid
-    from poleharness.workers import _die_with
+    from poleharness.bench.workers import _die_with
     _die_with(parent)
     Path(armed).touch()
     time.sleep(60)

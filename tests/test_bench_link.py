@@ -9,13 +9,13 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from poleharness import bench as bench_module
-from poleharness import workers
-from poleharness.bench import bench, plan
+from poleharness.bench import runner as bench_module
+from poleharness.bench import workers
+from poleharness.bench.runner import bench, plan
 from poleharness.plugins.rig.server import RigCore, RigServer
 from poleharness.plugins.rig.rig import Rig
 from poleharness.results import read
-from poleharness.suite import load
+from poleharness.bench.suite import load
 
 
 def suite(tmp_path: Path, address: str) -> Path:

@@ -50,7 +50,7 @@ from poleharness.plugins.learners.bptt import (  # noqa: E402
 from poleharness.plugins.plants.barto import Barto  # noqa: E402
 from poleharness.plugins.plants.lorry import Lorry  # noqa: E402
 from poleharness.results import validate  # noqa: E402
-from poleharness.run import RunSpec, execute  # noqa: E402
+from poleharness.engine.run import RunSpec, execute  # noqa: E402
 
 SMALL = dict(model_transitions=300, model_hidden=4, hidden=3, model_iterations=20, controller_iterations=3,
              rollouts=3, max_rollout=60, horizon=20)

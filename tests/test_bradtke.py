@@ -12,7 +12,7 @@ from poleharness.budget import Budget
 from poleharness.errors import HarnessError
 from poleharness.plugins.learners.bradtke import QuadraticRls, features, greedy_gain, n_features, quadratic_matrix
 from poleharness.plugins.plants.lqr import Lqr
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 CMD = ["poleharness", "test"]
 U_STAR = Lqr().optimal_gain().ravel()

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import brody as br
 from poleharness.plugins.learners import forward_model as fm
 from poleharness.plugins.learners.brody import Brody

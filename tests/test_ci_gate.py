@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from poleharness.results import read_summary
-from poleharness.suite import discover, load
+from poleharness.bench.suite import discover, load
 
 ROOT = Path(__file__).resolve().parents[1]
 SUITE = ROOT / "tasks" / "ci"

@@ -335,7 +335,7 @@ def test_task_file_strings_are_not_parsed_as_command_line_text(cli, tmp_path, le
 
 
 def test_task_file_values_of_the_right_type_run(tmp_path):
-    from poleharness.suite import load
+    from poleharness.bench.suite import load
 
     suite = tmp_path / "s.toml"
     suite.write_text(CONTROL + "stop_on_success = false\n[params]\nbang = true\nk_theta = -19\n[plant_params]\nfriction = \"florian\"\n")
@@ -348,8 +348,8 @@ def test_training_suites_accept_wall_and_iteration_budgets(tmp_path):
     from dataclasses import fields
 
     from poleharness.errors import HarnessError
-    from poleharness.suite import load
-    from poleharness.train import TrainSpec
+    from poleharness.bench.suite import load
+    from poleharness.engine.train import TrainSpec
 
     suite = tmp_path / "s.toml"
     suite.write_text(TRAINING + "max_wall_s = 60\nmax_iterations = 100\n")

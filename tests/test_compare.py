@@ -14,9 +14,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from poleharness.budget import Budget
-from poleharness.compare import Side, cell_of, compare, control_tests, fails, label_of, score
+from poleharness.analysis.compare import Side, cell_of, compare, control_tests, fails, label_of, score
 from poleharness.results import write_run
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.stats import bootstrap_ratio_ci, median_ratio
 
 #: The suite's cells: (learner, start, plant parameters, trial budget, seeds, the degraded

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.conformance import (STATUS_FAILED, STATUS_OK, PlantSubject, check_entries, first_difference, select,
+from poleharness.checks.conformance import (STATUS_FAILED, STATUS_OK, PlantSubject, check_entries, first_difference, select,
                                      stable, with_entry)
 from poleharness.learner import OnlineLearner
 from poleharness.params import Param
-from poleharness.registry import KINDS, Registry
+from poleharness.registry.manager import KINDS, Registry
 
 BROKEN = Path(__file__).parent / "broken_plugin"
 BUILTINS = [(kind, name) for kind in KINDS for name in Registry.load(strict=True).names(kind)]

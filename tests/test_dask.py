@@ -96,7 +96,7 @@ def cluster(tmp_path_factory):
     with dask.config.set({"distributed.scheduler.allowed-failures": 3,  # Dask's default, stated
                           "distributed.worker.multiprocessing-method": "forkserver"}):
         preload = {entry.module for entry in importlib.metadata.entry_points(group="poleharness")}
-        get_mp_context().set_forkserver_preload(["distributed", "poleharness.dask_executor", *sorted(preload)])
+        get_mp_context().set_forkserver_preload(["distributed", "poleharness.bench.dask_executor", *sorted(preload)])
         local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                              dashboard_address=None, local_directory=str(root / "scratch"), silence_logs=int(os.environ.get("PH_DASK_LOGS", logging.CRITICAL)))
     try:
@@ -242,7 +242,7 @@ def test_executor_options_that_do_not_fit_are_one_line_exit_2(cli, tmp_path, opt
 
 
 def test_a_worker_running_other_harness_code_fails_its_jobs(cli, cluster, tmp_path, monkeypatch):
-    import poleharness.dask_executor as dask_executor
+    import poleharness.bench.dask_executor as dask_executor
 
     monkeypatch.setattr(dask_executor, "code_hash", lambda: "0" * 16)  # this client's code "changed"
     folder = suites(tmp_path / "suites", ["gd"], 1, control=False)
@@ -275,9 +275,9 @@ def test_a_lost_scheduler_ends_the_bench_with_what_was_done_written(cli, tmp_pat
     line (exit 2); the same command then resumes."""
     from concurrent.futures import Future
 
-    import poleharness.bench as bench_module
-    from poleharness.registry import Registry
-    from poleharness.workers import ExecutorLost, run_job
+    import poleharness.bench.runner as bench_module
+    from poleharness.registry.manager import Registry
+    from poleharness.bench.workers import ExecutorLost, run_job
 
     registry = Registry.load(strict=True)
 

@@ -104,9 +104,9 @@ theta_dot_deg = [-50, 50]
 x_m = [0]
 x_dot_m = [0]
 """)
-    from poleharness.registry import Registry
-    from poleharness.run import setup
-    from poleharness.suite import load
+    from poleharness.registry.manager import Registry
+    from poleharness.engine.run import setup
+    from poleharness.bench.suite import load
 
     (job,) = load(suite)
     registry = Registry.load(strict=True)

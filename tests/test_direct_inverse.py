@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from poleharness.registry import Registry
-from poleharness.report import direct_inverse_figures, training_figures
-from poleharness.train import TrainSpec, train
+from poleharness.registry.manager import Registry
+from poleharness.analysis.report import direct_inverse_figures, training_figures
+from poleharness.engine.train import TrainSpec, train
 from poleharness.plugins.tasks.direct_inverse import DirectInverse, characteristic
 
 

@@ -14,9 +14,9 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn.backprop import gradient
 from poleharness.nn.derivatives import input_derivatives
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from registries import registry_with
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import forward_model as fm
 from poleharness.plugins.learners.forward_model import ForwardModel
 from poleharness.plugins.plants.barto import Barto

@@ -1,6 +1,6 @@
 """Fuzzing the command line (issue 9, item 6): every subcommand, and generated task files.
 
-Each case runs `poleharness.cli.main` in process, in a fresh working directory under a temporary
+Each case runs `poleharness.cli.app.main` in process, in a fresh working directory under a temporary
 HOME, with tiny budgets forced (every valid run is short), under a time limit. For every case:
 exit 0 with its files written, or exit 2 with exactly one line on stderr — never an uncaught
 exception (a traceback), never exit 1 (built-in entries only), never a hang, never a file outside
@@ -28,7 +28,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from poleharness.cli import main
+from poleharness.cli.app import main
 
 EXAMPLES = int(os.environ.get("POLEHARNESS_FUZZ_EXAMPLES", "300"))
 LONG = "POLEHARNESS_FUZZ_EXAMPLES" in os.environ

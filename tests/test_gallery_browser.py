@@ -9,7 +9,7 @@ import re
 from pathlib import Path
 
 from browser import headless_chromium
-from poleharness.gallery import thesis_captions
+from poleharness.analysis.gallery import thesis_captions
 
 SHIPPED = Path(__file__).resolve().parents[1] / "results" / "gallery"
 #: Where the screenshot goes when asked (POLEHARNESS_GALLERY_SCREENSHOT), else the test's tmp_path.

@@ -16,9 +16,9 @@ from poleharness.budget import Budget
 from poleharness.plant import never_goal, survival_reward
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.plants.barto import Barto, cartpole_step
-from poleharness.registry import Entry
+from poleharness.registry.manager import Entry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 CMD = ["poleharness", "test"]
 

@@ -14,7 +14,7 @@ from poleharness.errors import HarnessError
 from poleharness.plugins.plants import gym_adapter as adapter
 from poleharness.plugins.plants.barto import Barto
 from poleharness.results import read, validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 FORCE = 10.0
 
@@ -172,7 +172,7 @@ def test_a_gym_name_resolves_through_the_plugins_hook_without_a_second_registry(
 
     code = """
 import sys
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 loads = []
 original = Registry.load.__func__
 Registry.load = classmethod(lambda cls, *a, **k: loads.append(1) or original(cls, *a, **k))

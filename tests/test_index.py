@@ -11,13 +11,13 @@ from pathlib import Path
 
 import pytest
 
-from poleharness import index as index_module
+from poleharness.analysis import index as index_module
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.index import CURVE_GRID, PER_RUN, Index, curve_grid, default_path, open_index, record
+from poleharness.analysis.index import CURVE_GRID, PER_RUN, Index, curve_grid, default_path, open_index, record
 from poleharness.results import read, restore_nonfinite, write_run
-from poleharness.resultset import load
-from poleharness.run import RunSpec, execute
+from poleharness.analysis.resultset import load
+from poleharness.engine.run import RunSpec, execute
 
 
 @pytest.fixture

@@ -206,7 +206,7 @@ def test_wheel_installs_only_under_the_distributions_name(installed: Installed) 
     names = zipfile.ZipFile(installed.wheel).namelist()
     version = installed.wheel.name.split("-")[1]
     assert {n.split("/")[0] for n in names} == {"poleharness", f"poleharness-{version}.dist-info"}
-    assert {"poleharness/cli.py", "poleharness/plugins/plants/barto.py", "poleharness/plugins/learners/predictor.py"} <= set(names)
+    assert {"poleharness/cli/app.py", "poleharness/plugins/plants/barto.py", "poleharness/plugins/learners/predictor.py"} <= set(names)
     assert [n for n in names if n.startswith("poleharness/schemas/") and n.endswith(".json")]
     assert not [n for n in names if "__pycache__" in n or n.endswith((".pyc", ".nbi", ".nbc"))]
 

@@ -1,9 +1,9 @@
-"""Labels that tell entries apart (`poleharness.labels`): `distinct` names every key that varies
+"""Labels that tell entries apart (`poleharness.analysis.labels`): `distinct` names every key that varies
 within a name, `unusual` only the keys where an entry departs from what most of its name share."""
 
 from hypothesis import given, strategies as st
 
-from poleharness.labels import distinct, unusual
+from poleharness.analysis.labels import distinct, unusual
 
 ON = {"friction": 1.0, "noise": 0.01, "drift": 0.003, "delay": 0.002}
 

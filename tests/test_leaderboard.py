@@ -15,11 +15,11 @@ import pytest
 
 from browser import headless_chromium
 from poleharness.budget import Budget
-from poleharness.leaderboard import (
+from poleharness.analysis.leaderboard import (
     Run, boards, gather, html_page, iqm, iqm_rows, markdown, stratified_bootstrap_ci, to_dict,
 )
 from poleharness.results import read_summary, write_run
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "results" / "leaderboard"

@@ -27,9 +27,9 @@ from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.rig.physics import TABLE_E1
 from poleharness.plugins.rig.rig import Rig
 from poleharness.plugins.rig.link import RigLink, rig_seed_of
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import read, validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 GAINS = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1))
 #: Real-time fault tests sample at 25 Hz with tolerances to match, so that a busy test machine's
@@ -206,7 +206,7 @@ def test_the_protocol_documents_sessions_are_what_the_simulated_rig_answers(head
 
 def test_the_in_process_link_gives_exactly_the_simulated_rigs_trials(reg):
     """rig-link at `sim:` (lockstep) and the rig plant with the rig_seed the link drew from the
-    run's seed (the third child of its SeedSequence, poleharness.run): the same trials, step for
+    run's seed (the third child of its SeedSequence, poleharness.engine.run): the same trials, step for
     step (the rig's compiled kernel against the link's session, ASE/ACE learning in both); the link's
     counts are those of the trials (a sample at each start and after each step)."""
     seeds = []

@@ -15,9 +15,9 @@ from poleharness.budget import Budget
 from poleharness.plugins.rig.server import Faults
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.rig.physics import TABLE_E1
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 #: Table E.1's gains, and none (the pendulum falls: collapses, so parks, in every trial).
 E1 = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1))

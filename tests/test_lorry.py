@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from poleharness.budget import Budget
 from poleharness.plugins.plants.lorry import Lorry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from tests.test_goal import added
 
 CMD = ["poleharness", "test"]

@@ -13,8 +13,8 @@ from poleharness.errors import HarnessError
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lqr import Lqr, barto_linearisation, discounted_lqr_gain, stabilisable
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
-from poleharness import suite
+from poleharness.engine.run import RunSpec, execute
+from poleharness.bench import suite
 from tests.test_goal import added
 
 CMD = ["poleharness", "test"]

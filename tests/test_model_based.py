@@ -10,7 +10,7 @@ from poleharness.budget import Budget
 from poleharness.plugins.plants.barto import Barto, cartpole_step
 from poleharness.plugins.plants.lqr import Lqr
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute, setup
+from poleharness.engine.run import RunSpec, execute, setup
 from tests.test_goal import added
 
 CMD = ["poleharness", "test"]

@@ -11,7 +11,7 @@ from poleharness.nn.network import Network
 from poleharness.plugins.learners import dynamics_models as dm
 from poleharness.plugins.learners.model_search import compiled_rollout, search_in_model
 from poleharness.plugins.plants.lqr import barto_linearisation
-from poleharness.run import RunSpec, execute, setup
+from poleharness.engine.run import RunSpec, execute, setup
 
 CMD = ["poleharness", "test"]
 

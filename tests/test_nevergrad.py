@@ -11,7 +11,7 @@ import pytest
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.run import RunSpec, execute, setup
+from poleharness.engine.run import RunSpec, execute, setup
 
 LINEAR_FLOPS_PER_STEP = 8  # the linear regulator's per-step charge (4 products, 4 sums)
 

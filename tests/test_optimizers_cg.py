@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from poleharness.budget import axpy, dot
 from poleharness.errors import HarnessError
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.plugins.optimizers.hscgrbp import HestenesStiefelRBackprop
 from poleharness.plugins.optimizers.scg import ScaledConjugateGradient
 from poleharness.plugins.optimizers.scgrbp import ScaledConjugateGradientRBackprop

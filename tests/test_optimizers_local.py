@@ -14,7 +14,7 @@ from poleharness.budget import FlopCounter, dot
 from poleharness.errors import HarnessError
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.plugins.optimizers import deltabardelta, qp, rprop
 from poleharness.plugins.optimizers.deltabardelta import DeltaBarDelta
 from poleharness.plugins.optimizers.qp import Quickprop

@@ -17,7 +17,7 @@ from poleharness.budget import FlopCounter, axpy, dot, matvec
 from poleharness.errors import HarnessError
 from poleharness.linesearch import bracket, brent, linmin, lnsrch
 from poleharness.nn.objective import Objective
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.plugins.optimizers.bfgslinmin import BfgsLinmin
 from poleharness.plugins.optimizers.bfgslnsrch import BfgsLnsrch
 from poleharness.plugins.optimizers.dfplinmin import DfpLinmin

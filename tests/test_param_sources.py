@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from poleharness.params import SOURCES, UNSPECIFIED, Param, source_problem
-from poleharness.registry import KINDS, Registry
+from poleharness.registry.manager import KINDS, Registry
 from plugin_factory import install_fake_plugin
 
 

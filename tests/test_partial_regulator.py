@@ -15,8 +15,8 @@ from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
 from poleharness.regulator import Fixed, Regulator, positions
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute, trajectory
-from poleharness.suite import load
+from poleharness.engine.run import RunSpec, execute, trajectory
+from poleharness.bench.suite import load
 from poleharness.plugins.plants.barto import Barto
 from plant_shapes import add, shapes_registry
 

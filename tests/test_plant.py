@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.errors import HarnessError
-from poleharness.registration import check
+from poleharness.registry.registration import check
 from poleharness.plugins.plants.barto import Barto, Geva, accelerations
 
 finite = st.floats(-3.0, 3.0, allow_nan=False)
@@ -151,7 +151,7 @@ def test_unknown_parameter_suggests_close_match():
 from poleharness.budget import Budget  # noqa: E402
 from poleharness.plant import Plant, Start  # noqa: E402
 from poleharness.results import validate  # noqa: E402
-from poleharness.run import RunSpec, execute  # noqa: E402
+from poleharness.engine.run import RunSpec, execute  # noqa: E402
 from plant_shapes import LiveBarto, PyBarto, py_step, shapes_registry  # noqa: E402
 
 

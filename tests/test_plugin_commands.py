@@ -22,7 +22,7 @@ def test_the_rig_command_comes_from_the_rig_plugin_and_goes_with_it(cli, monkeyp
 
 
 def test_a_command_module_loads_neither_numpy_nor_numba():
-    code = ("import sys; from poleharness.cli import main; main(['--help']); "
+    code = ("import sys; from poleharness.cli.app import main; main(['--help']); "
             "print(sorted(m for m in ('numpy', 'numba') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip().splitlines()[-1] == "[]"

@@ -10,10 +10,10 @@ import pytest
 from poleharness.budget import Budget
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
-from poleharness.registry import Entry
+from poleharness.registry.manager import Entry
 from poleharness.regulator import Regulator
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.plants.barto import Barto
 
 
@@ -99,7 +99,7 @@ def test_flop_budget_caps_policy_trials(with_fixed):
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from poleharness.run import trajectory  # noqa: E402
+from poleharness.engine.run import trajectory  # noqa: E402
 from plant_shapes import add  # noqa: E402
 
 

@@ -14,7 +14,7 @@ from scipy.linalg import cho_factor, cho_solve, solve_triangular
 from poleharness.budget import Budget, FlopCounter
 from poleharness.nn.derivatives import jacobian
 from poleharness.nn.network import Network
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from conftest import pinned_numerics
 from poleharness.plugins.learners import bayesopt
 from poleharness.plugins.learners.bayesopt import HYPER_START, GaussianProcess, distances, lml_flops

@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 from poleharness.budget import Budget, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn.derivatives import error_bars, gradient_fd, hessian_fd, relative_error
-from poleharness.registry import Entry, Registry
+from poleharness.registry.manager import Entry, Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners.predictor import Predictor
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.learners.simplex import initial_simplex

@@ -16,8 +16,8 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn import compiled
 from poleharness.nn.network import Network
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import predictor_eb
 from poleharness.plugins.learners.predictor import Predictor, _kernels_agree, _training_agrees
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality, PredictorEb

@@ -8,8 +8,8 @@ import pytest
 
 from poleharness.budget import FlopCounter
 from poleharness.preset import THESIS, apply, declared
-from poleharness.registry import Registry
-from poleharness.suite import load
+from poleharness.registry.manager import Registry
+from poleharness.bench.suite import load
 from plugin_factory import install_fake_plugin
 
 #: The entries whose thesis preset changes a default, and what it sets (the issue's examples).

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.registry import Entry
-from poleharness.run import RunSpec, execute, setup, stepwise
+from poleharness.registry.manager import Entry
+from poleharness.engine.run import RunSpec, execute, setup, stepwise
 from poleharness.plugins.learners.q_boxes import TINY, QBoxes, q_boxes_update
 from poleharness.plugins.learners.random_boxes import RandomBoxes
 from poleharness.plugins.learners.watkins_q import WatkinsQ, watkins_update

@@ -1,4 +1,4 @@
-"""The reference runs (results/reference-runs.json, poleharness.reference) in subprocesses, as a
+"""The reference runs (results/reference-runs.json, poleharness.checks.reference) in subprocesses, as a
 user's machine starts the harness: with numpy's NPY_* variables unset, with every dispatch target
 this CPU has requested, and with the opt-out. Wherever the result says pinned, every run must equal
 the file; the opt-out must say pinned false. OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE stay as the
@@ -15,7 +15,7 @@ import sys
 import pytest
 
 from poleharness.numerics import NUMPY_VARIABLE, OPT_OUT
-from poleharness.reference import SHIPPED, differences, load, outcome
+from poleharness.checks.reference import SHIPPED, differences, load, outcome
 
 
 def _clean() -> dict[str, str]:

@@ -12,10 +12,10 @@ import pytest
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
-from poleharness.train import TrainSpec, train
+from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.train import TrainSpec, train
 from plugin_factory import install_fake_plugin
 
 TOY = """
@@ -78,7 +78,7 @@ def test_builtins_register_through_entry_points(registry):
 
 
 def test_core_imports_no_plugin_module():
-    code = "import sys, poleharness.cli, poleharness.run; print([m for m in sys.modules if m.startswith('poleharness.plugins')])"
+    code = "import sys, poleharness.cli.app, poleharness.engine.run; print([m for m in sys.modules if m.startswith('poleharness.plugins')])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 

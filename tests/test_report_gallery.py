@@ -12,10 +12,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from poleharness import gallery, report
-from poleharness.report import CONTROL_FIGURES, LEARNING_OFF, TRAINING_FIGURES, thesis_figures
+import poleharness
+from poleharness.analysis import gallery, report
+from poleharness.analysis.report import CONTROL_FIGURES, LEARNING_OFF, TRAINING_FIGURES, thesis_figures
 
-CAPTIONS = Path(report.__file__).with_name("thesis_captions.toml")
+CAPTIONS = Path(poleharness.__file__).with_name("thesis_captions.toml")
 
 
 def run(learner: str, seed: int, durations: list[float], plant: str = "barto", **params) -> dict:

@@ -6,9 +6,9 @@ from __future__ import annotations
 import matplotlib.colors as mcolors
 import pytest
 
-from poleharness import report
-from poleharness.styles import BUILTIN, style
-from poleharness.train import TrainSpec, train
+from poleharness.analysis import report
+from poleharness.analysis.styles import BUILTIN, style
+from poleharness.engine.train import TrainSpec, train
 
 OPTIMIZERS = BUILTIN["optimizers"]
 

@@ -14,9 +14,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from poleharness import report, summary_documents
+from poleharness.analysis import report, summary_documents
 from poleharness.errors import HarnessError
-from poleharness.reproduction import Claim, Evidence, Inputs, VERDICTS, evaluate, load_claims, reproduction
+from poleharness.analysis.reproduction import Claim, Evidence, Inputs, VERDICTS, evaluate, load_claims, reproduction
 from poleharness.stats import CONVERGED_FLOOR, deterministic, fingerprint, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -20,8 +20,8 @@ from poleharness.results import (
     SCHEMA_FILES, atomic_write, digest, pointer_tokens, read, restore_nonfinite, schema, seal, validate,
     without_nonfinite, write_document, write_run,
 )
-from poleharness.run import RunSpec, execute
-from poleharness.train import TrainSpec, train
+from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.train import TrainSpec, train
 
 DATA = Path(__file__).parent / "data"
 

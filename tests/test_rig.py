@@ -14,7 +14,7 @@ from poleharness.budget import Budget
 from poleharness.errors import HarnessError
 from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1, TABLE_E1_PRINTED, accelerations
 from poleharness.plugins.rig.rig import E_TO_HARNESS, Rig, closed_loop_eigenvalues, linearised
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 #: Every imperfection off except the symmetric ones (quantisation, delay).
 SYMMETRIC = {"friction_max": 0.0, "noise_theta": 0.0, "noise_theta_dot": 0.0, "noise_x": 0.0, "noise_x_dot": 0.0,

@@ -17,9 +17,9 @@ from poleharness.plant import LEARNER_PHASE
 from poleharness.plugins.rig.physics import TABLE_E1
 from poleharness.plugins.rig.rig import Rig
 from poleharness.plugins.rig.cycle import ABORTS, PHASES
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute, trajectory
+from poleharness.engine.run import RunSpec, execute, trajectory
 
 CMD = ["test"]
 ASE = {"decoder": "864", "force": 0.08}  # table D.3's decoder, the bang-bang torque of section 5.2.1
@@ -176,7 +176,7 @@ def test_trajectory_cli_writes_every_phase_with_measured_and_true_states(cli, tm
 
 
 def test_a_task_file_sets_max_samples(tmp_path):
-    from poleharness.suite import load
+    from poleharness.bench.suite import load
 
     path = tmp_path / "fig58.toml"
     path.write_text('kind = "control"\nplant = "rig"\nlearner = "ase-ace"\nseeds = 1\nmax_samples = 400000\n')

@@ -10,8 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.registry import Entry
-from poleharness.run import RunSpec, execute, setup, stepwise, trajectory
+from poleharness.registry.manager import Entry
+from poleharness.engine.run import RunSpec, execute, setup, stepwise, trajectory
 from poleharness.results import validate
 from poleharness.regulator import linear_trial, linear_trials
 from poleharness.plugins.learners.linear import Linear
@@ -173,7 +173,7 @@ def test_batch_of_linear_trials_equals_one_trial_at_a_time(seed, bang):
 import json  # noqa: E402
 
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner  # noqa: E402
-from poleharness.failure import PluginFailure  # noqa: E402
+from poleharness.registry.failure import PluginFailure  # noqa: E402
 from plant_shapes import LiveBarto, add, shapes_registry  # noqa: E402
 from plugin_factory import install_fake_plugin  # noqa: E402
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from hypothesis import given, settings, strategies as st
 
-from poleharness.styles import BUILTIN, SLOTS, figure_styles, slot, style
+from poleharness.analysis.styles import BUILTIN, SLOTS, figure_styles, slot, style
 
 
 def _look(s) -> tuple[str, str]:

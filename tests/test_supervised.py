@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute, setup
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute, setup
 from poleharness.plugins.learners.supervised import Supervised
 from poleharness.plugins.plants.barto import Barto
 

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.results import read, validate
-from poleharness.train import TrainSpec, prepare, train
+from poleharness.engine.train import TrainSpec, prepare, train
 
 TASKS = ["sin", "abs", "xor", "10encoder", "simpole", "classify", "munro", "errorbars", "direct-inverse"]
 
@@ -172,8 +172,8 @@ def test_malformed_task_files(cli, tmp_path, text, message):
 def test_shipped_task_files_expand(registry):
     from pathlib import Path
 
-    from poleharness.bench import plan
-    from poleharness.suite import discover, load
+    from poleharness.bench.runner import plan
+    from poleharness.bench.suite import discover, load
 
     files = discover(Path(__file__).parent.parent / "tasks" / "training")
     jobs = [job for path in files for job in load(path, 1)]
@@ -190,8 +190,8 @@ def test_shipped_task_files_expand(registry):
 def test_shipped_control_task_files_expand(registry):
     from pathlib import Path
 
-    from poleharness.bench import plan
-    from poleharness.suite import discover, load
+    from poleharness.bench.runner import plan
+    from poleharness.bench.suite import discover, load
 
     files = discover(Path(__file__).parent.parent / "tasks" / "control")
     jobs = [job for path in files for job in load(path)]
@@ -400,13 +400,13 @@ def test_reference_results_are_reproduced(registry):
 @pytest.fixture(scope="module")
 def own_registry():
     """A registry of the built-ins that tests may add entries to (the session's stays as installed)."""
-    from poleharness.registry import Registry
+    from poleharness.registry.manager import Registry
 
     return Registry.load(strict=True)
 
 
 def _add(registry, kind, cls):
-    from poleharness.registry import PluginInfo
+    from poleharness.registry.manager import PluginInfo
 
     if cls.name not in registry.names(kind):
         registry.add(kind, cls, PluginInfo("test-plugin", "test-dist", "9.9", "tests"))

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from poleharness.suite import load
+from poleharness.bench.suite import load
 from test_param_sources import _builtin_parameters
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,10 +13,10 @@ import pytest
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.report import NONFINITE_MARK, report
+from poleharness.analysis.report import NONFINITE_MARK, report
 from poleharness.results import read, restore_nonfinite, slug, write_run
-from poleharness.run import RunSpec, execute
-from poleharness.train import TrainSpec, train
+from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.train import TrainSpec, train
 
 DATA = Path(__file__).parent / "data"
 

@@ -40,7 +40,7 @@ from gymnasium import spaces
 
 from poleharness.errors import HarnessError
 from poleharness.plant import SimulatedPlant, outside
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 
 NAMESPACE = "poleharness"
 #: The success criterion's length: the episodes' time limit as registered.

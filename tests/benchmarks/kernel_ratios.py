@@ -34,7 +34,7 @@ from typing import Any, TextIO
 
 # poleharness first: importing it pins the floating-point environment before numpy loads.
 from poleharness import numerics
-from poleharness.code_hash import code_hash
+from poleharness.bench.code_hash import code_hash
 from poleharness.budget import FlopCounter, dot
 from poleharness.learner import OnlineLearner
 from poleharness.nn import compiled
@@ -54,7 +54,7 @@ from poleharness.plugins.learners.supervised import Supervised
 from poleharness.plugins.optimizers.qp import gradient_flops, quickprop_flops
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lorry import Lorry
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.regulator import Regulator
 
 import numpy as np  # noqa: E402  (after poleharness, as above)

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from poleharness.budget import FlopCounter
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.plugins.learners.anderson_ac import AndersonAC, BartoAnderson
 from poleharness.plugins.learners.anderson_q import AndersonQ
 

@@ -32,7 +32,7 @@ import pytest
 from poleharness.budget import FlopCounter
 from poleharness.decoder import find_box
 from poleharness.plant import outside
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import TINY, AseAce, act_step, learn_step
 from poleharness.plugins.plants.barto import Barto

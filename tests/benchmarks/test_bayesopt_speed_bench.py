@@ -24,8 +24,8 @@ import pytest
 from scipy.optimize import minimize
 
 from poleharness.budget import Budget
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import bayesopt
 
 SEED, TRIALS = 11, 130

@@ -8,9 +8,9 @@ from __future__ import annotations
 import csv
 from pathlib import Path
 
-from poleharness.bench import bench
-from poleharness.registry import Registry
-from poleharness.suite import discover, load
+from poleharness.bench.runner import bench
+from poleharness.registry.manager import Registry
+from poleharness.bench.suite import discover, load
 
 SUITES = Path(__file__).parent.parent.parent / "tasks" / "training"
 

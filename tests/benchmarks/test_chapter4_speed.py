@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from poleharness.budget import FlopCounter
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.plugins.learners.brody import Brody
 from poleharness.plugins.learners.forward_model import ForwardModel
 from poleharness.plugins.plants.barto import Barto

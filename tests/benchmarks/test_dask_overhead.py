@@ -24,10 +24,10 @@ import pytest
 from distributed import LocalCluster
 from distributed.utils import get_mp_context
 
-from poleharness.bench import bench
-from poleharness.dask_executor import DaskExecutors
-from poleharness.registry import Registry
-from poleharness.suite import load
+from poleharness.bench.runner import bench
+from poleharness.bench.dask_executor import DaskExecutors
+from poleharness.registry.manager import Registry
+from poleharness.bench.suite import load
 
 N = 40
 ROUNDS = 3
@@ -41,7 +41,7 @@ TIMES: dict[str, list[tuple[float, float]]] = {}
 def address():
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
         preload = {entry.module for entry in importlib.metadata.entry_points(group="poleharness")}
-        get_mp_context().set_forkserver_preload(["distributed", "poleharness.dask_executor", *sorted(preload)])
+        get_mp_context().set_forkserver_preload(["distributed", "poleharness.bench.dask_executor", *sorted(preload)])
         local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                              dashboard_address=None, silence_logs=logging.CRITICAL)
     try:

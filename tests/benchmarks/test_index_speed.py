@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.index import Index
-from poleharness.leaderboard import boards, gather
+from poleharness.analysis.index import Index
+from poleharness.analysis.leaderboard import boards, gather
 from poleharness.results import read, seal, to_json
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 COUNT = int(os.environ.get("POLEHARNESS_BENCH_DOCUMENTS", "100000"))
 LEARNERS = 20  # entries; seeds = COUNT / LEARNERS, on one board

@@ -26,7 +26,7 @@ from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lorry import Lorry
 from poleharness.plugins.plants.lqr import Lqr
 from poleharness.regulator import linear_trial
-from poleharness.run import linear_goal_trial
+from poleharness.engine.run import linear_goal_trial
 
 GAINS = np.array([-19.0, -7.0, 1.0, 2.0])
 START = (math.radians(1.0), 0.0, 0.0, 0.0)

@@ -5,7 +5,7 @@ Not part of the default run (pyproject ignores tests/benchmarks). Run with
 
     .venv/bin/python -m pytest tests/benchmarks/test_predictor_speed_bench.py -p no:cacheprovider -o addopts=""
 
-Cases (each a fresh run through `poleharness.run.execute`, so the retraining after every trial,
+Cases (each a fresh run through `poleharness.engine.run.execute`, so the retraining after every trial,
 the trials themselves and the harness's loop are included; max_steps 2000 keeps the plant's share
 small):
 - `pred-wd0`: `predictor` with weight_decay=0 (the thesis preset), seed 0, 80 trials;
@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
 from poleharness.nn.network import Network
 from poleharness.plugins.learners.predictor import Predictor, kernels_ready
 from poleharness.plugins.learners.predictor_eb import PredictorEb

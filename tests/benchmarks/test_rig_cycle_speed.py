@@ -21,8 +21,8 @@ import time
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
 
 SAMPLES = 20_000  # learner samples a round (400 s of learning; several thousand s of rig time)
 PARAMS = {"decoder": "864", "force": 0.08}

@@ -6,7 +6,7 @@ Not part of the default run (pyproject ignores tests/benchmarks). Run with
 
 A loopback session (127.0.0.1) of `POLEHARNESS_LINK_SECONDS` seconds (60 by default; e.g. 2 for
 a smoke test) at 50 Hz: `poleharness rig serve` in its own process, in real time, and a run of
-`ase-ace` on the `rig-link` plant through the harness (`poleharness.run.execute`, as
+`ase-ace` on the `rig-link` plant through the harness (`poleharness.engine.run.execute`, as
 `poleharness run` drives it): the rig's bang-bang torque of +-0.08 N m (section 5.2.1) over the
 864-box decoder of table D.3, learning within each 20 ms period (section 5.3.1), the learner
 warmed up before the first trial; trials until the session's time is up (the wall budget,
@@ -26,9 +26,9 @@ import sys
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, execute
+from poleharness.engine.run import RunSpec, execute
 
 SECONDS = float(os.environ.get("POLEHARNESS_LINK_SECONDS", "60"))
 RATE = 50  # samples per second on the rig (section 5.2.1)

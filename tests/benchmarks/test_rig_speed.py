@@ -23,7 +23,7 @@ from poleharness.plugins.learners.ase_ace import AseAce
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.rig.physics import TABLE_E1
 from poleharness.plugins.rig.rig import Rig
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.regulator import linear_trial
 
 RIG_STEPS, BARTO_STEPS, LEARN_STEPS = 30_000, 1_000_000, 100_000

@@ -58,7 +58,7 @@ import numpy as np
 
 from poleharness import hookimpl
 from poleharness.errors import HarnessError, close_matches
-from poleharness.failure import PluginFailure
+from poleharness.registry.failure import PluginFailure
 from poleharness.params import Param
 from poleharness.plant import Plant, Start, TrialAborted
 

@@ -68,7 +68,7 @@ def serve_command(
     with that rig_seed (the other parameters kept); its CATCH runs the rig's own trial cycle
     (section 5.3.1: kick, catch by table E.1, hand-over; park and pause after PARK), in real time
     (or at once with --lockstep). Ctrl-C stops it."""
-    from poleharness.console import err_console, say
+    from poleharness.cli.console import err_console, say
     from poleharness.plugins.rig.protocol import VERSION
     from poleharness.plugins.rig.server import Faults, RigCore, RigServer
     from poleharness.plugins.rig.rig import Rig

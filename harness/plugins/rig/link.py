@@ -39,7 +39,7 @@ reports learning time and total rig time (`learning_s`, `rig_s`) as the `rig` pl
 catch the rig aborts (ABORTED) is an aborted trial with the rig's reason; the learner acts only
 from the hand-over. The client waits `cycle_timeout` for the rig's own phases (a catch, a park). A
 trial whose learner phase is aborted by a fault is parked too, but, as after any aborted trial,
-the run does not count that park's samples (`poleharness.run` asks the cycle for them after a
+the run does not count that park's samples (`poleharness.engine.run` asks the cycle for them after a
 collapse or a trial that lasted `max_steps` only).
 
 A collapse is judged on the measured sample: outside the software bounds (section 5.3.1), or the
@@ -153,7 +153,7 @@ class RigLink(Plant):
         return self._core
 
     def seed(self, sequence: np.random.SeedSequence) -> None:
-        """The run's plant seed (`poleharness.run.setup` calls this once, after construction): the
+        """The run's plant seed (`poleharness.engine.run.setup` calls this once, after construction): the
         simulated rig's `rig_seed` is drawn from it unless the parameter gives one, and the rig
         takes it (SEED, after every HELLO), so a run over `sim:` or `rig serve` is a pure function
         of its seed. HarnessError (one line) if the rig refuses it."""

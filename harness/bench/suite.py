@@ -74,8 +74,8 @@ from typing import Any
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
 from poleharness.params import HIDDEN, MAX_JOBS, STEPS, MAX_SEEDS, Param, verbatim
-from poleharness.run import RunSpec
-from poleharness.train import TrainSpec
+from poleharness.engine.run import RunSpec
+from poleharness.engine.train import TrainSpec
 
 DEFAULT_SEEDS = 5
 #: A task file is a page of settings; anything far larger is not one (and is not read into memory).

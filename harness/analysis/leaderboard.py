@@ -2,7 +2,7 @@
 optimizer per training task, network and flop budget, with the statistics of Agarwal et al. 2021
 ("Deep RL at the edge of the statistical precipice"; the rliable library).
 
-Sources: the run documents below each folder (through `poleharness.index`, read as untrusted
+Sources: the run documents below each folder (through `poleharness.analysis.index`, read as untrusted
 data) and the summary CSVs there (`*summary.csv`: the shipped `results/`, or a bench output's),
 whose rows are resolved through their suite files below `suites` (e.g. the repository's `tasks/`)
 as `report` resolves them; a run met twice (a bench output holds both) counts once.
@@ -40,8 +40,8 @@ from typing import Any
 import numpy as np
 
 from poleharness.errors import HarnessError
-from poleharness.index import CURVE_GRID
-from poleharness.labels import distinct, name_part, settings, unusual
+from poleharness.analysis.index import CURVE_GRID
+from poleharness.analysis.labels import distinct, name_part, settings, unusual
 from poleharness.results import read_summary
 from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, median, wilson_interval
 
@@ -174,8 +174,8 @@ def _is_summary(path: Path) -> str | None:
 def gather(folders: Sequence[Path], suites: Path | None, registry, strict: bool = False,
            note: Callable[[str], None] | None = None) -> list[Run]:
     """Every run of the folders (documents and summary rows; see the module docstring)."""
-    from poleharness.summary_documents import control_documents_from_summary, training_documents_from_summary
-    from poleharness.resultset import load
+    from poleharness.analysis.summary_documents import control_documents_from_summary, training_documents_from_summary
+    from poleharness.analysis.resultset import load
 
     runs: list[Run] = []
     seen: set[str] = set()
@@ -391,7 +391,7 @@ INTRO = (
 
 def markdown(boards: list[Board], sources: Sequence[str], gallery: str | None = None) -> str:
     """`leaderboard.md`; `gallery`, if given, is the link (relative to the page) to the report's
-    gallery of figures (`poleharness.gallery`)."""
+    gallery of figures (`poleharness.analysis.gallery`)."""
     lines = ["# Leaderboard", "", INTRO, "", "Sources: " + ", ".join(f"`{s}`" for s in sources) + ".",
              "The page with the profile figures: [leaderboard.html](leaderboard.html)."]
     if gallery:

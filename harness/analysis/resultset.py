@@ -1,5 +1,5 @@
 """A folder of result documents read as untrusted data (another machine's bench output, a CI
-artefact, a third party's submission), through its index (`poleharness.index`).
+artefact, a third party's submission), through its index (`poleharness.analysis.index`).
 
 Every ``*.json`` below the folder goes through `poleharness.results.read` (size limit, strict JSON,
 schema validation, digest) once, when the index first sees it or sees it changed; nothing in a file
@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.errors import HarnessError
-from poleharness.index import open_index
+from poleharness.analysis.index import open_index
 
 
 @dataclass
 class ResultSet:
-    """The run records of one folder (`poleharness.index.record`) and the notes on what was
+    """The run records of one folder (`poleharness.analysis.index.record`) and the notes on what was
     skipped."""
 
     folder: Path

@@ -3,7 +3,7 @@
 Loading and registering:
 
 - A plugin that fails to import, whose register hook raises, or that registers an entry the
-  guide's checks reject (`poleharness.registration`: a simulated plant without `dt`, a plant
+  guide's checks reject (`poleharness.registry.registration`: a simulated plant without `dt`, a plant
   without a default start, a malformed parameter tuple, a missing method ...) is reported by
   plugin and entry name on one line (through `warn`, stderr by default) and what it broke is
   skipped; everything else keeps working. A note (a plain-Python `step_one`) is one line and
@@ -101,9 +101,9 @@ class Report:
 
 
 def _check(kind: str, singular: str, obj: Any) -> Any:
-    """`poleharness.registration.check`, imported with the first entry registered: it imports the
+    """`poleharness.registry.registration.check`, imported with the first entry registered: it imports the
     core's base classes (and numba), which `poleharness --version` never needs."""
-    from poleharness.registration import check
+    from poleharness.registry.registration import check
 
     return check(kind, singular, obj)
 

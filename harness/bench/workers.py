@@ -1,9 +1,9 @@
 """Where bench's jobs run: in this process (`Inline`), in a pool of spawned worker processes
 (`Pool`) that die with the process that started them, however it ends (`kill -9` included):
 on Linux by PR_SET_PDEATHSIG, elsewhere by a thread in each worker watching its parent's pid;
-or, with `--executor dask`, on an existing Dask cluster (`poleharness.dask_executor`). Every
+or, with `--executor dask`, on an existing Dask cluster (`poleharness.bench.dask_executor`). Every
 executor returns `concurrent.futures.Future`s of (result document, traceback); `Executors`
-makes them for bench (`poleharness.executors` picks one by the command's `--executor`).
+makes them for bench (`poleharness.bench.executors` picks one by the command's `--executor`).
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from typing import Any, Protocol
 from poleharness.errors import HarnessError
 
 from poleharness import numerics
-from poleharness.registry import Registry
-from poleharness.run import RunSpec, execute
-from poleharness.suite import Job
-from poleharness.train import TrainSpec, train
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec, execute
+from poleharness.bench.suite import Job
+from poleharness.engine.train import TrainSpec, train
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 

@@ -1,6 +1,6 @@
 """A plugin's exception, contained: who raised what, as a result document's `error` object.
 
-Control runs (`poleharness.run`) and training runs (`poleharness.train`) both turn an exception
+Control runs (`poleharness.engine.run`) and training runs (`poleharness.engine.train`) both turn an exception
 from a plugin's code into a `PluginFailure` of the kind of entry that raised it, attribute it to
 the entry's plugin through the registry, record it in the document (stop_reason "error") and
 describe it in one line; the CLI exits 1. A `HarnessError` stays the user's error (exit 2).
@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import poleharness
 
 if TYPE_CHECKING:
-    from poleharness.registry import Registry
+    from poleharness.registry.manager import Registry
 
 #: The longest exception message an error record keeps, and a one-line description shows.
 MAX_MESSAGE = 2000

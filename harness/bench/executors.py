@@ -1,5 +1,5 @@
 """Where `bench --executor NAME` runs its jobs, by name: the one table that knows every executor
-(local worker processes, `poleharness.workers`; a Dask cluster, `poleharness.dask_executor`,
+(local worker processes, `poleharness.bench.workers`; a Dask cluster, `poleharness.bench.dask_executor`,
 imported only when chosen, so that a bench without Dask never loads it)."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 
 from poleharness.errors import HarnessError, unknown_name
-from poleharness.registry import Registry
-from poleharness.workers import Executors
+from poleharness.registry.manager import Registry
+from poleharness.bench.workers import Executors
 
 
 def _check_processes(address: str | None) -> None:
@@ -23,7 +23,7 @@ def _processes(address: str | None, registry: Registry) -> Iterator[Executors]:
 
 
 def _check_dask(address: str | None) -> None:
-    from poleharness.dask_executor import parse_address
+    from poleharness.bench.dask_executor import parse_address
 
     if address is None:
         raise HarnessError("--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see docs/dask.md)")
@@ -32,7 +32,7 @@ def _check_dask(address: str | None) -> None:
 
 @contextmanager
 def _dask(address: str | None, registry: Registry) -> Iterator[Executors]:
-    from poleharness.dask_executor import DaskExecutors
+    from poleharness.bench.dask_executor import DaskExecutors
 
     assert address is not None
     with DaskExecutors.connect(address, registry) as found:

@@ -4,7 +4,7 @@ network variant and flop budget, one line per optimizer (the median over seeds, 
 median final errors per task, network and optimizer; for control runs the eq 5.2 trace of
 trial durations per seed (figures 2.3, 2.4, 5.3, 5.5-5.8, 6.5-6.8, drawn as `CONTROL_FIGURES`
 says) and the histogram of durations (figures 2.5, 6.4); and the gallery of them all
-(`poleharness.gallery`: gallery.md and gallery.html, each figure beside the thesis's caption).
+(`poleharness.analysis.gallery`: gallery.md and gallery.html, each figure beside the thesis's caption).
 
 Result documents are untrusted data (`poleharness.results.read`): a file that is not a result
 document is skipped and a rejected one named, each with a one-line note on stderr. No path is
@@ -16,7 +16,7 @@ atomically; temporary files a killed report left in `--out` are removed first. A
 value (null in the document, listed in its `nonfinite`) shows as NONFINITE_MARK in tables and as
 a gap in curves.
 
-The tables also build from bench's summary CSVs alone (`poleharness.summary_documents`,
+The tables also build from bench's summary CSVs alone (`poleharness.analysis.summary_documents`,
 resolving labels through the suite files), so the shipped
 results/training/medians.md and results/control/*-table.md regenerate from the shipped
 summaries without the run documents (tests/test_reproduction.py).
@@ -44,11 +44,11 @@ import numpy as np  # noqa: E402
 
 from poleharness.errors import HarnessError  # noqa: E402
 from poleharness.results import TEMP_SUFFIX, atomic_write, read, read_summary, restore_nonfinite  # noqa: E402
-from poleharness import gallery  # noqa: E402
-from poleharness.gallery import Drawn  # noqa: E402
-from poleharness.summary_documents import float_or_nan  # noqa: E402
-from poleharness.labels import name_part  # noqa: E402
-from poleharness.styles import COLOURS, LINESTYLES, figure_styles  # noqa: E402
+from poleharness.analysis import gallery  # noqa: E402
+from poleharness.analysis.gallery import Drawn  # noqa: E402
+from poleharness.analysis.summary_documents import float_or_nan  # noqa: E402
+from poleharness.analysis.labels import name_part  # noqa: E402
+from poleharness.analysis.styles import COLOURS, LINESTYLES, figure_styles  # noqa: E402
 from poleharness.stats import (  # noqa: E402
     CONVERGED_FLOOR, at_floor, bootstrap_median_ci, converged, deterministic, fingerprint, median, trace,
     trials_or_inf,
@@ -68,10 +68,10 @@ def load_results(results_dir: Path, note: Callable[[str], None] = _note) -> tupl
     """Every training and control result document below `results_dir` (bench's runs/ included),
     with non-finite values restored; other JSON files are skipped and rejected ones named, each
     with one `note`. Which files are run documents comes from the folder's index
-    (`poleharness.index`); the figures need the per-trial rows and curves the index does not keep,
+    (`poleharness.analysis.index`); the figures need the per-trial rows and curves the index does not keep,
     so each run document is read whole: while the index is brought up to date for the files it
     had not seen, and here for the others — each once."""
-    from poleharness.index import Index
+    from poleharness.analysis.index import Index
 
     if not results_dir.is_dir():
         raise HarnessError(f"no such results folder: {results_dir}")
@@ -169,7 +169,7 @@ def _cell(text: str) -> str:
 
 def report(results_dir: Path, out: Path, note: Callable[[str], None] = _note) -> list[Path]:
     """Every figure the results in `results_dir` call for, and the gallery of them
-    (`poleharness.gallery`: gallery.md, gallery.html); returns the files written. A folder
+    (`poleharness.analysis.gallery`: gallery.md, gallery.html); returns the files written. A folder
     holding the chapter-4 summaries (`CHAPTER4_SUMMARIES`, e.g. results/control) also gets
     chapter4-table.md, built from them alone (`chapter4_table`; with no run documents it is the
     whole report, without a gallery)."""

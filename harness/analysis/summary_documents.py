@@ -18,7 +18,7 @@ def _suite_jobs(suites: Path | None, suite: str, cache: dict) -> list | None:
     if suites is None:
         return None
     if suite not in cache:
-        from poleharness.suite import load
+        from poleharness.bench.suite import load
 
         found = sorted(suites.rglob(f"{suite}.toml")) if suites.is_dir() else []
         cache[suite] = load(found[0]) if found else None

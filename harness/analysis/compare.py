@@ -49,8 +49,8 @@ from typing import Any
 import numpy as np
 
 from poleharness.errors import HarnessError
-from poleharness.labels import distinct, settings
-from poleharness.resultset import ResultSet, load
+from poleharness.analysis.labels import distinct, settings
+from poleharness.analysis.resultset import ResultSet, load
 from poleharness.stats import (
     OneSided, at_floor, bootstrap_ratio_ci, fisher_rates, logrank_trials, median, median_ratio,
 )

@@ -50,11 +50,11 @@ from poleharness.nn.losses import LOSSES
 from poleharness.optimizer import Optimizer
 from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
-from poleharness.registry import KINDS, Entry, PluginInfo, Registry
+from poleharness.registry.manager import KINDS, Entry, PluginInfo, Registry
 from poleharness.results import validate
-from poleharness.run import RunSpec, Setup, execute, stepwise
+from poleharness.engine.run import RunSpec, Setup, execute, stepwise
 from poleharness.task import TrainingTask
-from poleharness.train import TrainSpec, prepare, train
+from poleharness.engine.train import TrainSpec, prepare, train
 
 #: The entry each kind is run with.
 PARTNERS = {"plants": "linear", "learners": "barto", "optimizers": "sin", "tasks": "gd", "decoders": "q-boxes"}
@@ -69,7 +69,7 @@ DIVERGING_STATE = (0.0, 1e200, 0.0, 0.0)
 #: Objective evaluations before the poisoned objective of `nonfinite` returns NaN.
 POISON_AFTER = 3
 #: Who the checker's own scratch entries (the diverging partner) come from.
-CHECKER = PluginInfo("check", "poleharness", poleharness.__version__, "poleharness.conformance")
+CHECKER = PluginInfo("check", "poleharness", poleharness.__version__, "poleharness.checks.conformance")
 
 STATUS_OK, STATUS_FAILED, STATUS_SKIPPED = "ok", "FAILED", "skipped"
 
@@ -294,7 +294,7 @@ class Subject:
 
 
 class ControlSubject(Subject):
-    """Plants, learners and decoders: checked through control runs (`poleharness.run.execute`)."""
+    """Plants, learners and decoders: checked through control runs (`poleharness.engine.run.execute`)."""
 
     plant: str
     learner: str
@@ -688,7 +688,7 @@ class PoisonedObjective:
 
 
 class TrainingSubject(Subject):
-    """Optimizers and tasks: checked through training runs (`poleharness.train.train`)."""
+    """Optimizers and tasks: checked through training runs (`poleharness.engine.train.train`)."""
 
     task: str
     optimizer: str

@@ -23,15 +23,15 @@ from rich.text import Text
 
 import poleharness
 from poleharness.budget import Budget
-from poleharness.console import err_console, out_console, say
+from poleharness.cli.console import err_console, out_console, say
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.preset import declared
-from poleharness.registry import DISABLE_ENV, KINDS, STRICT_ENV, Registry, commands, disabled_from_env
-from poleharness.failure import PluginFailure, describe
+from poleharness.registry.manager import DISABLE_ENV, KINDS, STRICT_ENV, Registry, commands, disabled_from_env
+from poleharness.registry.failure import PluginFailure, describe
 
 if TYPE_CHECKING:
-    from poleharness.run import RunSpec
+    from poleharness.engine.run import RunSpec
 
 # The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
 # them, so that `poleharness --version` and `--help` start in a fraction of the time.
@@ -222,7 +222,7 @@ def _status(row: dict[str, Any]) -> str:
 
 def _spec(plant: str, learner: str, seed: int, start: Optional[str], budget: Budget,
           params: list[str], plant_params: list[str], preset: Optional[str] = None) -> RunSpec:
-    from poleharness.run import RunSpec
+    from poleharness.engine.run import RunSpec
 
     return RunSpec(
         plant=plant, learner=learner, budget=budget, seed=seed, start=start,
@@ -264,7 +264,7 @@ def run_command(
     still written, naming the plugin), as a live link lost for good does with stop_reason "link";
     the other seeds run, and the command exits 1."""
     from poleharness.results import ensure_out_dir, write_run
-    from poleharness.run import execute, setup
+    from poleharness.engine.run import execute, setup
 
     check_options(runs=runs, max_steps=max_steps)
     registry = _registry()
@@ -393,7 +393,7 @@ def trajectory_command(
     proposed regulator, held fixed (run step by step, the same trial a run's first trial is)."""
     from poleharness.results import atomic_write, csv_text, ensure_out_dir
     from poleharness.plant import LEARNER_PHASE
-    from poleharness.run import trajectory
+    from poleharness.engine.run import trajectory
 
     check_options(steps=steps)
     if out.is_dir():
@@ -438,7 +438,7 @@ def train_command(
     A run whose optimizer or task raised is written with stop reason "error" (one line on stderr
     names the plugin); the other seeds still run, and the command then exits 1."""
     from poleharness.results import ensure_out_dir, write_run
-    from poleharness.train import TrainSpec, prepare, train
+    from poleharness.engine.train import TrainSpec, prepare, train
 
     check_options(runs=runs, hidden=hidden, max_flops=max_flops)
     registry = _registry()
@@ -529,10 +529,10 @@ def bench_command(
     """Run suites of training and control runs; resumable (finished runs are not redone, failed
     ones are retried) and shareable (bench processes on one --out compute each run once).
     Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1)."""
-    from poleharness.bench import plan, run_planned
+    from poleharness.bench.runner import plan, run_planned
     from poleharness.results import ensure_out_dir
-    from poleharness.suite import discover, load
-    from poleharness.executors import check_executor, executors
+    from poleharness.bench.suite import discover, load
+    from poleharness.bench.executors import check_executor, executors
 
     if seeds is not None and seeds < 1:
         raise HarnessError(f"--seeds must be positive, got {seeds}")
@@ -578,7 +578,7 @@ def report_command(
     figures 3.9-3.22) and flops against CPU seconds (figure 3.6); or, with --reproduction, write
     REPRODUCTION.md from the results' summaries."""
     if reproduction:
-        from poleharness.reproduction import reproduction as write_reproduction
+        from poleharness.analysis.reproduction import reproduction as write_reproduction
 
         if not results_dir.is_dir():
             raise HarnessError(f"no such results folder: {results_dir}")
@@ -595,7 +595,7 @@ def report_command(
         return
     if out is None:
         raise HarnessError("report needs --out FOLDER for the figures (or --reproduction)")
-    from poleharness.report import report
+    from poleharness.analysis.report import report
 
     with _new_out_dir(out):
         written = report(results_dir, out)
@@ -629,7 +629,7 @@ def compare_command(
     for control cells from one-sided Fisher exact and log-rank tests (trials censored at the
     budget), for training cells from the interval. Result files are read as untrusted data; a
     rejected one is named and skipped."""
-    from poleharness.compare import compare
+    from poleharness.analysis.compare import compare
     from poleharness.results import atomic_write
 
     notes = (lambda m: say(err_console, f"poleharness compare: {m}")) if not as_json else None
@@ -650,7 +650,7 @@ def compare_command(
 
 
 def _print_comparison(result: Any) -> None:
-    from poleharness.compare import COLUMNS
+    from poleharness.analysis.compare import COLUMNS
 
     table = Table(*COLUMNS)
     for row in result.rows():
@@ -678,8 +678,8 @@ def leaderboard_command(
     """Rank every learner (per plant, start and success criterion) and every optimizer (per task,
     network and flop budget) found in the folders: success rate, median and interquartile mean
     with bootstrap intervals, and performance profiles; Markdown, JSON and a static HTML page."""
-    from poleharness.leaderboard import boards, gather
-    from poleharness.leaderboard_figures import write
+    from poleharness.analysis.leaderboard import boards, gather
+    from poleharness.analysis.leaderboard_figures import write
 
     for folder in folders:
         if not folder.is_dir():
@@ -733,7 +733,7 @@ def _disabled_in(argv: list[str]) -> list[str]:
 
 
 def _mount_commands(argv: list[str]) -> None:
-    """Mount the sub-commands plugins add (`poleharness.registry.commands`), afresh for each
+    """Mount the sub-commands plugins add (`poleharness.registry.manager.commands`), afresh for each
     command line: e.g. `rig` from the built-in rig plugin, absent under --disable-plugin rig."""
     del app.registered_groups[_BUILT_IN_GROUPS:]
     for name, sub in commands(disabled_from_env() + _disabled_in(argv)):
@@ -755,7 +755,7 @@ def check_derivatives_command(
     import numpy as np
 
     from poleharness.nn.derivatives import check
-    from poleharness.train import TrainSpec, prepare
+    from poleharness.engine.train import TrainSpec, prepare
 
     check_options(hidden=hidden)
     registry = _registry()
@@ -785,7 +785,7 @@ def check_plugin_command(
     """Conformance checks of a plugin's entries (docs/plugins.md): small bounded runs with a default
     partner check determinism, compiled against step-by-step paths, flop charging and budgets,
     non-finite values and parameter validation; exits 1 when a check fails."""
-    from poleharness.conformance import STATUS_FAILED, check_entries, select
+    from poleharness.checks.conformance import STATUS_FAILED, check_entries, select
 
     registry = _registry()
     entries = select(registry, dist_or_entry)
@@ -820,7 +820,7 @@ def check_reference_command(
 ) -> None:
     """Run the reference runs and check that this machine reproduces them to the last bit (trials,
     steps, flops, metrics): it must wherever `poleharness numerics` says pinned; exits 1 when a run differs."""
-    from poleharness.reference import SHIPPED, check, rewrite as rewrite_file
+    from poleharness.checks.reference import SHIPPED, check, rewrite as rewrite_file
 
     path = file if file is not None else SHIPPED
     registry = _registry()

@@ -1,5 +1,5 @@
 """The leaderboard's pages as files: each board's performance profile drawn (matplotlib, here
-only) beside leaderboard.md, leaderboard.json and leaderboard.html (`poleharness.leaderboard`
+only) beside leaderboard.md, leaderboard.json and leaderboard.html (`poleharness.analysis.leaderboard`
 ranks and formats them)."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from poleharness.errors import HarnessError
-from poleharness.leaderboard import Board, html_page, markdown, to_dict
+from poleharness.analysis.leaderboard import Board, html_page, markdown, to_dict
 from poleharness.results import atomic_write
 
 
@@ -21,7 +21,7 @@ def figure(board: Board) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from poleharness.styles import COLOURS, figure_styles
+    from poleharness.analysis.styles import COLOURS, figure_styles
 
     styles = figure_styles([(e.label, e.name) for e in board.entries],
                            "learners" if board.kind == "control" else "optimizers")

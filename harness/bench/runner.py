@@ -6,7 +6,7 @@ What a bench folder `OUT` holds:
   what defines the run). Suites that share a run share its result.
 - `runs/<stem>.failed`: the record of a job that failed (its error, traceback, when, which
   process) — not a result document, so no reader takes it for one; removed once the job succeeds.
-- `claims/<run id>.claim`: the runs being computed right now (see `poleharness.claims`), so two
+- `claims/<run id>.claim`: the runs being computed right now (see `poleharness.bench.claims`), so two
   bench processes on one `OUT` compute each run once: a run another live process has claimed is
   waited for, then its result is used.
 - `summaries/<suite>.csv` (training), `<suite>.control.csv` (control) and `<suite>.failures.csv`,
@@ -25,10 +25,10 @@ Containment. A job whose run raises, ends with stop_reason "error" or takes its 
 down is recorded as failed; every other job still runs and is written. A run that stopped because
 its live link was lost for good (stop_reason "link") is written, its trials kept, and recorded as
 failed too: it did not finish, and a resume runs it again. Worker processes die
-with the bench process, however it ends (see `poleharness.workers`).
+with the bench process, however it ends (see `poleharness.bench.workers`).
 
-Where jobs run is the executor's business (`poleharness.workers.Executors`: local processes, or
-a Dask cluster, `poleharness.dask_executor`); whichever it is, only this process writes files.
+Where jobs run is the executor's business (`poleharness.bench.workers.Executors`: local processes, or
+a Dask cluster, `poleharness.bench.dask_executor`); whichever it is, only this process writes files.
 """
 
 from __future__ import annotations
@@ -49,18 +49,18 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-from poleharness.claims import HOST, Claims, Owner, locked
-from poleharness.code_hash import code_hash
+from poleharness.bench.claims import HOST, Claims, Owner, locked
+from poleharness.bench.code_hash import code_hash
 from poleharness.errors import HarnessError
-from poleharness.failure import PluginFailure
-from poleharness.registry import Registry
+from poleharness.registry.failure import PluginFailure
+from poleharness.registry.manager import Registry
 from poleharness import numerics
 from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
-from poleharness.suite import Job
-from poleharness.run import Setup, setup, spec_id
-from poleharness.run import identity as run_identity
-from poleharness.train import TrainSpec, identity, prepare, run_id
-from poleharness.workers import Executor, ExecutorLost, Executors
+from poleharness.bench.suite import Job
+from poleharness.engine.run import Setup, setup, spec_id
+from poleharness.engine.run import identity as run_identity
+from poleharness.engine.train import TrainSpec, identity, prepare, run_id
+from poleharness.bench.workers import Executor, ExecutorLost, Executors
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
                   "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")

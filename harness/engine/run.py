@@ -67,13 +67,13 @@ import poleharness
 from poleharness import preset
 from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
-from poleharness.failure import PluginFailure
+from poleharness.registry.failure import PluginFailure
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.numerics import fingerprint
 from poleharness.plant import (LEARNER_PHASE, CycleStart, Plant, PlantSession, SessionLost, SimulatedPlant, TrialAborted,
                                TrialCycle, outside)
 from poleharness.decoder import Decoder
-from poleharness.registry import PluginInfo, Registry
+from poleharness.registry.manager import PluginInfo, Registry
 from poleharness.regulator import Fixed, linear_force
 
 #: The provider recorded for what a task file defines (its decoders).

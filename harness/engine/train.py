@@ -33,12 +33,12 @@ import numpy as np
 import poleharness
 from poleharness.budget import BudgetViolation, FlopCounter
 from poleharness.errors import HarnessError
-from poleharness.failure import PluginFailure
+from poleharness.registry.failure import PluginFailure
 from poleharness import preset
 from poleharness.numerics import fingerprint
 from poleharness.optimizer import Progress
-from poleharness.registry import Registry
-from poleharness.run import spec_id
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import spec_id
 
 _KIND = {"optimizers": "optimizer", "tasks": "task"}
 T = TypeVar("T")

@@ -5,11 +5,11 @@ What travels: each job as its plain spec (`RunSpec` or `TrainSpec`: names, param
 budgets), with the command line recorded in its document and the registry's options (strict,
 disabled plugins). On the worker, `run_remote` resolves the spec through the worker's own
 registry (loaded once per worker process, from the plugins installed there) and runs it as a
-local worker would (`poleharness.workers.run_spec`). What comes back: the result document, the
+local worker would (`poleharness.bench.workers.run_spec`). What comes back: the result document, the
 traceback of a plugin's error, and the worker's harness fingerprint. A worker whose harness code
 differs from the client's fails the job (`HarnessMismatch`): its documents would otherwise be
 resumed under the client's fingerprint. Workers write nothing; the client alone writes results,
-atomically, as with local processes (`poleharness.bench`).
+atomically, as with local processes (`poleharness.bench.runner`).
 
 Retries. A job that raises, or whose document ends in an error, is a failed job, as locally, and
 is not retried by Dask (a rerun of bench retries it). A worker lost mid-suite (killed, out of
@@ -36,14 +36,14 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from poleharness import numerics
-from poleharness.claims import HOST
-from poleharness.code_hash import code_hash
+from poleharness.bench.claims import HOST
+from poleharness.bench.code_hash import code_hash
 from poleharness.errors import HarnessError
-from poleharness.registry import Registry
-from poleharness.run import RunSpec
-from poleharness.suite import Job
-from poleharness.train import TrainSpec
-from poleharness.workers import ExecutorLost, Executors, run_spec
+from poleharness.registry.manager import Registry
+from poleharness.engine.run import RunSpec
+from poleharness.bench.suite import Job
+from poleharness.engine.train import TrainSpec
+from poleharness.bench.workers import ExecutorLost, Executors, run_spec
 
 SCHEMES = ("tcp", "tls")
 EXAMPLE = "tcp://127.0.0.1:8786"

@@ -20,14 +20,14 @@ from typing import Any
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
 from poleharness.numerics import fingerprint
-from poleharness.registry import Registry
+from poleharness.registry.manager import Registry
 from poleharness.results import atomic_write, canonical_json, parse
-from poleharness.run import RunSpec, execute
-from poleharness.train import TrainSpec, train
+from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.train import TrainSpec, train
 
 SCHEMA = "poleharness/reference-runs"
 #: The shipped file, beside the results it vouches for.
-SHIPPED = Path(__file__).resolve().parents[1] / "results" / "reference-runs.json"
+SHIPPED = Path(__file__).resolve().parents[2] / "results" / "reference-runs.json"
 #: Metrics that measure the machine's speed, not the run.
 TIMING = frozenset({"wall_s", "cpu_s", "learning_s", "rig_s"})
 #: Files larger than this are not reference files (they are read whole).

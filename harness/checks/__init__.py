@@ -1,0 +1,1 @@
+"""Checks for plugin authors (the conformance checker) and of the shipped reference runs."""

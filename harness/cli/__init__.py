@@ -1,0 +1,1 @@
+"""The command line: the typer app and its commands, and the consoles they print to."""
