@@ -15,7 +15,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional
 
+import click
 import typer
+from typer.core import TyperGroup
 from typer.exceptions import TyperException
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
@@ -27,7 +29,7 @@ from poleharness.cli.console import err_console, out_console, say
 from poleharness.errors import HarnessError, close_matches
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 from poleharness.preset import declared
-from poleharness.registry.manager import DISABLE_ENV, KINDS, STRICT_ENV, Registry, commands, disabled_from_env
+from poleharness.registry.manager import DISABLE_ENV, KINDS, STRICT_ENV, Registry, command_points, disabled_from_env
 from poleharness.registry.failure import PluginFailure, describe
 
 if TYPE_CHECKING:
@@ -36,7 +38,38 @@ if TYPE_CHECKING:
 # The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
 # them, so that `poleharness --version` and `--help` start in a fraction of the time.
 
+class _WithPluginCommands(TyperGroup):
+    """The root command group: its own commands and those plugins add (entry-point group
+    ``poleharness.commands``, a typer app each, e.g. `rig` from the rig plugin), which are looked up
+    only when listed (`--help`) or asked for by name, and left out when their plugin is disabled
+    (--disable-plugin or the environment, as for plugins)."""
+
+    @staticmethod
+    def _points(ctx: click.Context) -> dict:
+        """The plugins' command entry points, scanned once per command line."""
+        if "poleharness.commands" not in ctx.meta:
+            ctx.meta["poleharness.commands"] = command_points(disabled_from_env() + list(ctx.params.get("disable_plugin") or ()))
+        return ctx.meta["poleharness.commands"]
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        own = super().list_commands(ctx)
+        return own + [name for name in self._points(ctx) if name not in own]
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        found = super().get_command(ctx, name)
+        point = None if found is not None else self._points(ctx).get(name)
+        if point is None:
+            return found
+        try:
+            command = typer.main.get_command(point.load())
+        except Exception as exc:  # a third party's import can fail any way at all
+            raise HarnessError(f"command {name!r} ({point.value}) failed to load: {type(exc).__name__}: {exc}") from None
+        command.name = name
+        return command
+
+
 app = typer.Typer(
+    cls=_WithPluginCommands,
     name="poleharness",
     help="Benchmark harness for learning controllers and network optimizers "
     "(the experiments of 'Connectionist Adaptive Control').",
@@ -717,27 +750,7 @@ def _new_out_dir(out: Path) -> Iterator[Path]:
 
 check_app = typer.Typer(help="Checks for plugin authors.", no_args_is_help=True)
 app.add_typer(check_app, name="check")
-_BUILT_IN_GROUPS = len(app.registered_groups)
 
-
-def _disabled_in(argv: list[str]) -> list[str]:
-    """The --disable-plugin values of a command line (before typer parses it, so that a disabled
-    plugin's sub-command is never mounted)."""
-    names = []
-    for i, arg in enumerate(argv):
-        if arg == "--disable-plugin" and i + 1 < len(argv):
-            names.append(argv[i + 1])
-        elif arg.startswith("--disable-plugin="):
-            names.append(arg.split("=", 1)[1])
-    return names
-
-
-def _mount_commands(argv: list[str]) -> None:
-    """Mount the sub-commands plugins add (`poleharness.registry.manager.commands`), afresh for each
-    command line: e.g. `rig` from the built-in rig plugin, absent under --disable-plugin rig."""
-    del app.registered_groups[_BUILT_IN_GROUPS:]
-    for name, sub in commands(disabled_from_env() + _disabled_in(argv)):
-        app.add_typer(sub, name=name)
 
 
 @check_app.command("derivatives")
@@ -874,7 +887,6 @@ def main(argv: Optional[list[str]] = None) -> int:
     """Entry point: runs the app and turns user errors into one line and exit code 2."""
     argv = sys.argv[1:] if argv is None else list(argv)
     _options["argv"] = argv
-    _mount_commands(argv)
     try:
         result = app(args=argv, prog_name="poleharness", standalone_mode=False)
     except HarnessError as exc:

@@ -376,20 +376,12 @@ def names_plugin(name: str, info: PluginInfo) -> bool:
     return info.name == name or _canonical(info.distribution) == _canonical(name)
 
 
-def commands(disable: Iterable[str]) -> list[tuple[str, Any]]:
-    """The sub-commands plugins add (entry-point group ``poleharness.commands``: name -> a typer
-    app), loaded, but those `disable` names (as `names_plugin`); one that fails to load is said in
-    one line and left out."""
+def command_points(disable: Iterable[str]) -> dict[str, EntryPoint]:
+    """The sub-commands plugins add (entry-point group ``poleharness.commands``, each naming a typer
+    app), by name, not loaded; those of a plugin `disable` names (as `names_plugin`) left out."""
     names = list(disable)
-    found = []
-    for point in sorted(entry_points(group=COMMANDS), key=lambda p: p.name):
-        if any(names_plugin(n, _info(point)) for n in names):
-            continue
-        try:
-            found.append((point.name, point.load()))
-        except Exception as exc:  # a third party's import can fail any way at all
-            _stderr(f"command {point.name!r} ({point.value}) failed to load: {type(exc).__name__}: {exc} — skipped")
-    return found
+    points = sorted(entry_points(group=COMMANDS), key=lambda p: p.name)
+    return {p.name: p for p in points if not (names and any(names_plugin(n, _info(p)) for n in names))}
 
 
 def _info(point: EntryPoint) -> PluginInfo:
