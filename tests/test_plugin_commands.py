@@ -18,7 +18,8 @@ def test_the_rig_command_comes_from_the_rig_plugin_and_goes_with_it(cli, monkeyp
     monkeypatch.setenv("POLEHARNESS_DISABLE_PLUGINS", "poleharness:rig")
     assert cli("rig", "serve", "--help").code == 2
     monkeypatch.delenv("POLEHARNESS_DISABLE_PLUGINS")
-    assert cli("rig", "serve", "--help").code == 0  # mounted afresh for each command line
+    served = cli("rig", "serve", "--help")  # looked up afresh for each command line, as a group
+    assert served.code == 0 and "poleharness rig serve [OPTIONS]" in served.out
 
 
 def test_a_command_module_loads_neither_numpy_nor_numba():

@@ -61,7 +61,7 @@ class _WithPluginCommands(TyperGroup):
         if point is None:
             return found
         try:
-            command = typer.main.get_command(point.load())
+            command = typer.main.get_group(point.load())  # a group, as add_typer mounts it
         except Exception as exc:  # a third party's import can fail any way at all
             raise HarnessError(f"command {name!r} ({point.value}) failed to load: {type(exc).__name__}: {exc}") from None
         command.name = name
