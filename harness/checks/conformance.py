@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import copy
 import math
-import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -50,7 +49,7 @@ from poleharness.nn.losses import LOSSES
 from poleharness.optimizer import Optimizer
 from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
-from poleharness.registry.manager import KINDS, Entry, PluginInfo, Registry
+from poleharness.registry.manager import KINDS, Entry, PluginInfo, Registry, canonical
 from poleharness.results import validate
 from poleharness.engine.run import RunSpec, Setup, execute, stepwise
 from poleharness.task import TrainingTask
@@ -103,16 +102,11 @@ class Skipped(Exception):
     """A check does not apply to this entry; the message says why."""
 
 
-def _normal(name: str) -> str:
-    """A distribution name as PEP 503 compares them."""
-    return re.sub(r"[-_.]+", "-", name).lower()
-
-
 def select(registry: Registry, target: str) -> list[Entry]:
     """The entries `target` names: a distribution (all its entries), `KIND:NAME`, an entry name
     (of any kind), or a plugin's entry-point name (all it registers). Unknown: a one-line error."""
     every = [e for kind in KINDS for e in (registry.entries[kind][n] for n in registry.names(kind))]
-    by_dist = [e for e in every if _normal(e.plugin.distribution) == _normal(target)]
+    by_dist = [e for e in every if canonical(e.plugin.distribution) == canonical(target)]
     if by_dist:
         return by_dist
     kind, sep, name = target.partition(":")

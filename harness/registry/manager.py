@@ -117,7 +117,7 @@ def disabled_from_env() -> list[str]:
     return [n for n in re.split(r"[,\s]+", os.environ.get(DISABLE_ENV, "")) if n]
 
 
-def _canonical(distribution: str) -> str:
+def canonical(distribution: str) -> str:
     """A distribution name as packaging compares them (PEP 503): case and -_. runs ignored."""
     return re.sub(r"[-_.]+", "-", distribution).lower()
 
@@ -372,8 +372,8 @@ def names_plugin(name: str, info: PluginInfo) -> bool:
     distribution's (compared as PEP 503 normalises them) or DISTRIBUTION:ENTRY_POINT."""
     dist, sep, point = name.partition(":")
     if sep:
-        return _canonical(info.distribution) == _canonical(dist) and info.name == point
-    return info.name == name or _canonical(info.distribution) == _canonical(name)
+        return canonical(info.distribution) == canonical(dist) and info.name == point
+    return info.name == name or canonical(info.distribution) == canonical(name)
 
 
 def command_points(disable: Iterable[str]) -> dict[str, EntryPoint]:
