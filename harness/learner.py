@@ -94,6 +94,12 @@ class Learner:
         self.params = resolve(self.parameters, overrides, f"learner {self.name!r}")
 
 
+
+def default_start(learner_cls: type[Learner], plant: Any) -> str:
+    """The start a run of `learner_cls` on `plant` (a plant or its class) uses when none is asked
+    for: the learner's own `default_start` where the plant has it, else the plant's."""
+    return learner_cls.default_start if learner_cls.default_start in plant.starts else plant.default_start
+
 class OnlineLearner(Learner):
     """Base of online learners, driven sample by sample."""
 

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.errors import HarnessError
+from poleharness.learner import default_start
 from poleharness.results import read_summary
 
 
@@ -72,9 +73,7 @@ def _setting(registry, spec) -> dict[str, Any]:
     parameters, the start state (the learner's default resolved as `run.setup` does) and the
     budget, as a run document records them."""
     plant_cls, learner_cls = registry.get("plants", spec.plant), registry.get("learners", spec.learner)
-    start = spec.start
-    if start is None:
-        start = learner_cls.default_start if learner_cls.default_start in plant_cls.starts else plant_cls.default_start
+    start = default_start(learner_cls, plant_cls) if spec.start is None else spec.start
     return {"plant_params": {"params": _resolved(registry, "plants", spec.plant, dict(spec.plant_params))},
             "start": {"name": start}, "budget": {**spec.budget.to_dict(), "stop_on_success": spec.stop_on_success}}
 

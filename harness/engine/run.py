@@ -68,7 +68,7 @@ from poleharness import preset
 from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.registry.failure import PluginFailure
-from poleharness.learner import OnlineLearner, PolicySearchLearner
+from poleharness.learner import OnlineLearner, PolicySearchLearner, default_start
 from poleharness.numerics import fingerprint
 from poleharness.plant import (LEARNER_PHASE, CycleStart, Plant, PlantSession, SessionLost, SimulatedPlant, TrialAborted,
                                TrialCycle, outside)
@@ -238,9 +238,7 @@ def setup(spec: RunSpec, registry: Registry) -> Setup:
     learner_cls = registry.get("learners", spec.learner)
     try:
         plant = _construct("plant", plant_cls, **spec.plant_params)
-        start_name = spec.start
-        if start_name is None:
-            start_name = learner_cls.default_start if learner_cls.default_start in plant.starts else plant.default_start
+        start_name = default_start(learner_cls, plant) if spec.start is None else spec.start
         plant.start(start_name)
         start_seq, learner_seq, plant_seq = np.random.SeedSequence(spec.seed).spawn(3)
         seed_plant = getattr(plant, "seed", None)  # a live link's simulated rig (module note)
