@@ -25,7 +25,7 @@ import glob
 import os
 import platform
 import sys
-from collections.abc import Mapping, MutableMapping
+from collections.abc import Iterable, Mapping, MutableMapping
 from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, TextIO
@@ -58,9 +58,10 @@ class Pin:
     opted_out: bool = False
 
 
-def cpu_flags(cpuinfo: str) -> frozenset[str] | None:
-    """The feature flags of the first CPU in /proc/cpuinfo's text, or None if it names none."""
-    for line in cpuinfo.splitlines():
+def cpu_flags(lines: Iterable[str]) -> frozenset[str] | None:
+    """The feature flags of the first CPU in /proc/cpuinfo's lines, or None if they name none
+    (read no further than the first flags line: the file has a block per core)."""
+    for line in lines:
         key, _, value = line.partition(":")
         if key.strip() == "flags":
             return frozenset(value.split())
@@ -103,7 +104,7 @@ def pin(environ: MutableMapping[str, str] = os.environ) -> Pin:
     global _pin
     try:
         with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
-            flags = cpu_flags(f.read())
+            flags = cpu_flags(f)
     except OSError:
         flags = None
     _pin = plan(environ, platform.machine(), flags, "numpy" in sys.modules)

@@ -59,8 +59,8 @@ def test_a_cpu_with_avx2_and_fma_but_not_all_of_v3_gets_only_openblas_pinned():
 
 def test_cpu_flags_reads_the_first_flags_line():
     text = "processor\t: 0\nflags\t\t: fpu avx2 fma\nbugs\t: x\nprocessor\t: 1\nflags\t\t: fpu\n"
-    assert cpu_flags(text) == {"fpu", "avx2", "fma"}
-    assert cpu_flags("processor: 0\n") is None
+    assert cpu_flags(text.splitlines()) == {"fpu", "avx2", "fma"}
+    assert cpu_flags(["processor: 0"]) is None
 
 
 @pytest.mark.parametrize("dispatch, cores, opted_out, pinned, why", [

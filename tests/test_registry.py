@@ -477,3 +477,22 @@ def test_a_recording_view_records_only_its_own_lookups(registry):
     registry.get("decoders", "750")
     assert [e.name for e in view.used] == ["1296"] and registry.used is None
     assert view.provenance(plant="geva")["uses"] == [_builtin("decoders", "1296", "boxes")]
+
+
+def test_a_resolve_entry_hook_that_raises_is_one_line_naming_its_plugin():
+    """A plugin's resolve_entry that fails with its own exception is a HarnessError naming the
+    plugin and the name, not a traceback; one that passes (None) leaves the name unknown."""
+    from dataclasses import replace
+
+    registry = Registry.load(strict=True)
+    info = replace(registry.resolvers[0][1], name="oops", distribution="oops-dist")
+
+    def broken(kind, name):
+        raise ValueError("no such thing")
+
+    registry.resolvers.insert(0, (broken, info))
+    with pytest.raises(HarnessError, match=r"plugin 'oops' \(oops-dist .*\) failed to resolve plant 'gym:X': ValueError: no such thing"):
+        registry.entry("plants", "gym:X")
+    registry.resolvers[0] = (lambda kind, name: None, info)
+    with pytest.raises(HarnessError, match="unknown plant 'nothing-here'"):
+        registry.entry("plants", "nothing-here")

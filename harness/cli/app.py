@@ -35,8 +35,6 @@ from poleharness.registry.failure import PluginFailure, describe
 if TYPE_CHECKING:
     from poleharness.engine.run import RunSpec
 
-# The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
-# them, so that `poleharness --version` and `--help` start in a fraction of the time.
 
 class _WithPluginCommands(TyperGroup):
     """The root command group: its own commands and those plugins add (entry-point group
@@ -68,6 +66,8 @@ class _WithPluginCommands(TyperGroup):
         return command
 
 
+# The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
+# them, so that `poleharness --version` and `--help` start in a fraction of the time.
 app = typer.Typer(
     cls=_WithPluginCommands,
     name="poleharness",

@@ -296,7 +296,13 @@ class Registry:
     def _resolve(self, kind: str, name: str) -> Entry | None:
         """The entry a plugin's `resolve_entry` hook gives for an unregistered name, if one does."""
         for function, info in self.resolvers:
-            obj = function(kind=kind, name=name)
+            try:
+                obj = function(kind=kind, name=name)
+            except HarnessError:
+                raise
+            except Exception as exc:  # a third party's hook can fail any way at all: one line, not a traceback
+                raise HarnessError(f"plugin {info.label()} failed to resolve {_SINGULAR[kind]} {name!r}: "
+                                   f"{type(exc).__name__}: {exc}") from None
             if obj is not None:
                 provider = getattr(obj, "provided_by", None)
                 if provider:
