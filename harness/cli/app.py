@@ -15,7 +15,6 @@ from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Optional
 
-import click
 import typer
 from typer.core import TyperGroup
 from typer.exceptions import TyperException
@@ -33,6 +32,8 @@ from poleharness.registry.manager import DISABLE_ENV, KINDS, STRICT_ENV, Registr
 from poleharness.registry.failure import PluginFailure, describe
 
 if TYPE_CHECKING:
+    from typer._click import Command, Context  # typer's own click, not the click distribution
+
     from poleharness.engine.run import RunSpec
 
 
@@ -43,17 +44,17 @@ class _WithPluginCommands(TyperGroup):
     (--disable-plugin or the environment, as for plugins)."""
 
     @staticmethod
-    def _points(ctx: click.Context) -> dict:
+    def _points(ctx: Context) -> dict:
         """The plugins' command entry points, scanned once per command line."""
         if "poleharness.commands" not in ctx.meta:
             ctx.meta["poleharness.commands"] = command_points(disabled_from_env() + list(ctx.params.get("disable_plugin") or ()))
         return ctx.meta["poleharness.commands"]
 
-    def list_commands(self, ctx: click.Context) -> list[str]:
+    def list_commands(self, ctx: Context) -> list[str]:
         own = super().list_commands(ctx)
         return own + [name for name in self._points(ctx) if name not in own]
 
-    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+    def get_command(self, ctx: Context, name: str) -> Command | None:
         found = super().get_command(ctx, name)
         point = None if found is not None else self._points(ctx).get(name)
         if point is None:
