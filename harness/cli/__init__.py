@@ -1,1 +1,2 @@
-"""The command line: the typer app and its commands, and the consoles they print to."""
+"""The command line: the root group and `main` (app.py), one module per command group, the
+consoles (console.py) and what the commands share (context.py)."""

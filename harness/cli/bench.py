@@ -1,0 +1,67 @@
+"""`bench`: suites of training and control runs from task files, resumable, on processes here or a Dask cluster."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from poleharness.cli.console import err_console, out_console, print_json, progress_bar, say
+from poleharness.cli.context import command_line, load_registry
+from poleharness.errors import HarnessError
+
+
+def bench_command(
+    target: Path = typer.Argument(..., help="A task file (TOML) or a folder of them, e.g. tasks/training."),
+    out: Path = typer.Option(Path("out/bench"), "--out", help="Folder for runs/, summaries/ and summary.csv."),
+    seeds: int | None = typer.Option(None, "--seeds", help="Seeds per configuration, overriding the files' (default "
+                                                           "5)."),
+    jobs: int | None = typer.Option(None, "--jobs", help="Jobs in flight at once: worker processes (default: one per "
+                                       "core), or with --executor dask jobs on the cluster (default: twice its "
+                                       "threads)."),
+    reuse_stale: bool = typer.Option(False, "--reuse-stale", help="Reuse finished runs even when their plugins' "
+                                                                  "versions or the harness's code changed since."),
+    executor: str = typer.Option("processes", "--executor", help="Where the jobs run: 'processes' (worker processes "
+                                 "here) or 'dask' (an existing Dask cluster, --address; see docs/dask.md)."),
+    address: str | None = typer.Option(None, "--address", help="The Dask scheduler for --executor dask, "
+                                                               "tcp://HOST:PORT."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON summary of what was run."),
+) -> None:
+    """Run suites of training and control runs; resumable (finished runs are not redone, failed
+    ones are retried) and shareable (bench processes on one --out compute each run once).
+    Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1)."""
+    from poleharness.bench.executors import check_executor, executors
+    from poleharness.bench.runner import plan, run_planned
+    from poleharness.bench.suite import discover, load
+    from poleharness.results import ensure_out_dir
+
+    if seeds is not None and seeds < 1:
+        raise HarnessError(f"--seeds must be positive, got {seeds}")
+    if jobs is not None and jobs < 1:
+        raise HarnessError(f"--jobs must be positive, got {jobs}")
+    check_executor(executor, address)
+    all_jobs = [job for path in discover(target) for job in load(path, seeds)]
+    registry = load_registry()
+    planned = plan(all_jobs, registry, out)  # every job checked before --out is created
+    # a scheduler is reached before --out is created, too
+    with executors(executor, address, registry) as where, progress_bar() as progress:
+        ensure_out_dir(out)
+        if executor != "processes":
+            say(err_console, f"bench: running on the {where.describe()}")
+        bar = progress.add_task("bench", total=len({p.run_id for p in planned}), status="")
+        notes = {"reused": " (done before)", "other": " (done by another bench)", "failed": " FAILED", "ran": ""}
+
+        def on_done(p, status: str) -> None:
+            progress.update(bar, advance=1, status=f"{p.subject} {p.job.optimizer_label} seed "
+                                                   f"{p.job.spec.seed}{notes[status]}")
+
+        result = run_planned(planned, registry, out, command_line(), jobs, on_done,
+                             lambda m: say(err_console, f"bench: {m}"), reuse_stale, where)
+    for failure in result.failures:
+        say(err_console, f"failed: {failure.line(out)}")
+    if as_json:
+        print_json(result.to_dict(len(all_jobs)))
+    else:
+        say(out_console, result.sentence(len(all_jobs), out))
+    if result.failures:
+        raise typer.Exit(1)
