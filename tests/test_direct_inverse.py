@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from poleharness.registry.manager import Registry
-from poleharness.analysis.report import direct_inverse_figures, training_figures
+from poleharness.analysis.report.training import direct_inverse_figures, training_figures
 from poleharness.engine.train import TrainSpec, train
 from poleharness.plugins.tasks.direct_inverse import DirectInverse, characteristic
 

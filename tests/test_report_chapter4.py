@@ -6,7 +6,8 @@ import csv
 
 import numpy as np
 
-from poleharness.analysis.report import CHAPTER4_SUMMARIES, chapter4_table, report
+from poleharness.analysis.report import report
+from poleharness.analysis.report.chapter4 import CHAPTER4_SUMMARIES, chapter4_table
 from poleharness.stats import bootstrap_median_ci
 
 HEADER = ["suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success", "best_duration_s",

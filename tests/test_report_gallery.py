@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 import poleharness
-from poleharness.analysis import gallery, report
-from poleharness.analysis.report import CONTROL_FIGURES, LEARNING_OFF, TRAINING_FIGURES, thesis_figures
+from poleharness.analysis import gallery
+from poleharness.analysis.report import canvas, control
+from poleharness.analysis.report.catalogue import CONTROL_FIGURES, LEARNING_OFF, TRAINING_FIGURES, thesis_figures
 
 CAPTIONS = Path(poleharness.__file__).with_name("thesis_captions.toml")
 
@@ -32,13 +33,13 @@ def run(learner: str, seed: int, durations: list[float], plant: str = "barto", *
 def captured(monkeypatch):
     """name -> the figure's axes, for every figure control_figures saves."""
     seen = {}
-    save = report._save
+    save = canvas.save
 
     def capture(fig, out, name, *args, **kwargs):
         seen[name] = fig.axes[0]
         return save(fig, out, name, *args, **kwargs)
 
-    monkeypatch.setattr(report, "_save", capture)
+    monkeypatch.setattr(control, "save", capture)
     return seen
 
 
@@ -58,7 +59,7 @@ def test_chapter_5_figures_draw_each_seed_s_trace_against_collapses_on_shared_sc
             run("ase-ace", 1, [0.5, 0.5], "rig", decoder="750"),
             run("ase-ace", 2, [30.0] * 40, "rig", decoder="750"),
             run("ase-ace", 0, [0.2, 900.0], "rig", decoder="1296")]
-    report.control_figures(runs, tmp_path)
+    control.control_figures(runs, tmp_path)
     fig56, fig57 = captured["trace-rig-ase-ace-decoder=750.png"], captured["trace-rig-ase-ace-decoder=1296.png"]
     assert fig56.get_title().startswith("figure 5.6: ase-ace (decoder=750) on rig")
     assert fig57.get_title().startswith("figure 5.7: ")
@@ -81,7 +82,7 @@ def test_figure_6_6_draws_blocks_of_10_and_20_in_one_figure_and_the_preset_apart
     runs += [run("simplex-sa", s, [2.0, 5.0 + s], block=20) for s in range(5, 10)]
     runs += [run("simplex-sa", s, [2.0, 2.0], block=10) for s in range(100, 103)]  # a comparison's held-out seeds
     preset = [dict(run("simplex-sa", s, [1.0, 1.0], block=10), preset="thesis") for s in range(2)]
-    written = report.control_figures(runs + preset, tmp_path)
+    written = control.control_figures(runs + preset, tmp_path)
     traces = sorted(p.name for p in written if p.name.startswith("trace-"))
     assert traces == ["trace-barto-simplex-sa-preset=thesis.png", "trace-barto-simplex-sa.png"]
     ax = captured["trace-barto-simplex-sa.png"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 import matplotlib.colors as mcolors
 import pytest
 
-from poleharness.analysis import report
+from poleharness.analysis.report import canvas, training
 from poleharness.analysis.styles import BUILTIN, style
 from poleharness.engine.train import TrainSpec, train
 
@@ -21,7 +21,7 @@ def documents(registry):
 def _drawn(documents, tmp_path, monkeypatch) -> dict[str, tuple[str, str]]:
     """label -> (colour, line style) of every line of the error figure that training_figures draws."""
     seen: dict[str, tuple[str, str]] = {}
-    save = report._save
+    save = canvas.save
 
     def capture(fig, out, name, *args, **kwargs):
         if name.startswith("error-"):
@@ -29,9 +29,9 @@ def _drawn(documents, tmp_path, monkeypatch) -> dict[str, tuple[str, str]]:
                 seen[line.get_label().rsplit(" (", 1)[0]] = (mcolors.to_hex(line.get_color()), line.get_linestyle())
         return save(fig, out, name, *args, **kwargs)
 
-    monkeypatch.setattr(report, "_save", capture)
+    monkeypatch.setattr(training, "save", capture)
     tmp_path.mkdir(parents=True, exist_ok=True)
-    report.training_figures(documents, tmp_path)
+    training.training_figures(documents, tmp_path)
     return seen
 
 

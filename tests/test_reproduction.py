@@ -14,7 +14,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from poleharness.analysis import report, summary_documents
+from poleharness.analysis import summary_documents
+from poleharness.analysis.report.groups import control_groups, training_panels
+from poleharness.analysis.report.tables import control_table, write_medians
 from poleharness.errors import HarnessError
 from poleharness.analysis.reproduction import Claim, Evidence, Inputs, VERDICTS, evaluate, load_claims, reproduction
 from poleharness.stats import CONVERGED_FLOOR, deterministic, fingerprint, wilson_interval
@@ -52,7 +54,7 @@ def test_every_claim_row_is_filled_for_chapters_2_3_and_6():
 def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
     documents = summary_documents.training_documents_from_summary(RESULTS / "training" / "summary.csv", TASKS / "training",
                                                        registry)
-    written = report.write_medians(report.training_panels(documents), tmp_path)
+    written = write_medians(training_panels(documents), tmp_path)
     assert written.read_bytes() == (RESULTS / "training" / "medians.md").read_bytes()
 
 
@@ -64,7 +66,7 @@ def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
 def test_control_tables_regenerate_from_the_shipped_summaries(tmp_path, registry, summary, table, plant):
     documents = summary_documents.control_documents_from_summary(RESULTS / "control" / summary, TASKS / "control", registry,
                                                       plant=plant)
-    written = report.control_table(report.control_groups(documents), tmp_path).read_text()
+    written = control_table(control_groups(documents), tmp_path).read_text()
     shipped = (RESULTS / "control" / table).read_text()
     if table.endswith("-table.md"):
         assert written == shipped
@@ -85,12 +87,12 @@ def test_write_medians_floor(tmp_path):
     doc = lambda e: {"metrics": {"final_error": e}}
     panels = {("xor", "2-2-1 tanh layered", 1e6): {"a": [doc(1e-32)], "b": [doc(1e-15)], "c": [doc(0.5)],
                                                    "d": [doc(math.nan)]}}
-    rows = report.write_medians(panels, tmp_path).read_text().splitlines()[2:]
+    rows = write_medians(panels, tmp_path).read_text().splitlines()[2:]
     assert rows[0].endswith("| a | 1 | < 1e-12 | 1 |") and rows[1].endswith("| b | 1 | < 1e-12 | 1 |")
     assert rows[2].endswith(f"| c | 1 | 0.5 | \u2265 {0.5 / CONVERGED_FLOOR:.3g} |")
     assert rows[3].endswith("| d | 1 | \u2014 | \u2014 |")
     unfloored = {("sin", "1-5-1 tanh layered", 1e6): {"a": [doc(0.01)], "b": [doc(0.04)]}}
-    rows = report.write_medians(unfloored, tmp_path).read_text().splitlines()[2:]
+    rows = write_medians(unfloored, tmp_path).read_text().splitlines()[2:]
     assert rows[0].endswith("| 0.01 | 1 |") and rows[1].endswith("| 0.04 | 4 |")
 
 
@@ -134,7 +136,7 @@ def test_control_table_reports_a_deterministic_group_as_one_run(tmp_path):
             for s in range(20)]
     docs += [{"plant": {"name": "barto"}, "learner": {"name": "simplex", "params": {}}, "preset": "thesis", "seed": s,
               "metrics": {**same, "trials_to_success": 100 + s, "trials": 100 + s}} for s in range(3)]
-    table = report.control_table(report.control_groups(docs), tmp_path).read_text().splitlines()
+    table = control_table(control_groups(docs), tmp_path).read_text().splitlines()
     assert table[2] == "| barto | simplex | - | 1 (deterministic: 20 seeds identical) | 0/1 | inf | - |"
     assert table[3].startswith("| barto | simplex | preset=thesis | 3 | 3 | 101 |")
 

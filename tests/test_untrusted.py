@@ -13,7 +13,8 @@ import pytest
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.analysis.report import NONFINITE_MARK, report
+from poleharness.analysis.report import report
+from poleharness.analysis.report.tables import NONFINITE_MARK
 from poleharness.results import read, restore_nonfinite, slug, write_run
 from poleharness.engine.run import RunSpec, execute
 from poleharness.engine.train import TrainSpec, train

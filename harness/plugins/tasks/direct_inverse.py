@@ -12,7 +12,7 @@ that produce it, the shape of a plant characteristic with a fold. `points` evenl
 (default 26, u = -2.5, -2.3, ..., 2.5) are the training set; the network is the thesis's 1-5-1
 (the default network: 5 tanh hidden nodes, a linear output).
 
-`extras` records what figure 4.1 draws (`poleharness.analysis.report.direct_inverse_figure`): the
+`extras` records what figure 4.1 draws (`poleharness.analysis.report.training.direct_inverse_figures`): the
 characteristic on a fine grid (`characteristic`), the samples (`samples`), and the network's
 interpolation of the inverse over the sampled outputs' range (`interpolation`); and the control
 error of using the network as the controller: the RMS over that grid of f(net(y)) - y, the
