@@ -19,7 +19,7 @@ TASKS = ["sin", "abs", "xor", "10encoder", "simpole", "classify", "munro", "erro
 
 def test_every_optimizer_on_every_task_stays_within_its_flop_budget(registry):
     for task in TASKS:
-        probe = prepare(TrainSpec(task, "gd", max_flops=1e300), registry)[3]
+        probe = prepare(TrainSpec(task, "gd", max_flops=1e300), registry).objective
         budget = 12 * (probe.f_flops() + probe.grad_flops())
         for optimizer in registry.names("optimizers"):
             doc = train(TrainSpec(task, optimizer, seed=1, max_flops=budget), registry, ["test"])
@@ -66,8 +66,8 @@ def test_classify_defaults_and_variants(registry):
     assert doc["network"]["connectivity"] == "full" and doc["network"]["output"] == "softmax"
     assert doc["task"]["loss"] == "logprob" and doc["task"]["patterns"] == 300
     assert doc["curve"][-1]["training_error"] < doc["curve"][0]["training_error"]
-    assert prepare(TrainSpec("classify", "scg"), registry)[4] == 1e8
-    net = prepare(TrainSpec("sin", "gd", hidden=8, activation="logsig", connectivity="full"), registry)[2]
+    assert prepare(TrainSpec("classify", "scg"), registry).budget == 1e8
+    net = prepare(TrainSpec("sin", "gd", hidden=8, activation="logsig", connectivity="full"), registry).net
     assert (net.n_hidden, net.activation, net.connectivity, net.n_weights) == (8, "logsig", "full", 16 + 9 + 1)
 
 
@@ -476,7 +476,7 @@ def test_budgets_hold_for_any_budget_and_optimizer(own_registry, data):
     for cls in _optimizers():
         _add(own_registry, "optimizers", cls)
     optimizer = data.draw(st.sampled_from(own_registry.names("optimizers")))
-    one = prepare(TrainSpec("xor", "gd", max_flops=1e300), own_registry)[3]
+    one = prepare(TrainSpec("xor", "gd", max_flops=1e300), own_registry).objective
     evaluation = one.f_flops() + one.grad_flops()
     max_flops = data.draw(st.integers(evaluation, 60 * evaluation))
     max_iterations = data.draw(st.one_of(st.none(), st.integers(1, 200)))
@@ -509,7 +509,8 @@ def test_debug_shows_the_traceback_of_a_training_runs_failure(cli, misbehaving):
 def test_every_tasks_evaluations_charge_exactly_their_declared_flops(registry, task):
     """f at a new point charges f_flops, the gradient there then grad_flops, and the Hessian-vector
     product then hvp_flops (munro's finite-difference hvp once charged only its two gradients)."""
-    _task, _opt, net, objective, _budget = prepare(TrainSpec(task, "gd", max_flops=1e12), registry)
+    prepared = prepare(TrainSpec(task, "gd", max_flops=1e12), registry)
+    net, objective = prepared.net, prepared.objective
     rng = np.random.default_rng(0)
     w, v = rng.normal(size=net.n_weights), rng.normal(size=net.n_weights)
     declared = {"f": objective.f_flops(), "grad": objective.grad_flops(), "hvp": objective.hvp_flops()}

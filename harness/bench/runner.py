@@ -57,9 +57,10 @@ from poleharness.registry.manager import Registry
 from poleharness import numerics
 from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
 from poleharness.bench.suite import Job
-from poleharness.engine.run import Setup, setup, spec_id
+from poleharness.engine.envelope import CONTROL_KEYS, TRAINING_KEYS, run_id
+from poleharness.engine.run import Setup, setup
 from poleharness.engine.run import identity as run_identity
-from poleharness.engine.train import TrainSpec, identity, prepare, run_id
+from poleharness.engine.train import TrainSpec, identity, prepare
 from poleharness.bench.workers import Executor, ExecutorLost, Executors
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
@@ -200,14 +201,13 @@ def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
         setup_error = None
         try:
             if training:
-                task, optimizer, net, objective, budget = prepare(spec, registry)
-                rid = run_id(identity(spec, task, optimizer, net, objective, budget))
+                rid = run_id(identity(spec, prepare(spec, registry)), TRAINING_KEYS)
             else:
-                rid = spec_id(run_identity(_checked(spec, registry)))
+                rid = run_id(run_identity(_checked(spec, registry)), CONTROL_KEYS)
         except HarnessError as exc:  # named by its suite and label: a file may hold many configurations
             raise HarnessError(f"suite {job.suite!r}, {job.optimizer_label!r}: {exc}") from None
         except Exception as exc:
-            rid = spec_id({"spec": json.loads(json.dumps(asdict(spec), sort_keys=True, default=str))}, ("spec",))
+            rid = run_id({"spec": json.loads(json.dumps(asdict(spec), sort_keys=True, default=str))}, ("spec",))
             setup_error = (_error(exc), "".join(traceback.format_exception(exc)))
         if training:
             names = {"task": {"name": spec.task}, "optimizer": {"name": spec.optimizer}}

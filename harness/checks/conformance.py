@@ -695,7 +695,7 @@ class TrainingSubject(Subject):
     @cached_property
     def one(self) -> int:
         """Flops of one evaluation of f and its gradient."""
-        objective = prepare(TrainSpec(self.task, self.optimizer, max_flops=1e300), self.registry)[3]
+        objective = prepare(TrainSpec(self.task, self.optimizer, max_flops=1e300), self.registry).objective
         return objective.f_flops() + objective.grad_flops()
 
     def spec(self, **changes: Any) -> TrainSpec:
@@ -726,7 +726,8 @@ class TrainingSubject(Subject):
     @cached_property
     def audit(self) -> tuple[LedgerCounter, AuditedObjective]:
         """A training run as `train` does it, on a ledger counter, through an audited objective."""
-        task, optimizer, net, _objective, budget = prepare(self.spec(), self.registry)
+        prepared = prepare(self.spec(), self.registry)
+        task, optimizer, net, budget = prepared.task, prepared.optimizer, prepared.net, prepared.budget
         ledger = LedgerCounter(budget)
         audited = AuditedObjective(task.objective(net, ledger))
         optimizer.minimize(audited, net.initial_weights(np.random.default_rng(np.random.SeedSequence(0))))
@@ -758,7 +759,8 @@ class OptimizerSubject(TrainingSubject):
         return "iterate()" if cls.iterate is not Optimizer.iterate else "its own minimize()"
 
     def nonfinite(self) -> str:
-        task, optimizer, net, objective, _budget = prepare(self.spec(), self.registry)
+        prepared = prepare(self.spec(), self.registry)
+        optimizer, net, objective = prepared.optimizer, prepared.net, prepared.objective
         result = optimizer.minimize(PoisonedObjective(objective), net.initial_weights(np.random.default_rng(0)))
         if result.stop_reason != "nonfinite" and not math.isfinite(result.f):
             raise Failed(f"an objective turning NaN ended the run {result.stop_reason!r} with f = {result.f}")
@@ -802,7 +804,7 @@ class TaskSubject(TrainingSubject):
         return f"{x.shape[0]} patterns, {x.shape[1]} inputs, {t.shape[1]} outputs, all finite"
 
     def nonfinite(self) -> str:
-        objective = prepare(TrainSpec(self.task, self.optimizer, max_flops=1e300), self.registry)[3]
+        objective = prepare(TrainSpec(self.task, self.optimizer, max_flops=1e300), self.registry).objective
         w = np.full(objective.n_weights, math.nan)
         values = [objective.f(w), objective.f_and_grad(w)[0], objective.training_error(w)]
         if any(math.isfinite(v) for v in values):

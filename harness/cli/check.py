@@ -38,7 +38,8 @@ def check_derivatives_command(
     registry = load_registry()
     spec = TrainSpec(task, "gd", seed, hidden, activation, connectivity,
                      task_params=parse_assignments(task_param, "--task-param"))
-    _task, _opt, net, objective, _budget = prepare(TrainSpec(**{**spec.__dict__, "max_flops": 1e300}), registry)
+    prepared = prepare(TrainSpec(**{**spec.__dict__, "max_flops": 1e300}), registry)
+    net, objective = prepared.net, prepared.objective
     if net.n_weights > MAX_HESSIAN_WEIGHTS:
         raise HarnessError(f"check derivatives forms the full Hessian: at most {MAX_HESSIAN_WEIGHTS:,} weights, and "
                            "the "

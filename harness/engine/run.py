@@ -51,28 +51,25 @@ so far kept.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
+from functools import partial
 from itertools import islice
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numba import njit
 
-import poleharness
 from poleharness import preset
 from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
-from poleharness.registry.failure import PluginFailure
+from poleharness.registry.failure import PluginFailure, contained
 from poleharness.learner import OnlineLearner, PolicySearchLearner, default_start
-from poleharness.numerics import fingerprint
 from poleharness.plant import (LEARNER_PHASE, CycleStart, Plant, PlantSession, SessionLost, SimulatedPlant, TrialAborted,
                                TrialCycle, outside)
 from poleharness.decoder import Decoder
+from poleharness.engine.envelope import CONTROL_KEYS, envelope, run_id, started_at
 from poleharness.registry.manager import PluginInfo, Registry
 from poleharness.regulator import Fixed, linear_force
 
@@ -86,26 +83,9 @@ WALL_CHECK_STEPS = 4096
 _CONTROL = (FlopBudgetExhausted, TrialAborted, PluginFailure, SessionLost)
 
 
-def guarded(kind: str, function: Callable[..., Any], *args: Any) -> Any:
-    """`function(*args)`, an exception from it (other than the loop's control flow) re-raised as a
-    `PluginFailure` of `kind`."""
-    try:
-        return function(*args)
-    except _CONTROL:
-        raise
-    except Exception as exc:
-        raise PluginFailure(kind, exc) from exc
-
-
-def _construct(kind: str, cls: Callable[..., Any], *args: Any, **kwargs: Any) -> Any:
-    """A plugin's class configured (or a plant's `seed` hook called); its user errors
-    (HarnessError) stay user errors."""
-    try:
-        return cls(*args, **kwargs)
-    except HarnessError:
-        raise
-    except Exception as exc:
-        raise PluginFailure(kind, exc) from exc
+#: `guarded(kind, function, *args)`: a plugin's call inside the trial loop, contained
+#: (`poleharness.registry.failure.contained`), the loop's control flow passing through.
+guarded = partial(contained, passes=_CONTROL)
 
 
 def attribute(failure: PluginFailure, spec: "RunSpec", registry: Registry) -> PluginFailure:
@@ -237,16 +217,17 @@ def setup(spec: RunSpec, registry: Registry) -> Setup:
     plant_cls = registry.get("plants", spec.plant)
     learner_cls = registry.get("learners", spec.learner)
     try:
-        plant = _construct("plant", plant_cls, **spec.plant_params)
+        plant = contained("plant", lambda: plant_cls(**spec.plant_params))
         start_name = default_start(learner_cls, plant) if spec.start is None else spec.start
         plant.start(start_name)
         start_seq, learner_seq, plant_seq = np.random.SeedSequence(spec.seed).spawn(3)
         seed_plant = getattr(plant, "seed", None)  # a live link's simulated rig (module note)
         if seed_plant is not None:
-            _construct("plant", seed_plant, plant_seq)
+            contained("plant", seed_plant, plant_seq)
         flops = FlopCounter(spec.budget.max_flops)
-        learner = _construct("learner", learner_cls, plant, np.random.default_rng(learner_seq), flops, registry,
-                             **preset.apply(learner_cls, spec.preset, spec.learner_params, "learner"))
+        params = preset.apply(learner_cls, spec.preset, spec.learner_params, "learner")
+        rng = np.random.default_rng(learner_seq)
+        learner = contained("learner", lambda: learner_cls(plant, rng, flops, registry, **params))
     except PluginFailure as failure:
         raise attribute(failure, spec, registry) from failure.error
     return Setup(spec, plant, learner, start_name, flops, np.random.default_rng(start_seq))
@@ -494,18 +475,12 @@ def warm_up(s: Setup, registry: Registry) -> None:
         guarded("learner", fixed.start_trial, state)
         guarded("learner", _act, fixed, state)
         return
-    copy = _construct("learner", type(s.learner), s.plant, np.random.default_rng(0), FlopCounter(), registry,
-                      **s.learner.params)
+    copy = contained("learner", lambda: type(s.learner)(s.plant, np.random.default_rng(0), FlopCounter(), registry,
+                                                        **s.learner.params))
     guarded("learner", copy.start_trial, state)
     for reward, failed in ((0.0, False), (-1.0, True)):
         guarded("learner", _act, copy, state)
         guarded("learner", copy.learn, reward, state, failed)
-
-
-def spec_id(document: Mapping[str, Any], keys: tuple[str, ...] = ("plant", "learner", "seed", "start", "budget")) -> str:
-    """A run id that is a pure function of what defines the run (merging results by id is safe)."""
-    canon = json.dumps({k: document[k] for k in keys}, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(canon.encode()).hexdigest()[:16]
 
 
 def execute(
@@ -531,7 +506,7 @@ def execute(
     s = prepared if prepared is not None else setup(spec, registry)
     audit = FlopAudit(s.flops)  # the harness's own check after every trial (flops moved other than by charging)
     budget = spec.budget
-    started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    started = started_at()
     t0 = time.perf_counter()
     deadline = t0 + budget.max_wall_s if budget.max_wall_s is not None else float("inf")
     start = s.plant.start(s.start_name)
@@ -626,15 +601,8 @@ def execute(
     wall_s = time.perf_counter() - t0
     defining = identity(s)
     document = {
-        "schema": "poleharness/run",
-        "schema_version": 2,
-        "run_id": spec_id(defining),
-        "started_at": started_at,
-        "command": list(command),
-        "poleharness_version": poleharness.__version__,
-        "plugins": registry.versions(),
-        "provenance": registry.provenance(plant=spec.plant, learner=spec.learner),
-        "numerics": fingerprint(),
+        **envelope("poleharness/run", run_id(defining, CONTROL_KEYS), started, command, registry,
+                   plant=spec.plant, learner=spec.learner),
         **defining,
         "stop_reason": stop_reason,
         "trials": [t.record() for t in trials],

@@ -25,23 +25,22 @@ import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
-from typing import Any, TypeVar
+from typing import Any
 
 import numpy as np
 
-import poleharness
 from poleharness.budget import BudgetViolation, FlopCounter
 from poleharness.errors import HarnessError
-from poleharness.registry.failure import PluginFailure
+from poleharness.nn.network import Network
+from poleharness.nn.objective import Objective
+from poleharness.optimizer import Optimizer
+from poleharness.registry.failure import PluginFailure, contained
+from poleharness.task import TrainingTask
 from poleharness import preset
-from poleharness.numerics import fingerprint
 from poleharness.optimizer import Progress
 from poleharness.registry.manager import Registry
-from poleharness.engine.run import spec_id
+from poleharness.engine.envelope import TRAINING_KEYS, envelope, run_id, started_at
 
-_KIND = {"optimizers": "optimizer", "tasks": "task"}
-T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -64,17 +63,6 @@ class TrainSpec:
     preset: str | None = None
 
 
-def _plugin_call(registry: Registry, kind: str, name: str, call: Callable[[], T]) -> T:
-    """`call()`, with an exception of the plugin's code turned into `PluginFailure` naming it
-    (a `HarnessError` is the user's and passes through)."""
-    try:
-        return call()
-    except HarnessError:
-        raise
-    except Exception as exc:
-        raise PluginFailure(_KIND[kind], exc).attribute(registry, name) from exc
-
-
 def _check_limits(spec: TrainSpec) -> None:
     if isinstance(spec.seed, bool) or not isinstance(spec.seed, int) or spec.seed < 0:
         raise HarnessError(f"--seed must be a non-negative integer, got {spec.seed!r}")
@@ -85,41 +73,54 @@ def _check_limits(spec: TrainSpec) -> None:
         raise HarnessError(f"--max-iterations must be a positive whole number, got {iterations!r}")
 
 
-def prepare(spec: TrainSpec, registry: Registry):
-    """Resolve names, parameters and the network; check the budgets (flops pay for one evaluation)."""
+@dataclass(frozen=True)
+class TrainingSetup:
+    """A training run set up: its task and optimizer configured, the network, the objective that
+    charges the flop budget, and the budget itself."""
+
+    task: TrainingTask
+    optimizer: Optimizer
+    net: Network
+    objective: Objective
+    budget: float
+
+
+def prepare(spec: TrainSpec, registry: Registry) -> TrainingSetup:
+    """Resolve names, parameters and the network; check the budgets (flops pay for one evaluation).
+    An exception of the task's or optimizer's code is a `PluginFailure` naming the entry."""
     _check_limits(spec)
     task_cls, optimizer_cls = registry.get("tasks", spec.task), registry.get("optimizers", spec.optimizer)
-    task = _plugin_call(registry, "tasks", spec.task, lambda: task_cls(**spec.task_params))
     optimizer_params = preset.apply(optimizer_cls, spec.preset, spec.optimizer_params, "optimizer")
-    optimizer = _plugin_call(registry, "optimizers", spec.optimizer, lambda: optimizer_cls(**optimizer_params))
-    net = _plugin_call(registry, "tasks", spec.task, lambda: task.network(spec.hidden, spec.activation, spec.connectivity, spec.output))
-    budget = float(spec.max_flops if spec.max_flops is not None else task.default_max_flops)
-    if not budget > 0:
-        raise HarnessError(f"--max-flops must be positive, got {budget:g}")
-    objective = _plugin_call(registry, "tasks", spec.task, lambda: task.objective(net, FlopCounter(budget)))
+    try:
+        task = contained("task", lambda: task_cls(**spec.task_params))
+        optimizer = contained("optimizer", lambda: optimizer_cls(**optimizer_params))
+        net = contained("task", task.network, spec.hidden, spec.activation, spec.connectivity, spec.output)
+        budget = float(spec.max_flops if spec.max_flops is not None else task.default_max_flops)
+        if not budget > 0:
+            raise HarnessError(f"--max-flops must be positive, got {budget:g}")
+        objective = contained("task", task.objective, net, FlopCounter(budget))
+    except PluginFailure as failure:
+        raise failure.attribute(registry, spec.task if failure.kind == "task" else spec.optimizer) from failure.error
     one = objective.f_flops() + objective.grad_flops()
     if budget < one:
         raise HarnessError(
             f"--max-flops {budget:g} is too small for one evaluation of task {spec.task!r} on a "
             f"{net.n_in}-{net.n_hidden}-{net.n_out} network (f and gradient need {one:,} flops)"
         )
-    return task, optimizer, net, objective, budget
+    return TrainingSetup(task, optimizer, net, objective, budget)
 
 
-def identity(spec: TrainSpec, task, optimizer, net, objective, budget: float) -> dict[str, Any]:
-    """The fields that define a training run; its run id is a hash of them."""
+def identity(spec: TrainSpec, s: TrainingSetup) -> dict[str, Any]:
+    """The fields that define a training run (`TRAINING_KEYS`); its run id is a hash of them."""
     limits = {"max_wall_s": spec.max_wall_s, "max_iterations": spec.max_iterations}
     return {
         "seed": spec.seed,
-        "task": {"name": spec.task, "params": dict(task.params), "patterns": objective.patterns, "loss": task.loss},
-        "network": {**asdict(net), "n_weights": net.n_weights},
-        "optimizer": {"name": spec.optimizer, "params": dict(optimizer.params)},
-        "budget": {"max_flops": budget, **{k: v for k, v in limits.items() if v is not None}},
+        "task": {"name": spec.task, "params": dict(s.task.params), "patterns": s.objective.patterns,
+                 "loss": s.task.loss},
+        "network": {**asdict(s.net), "n_weights": s.net.n_weights},
+        "optimizer": {"name": spec.optimizer, "params": dict(s.optimizer.params)},
+        "budget": {"max_flops": s.budget, **{k: v for k, v in limits.items() if v is not None}},
     }
-
-
-def run_id(defining: dict[str, Any]) -> str:
-    return spec_id(defining, ("task", "network", "optimizer", "seed", "budget"))
 
 
 def train(spec: TrainSpec, registry: Registry, command: list[str],
@@ -128,11 +129,12 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
     failure of the optimizer or the task's extras is recorded in it (stop_reason "error") and
     handed to `on_error` (its `error` the original exception, for a traceback)."""
     registry = registry.recording()  # what the run looks up, for its provenance
-    task, optimizer, net, objective, budget = prepare(spec, registry)
-    defining = identity(spec, task, optimizer, net, objective, budget)
-    rid = run_id(defining)
+    s = prepare(spec, registry)
+    task, optimizer, net, objective = s.task, s.optimizer, s.net, s.objective
+    defining = identity(spec, s)
+    rid = run_id(defining, TRAINING_KEYS)
     w0 = net.initial_weights(np.random.default_rng(np.random.SeedSequence(spec.seed)))
-    started_at = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    started = started_at()
     t0, c0 = time.perf_counter(), time.process_time()
     progress = Progress(objective, w0, spec.max_iterations, spec.max_wall_s)
     failure: PluginFailure | None = None
@@ -159,15 +161,7 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
     if spec.preset is not None:  # how the parameters were chosen; not part of what defines the run
         defining = {**defining, "optimizer": {**defining["optimizer"], "preset": spec.preset}}
     return {
-        "schema": "poleharness/train",
-        "schema_version": 2,
-        "run_id": rid,
-        "started_at": started_at,
-        "command": list(command),
-        "poleharness_version": poleharness.__version__,
-        "plugins": registry.versions(),
-        "provenance": registry.provenance(task=spec.task, optimizer=spec.optimizer),
-        "numerics": fingerprint(),
+        **envelope("poleharness/train", rid, started, command, registry, task=spec.task, optimizer=spec.optimizer),
         **defining,
         "stop_reason": "error" if failure is not None else result.stop_reason,
         **({"error": failure.record} if failure is not None else {}),

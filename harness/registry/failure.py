@@ -8,10 +8,11 @@ describe it in one line; the CLI exits 1. A `HarnessError` stays the user's erro
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import poleharness
+from poleharness.errors import HarnessError
 
 if TYPE_CHECKING:
     from poleharness.registry.manager import Registry
@@ -19,6 +20,7 @@ if TYPE_CHECKING:
 #: The longest exception message an error record keeps, and a one-line description shows.
 MAX_MESSAGE = 2000
 MAX_LINE = 200
+T = TypeVar("T")
 
 
 class PluginFailure(Exception):
@@ -50,6 +52,19 @@ class PluginFailure(Exception):
 
     def __str__(self) -> str:
         return describe(self.record) if self.record else super().__str__()
+
+
+def contained(kind: str, call: Callable[..., T], *args: Any,
+              passes: tuple[type[BaseException], ...] = (HarnessError,)) -> T:
+    """`call(*args)`, an exception of the plugin's code re-raised as a `PluginFailure` of `kind`
+    (its `error` the original); the exceptions of `passes` go through unchanged: by default the
+    user's `HarnessError`, in the trial loop the loop's own control flow."""
+    try:
+        return call(*args)
+    except passes:
+        raise
+    except Exception as exc:
+        raise PluginFailure(kind, exc) from exc
 
 
 def describe(record: Mapping[str, str]) -> str:
