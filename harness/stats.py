@@ -15,6 +15,13 @@ def trials_or_inf(trials_to_success: Sequence[int | None]) -> np.ndarray:
     return np.array([math.inf if t is None else float(t) for t in trials_to_success])
 
 
+def censored_trials(trials_to_success: int | None, max_trials: int) -> float:
+    """A control run's score, lower being better, as `compare` and `leaderboard` rank it: its
+    trials to success; a run that never succeeded scores its trial budget plus one (finite, so a
+    median over seeds exists, and worse than any success within the budget)."""
+    return float(trials_to_success) if trials_to_success is not None else float(max_trials + 1)
+
+
 def median(values: np.ndarray) -> float:
     """The median; infinite unless more than half of the values are finite."""
     return float(np.median(values)) if len(values) else math.inf

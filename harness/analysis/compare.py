@@ -52,7 +52,7 @@ from poleharness.errors import HarnessError
 from poleharness.analysis.labels import distinct, settings
 from poleharness.analysis.resultset import ResultSet, load
 from poleharness.stats import (
-    OneSided, at_floor, bootstrap_ratio_ci, fisher_rates, logrank_trials, median, median_ratio,
+    OneSided, at_floor, bootstrap_ratio_ci, censored_trials, fisher_rates, logrank_trials, median, median_ratio,
 )
 
 VERDICTS = ("better", "worse", "no significant change")
@@ -106,14 +106,10 @@ def labels(cells: list[dict[str, Any]]) -> list[str]:
     return [label_of(c, keys) for c, keys in zip(cells, distinct(plain, plants))]
 
 
-def _control_score(trials_to_success: int | None, max_trials: int) -> float:
-    return float(trials_to_success) if trials_to_success is not None else float(max_trials + 1)
-
-
 def score(document: dict[str, Any]) -> float:
     """A run's score, lower is better (see the module docstring)."""
     if document["schema"] == "poleharness/run":
-        return _control_score(document["metrics"]["trials_to_success"], document["budget"]["max_trials"])
+        return censored_trials(document["metrics"]["trials_to_success"], document["budget"]["max_trials"])
     return at_floor(float(document["metrics"]["final_error"]))
 
 
@@ -133,7 +129,7 @@ class Side:
     def control(cls, seeds: list[int], trials_to_success: list[int | None], max_trials: int) -> Side:
         """A control side from its seeds' trials to success (None: never) under one trial budget."""
         ok = [t is not None for t in trials_to_success]
-        scores = [_control_score(t, max_trials) for t in trials_to_success]
+        scores = [censored_trials(t, max_trials) for t in trials_to_success]
         return cls(seeds, scores, median(np.array(scores)), ok, [min(x, float(max_trials)) for x in scores])
 
     @property

@@ -43,7 +43,7 @@ from poleharness.errors import HarnessError
 from poleharness.analysis.index import CURVE_GRID
 from poleharness.analysis.labels import distinct, name_part, settings, unusual
 from poleharness.results import read_summary
-from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, median, wilson_interval
+from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, censored_trials, median, wilson_interval
 
 #: The training target of a board's profile: this many times its best entry's median final error.
 TARGET_FACTOR = 10.0
@@ -261,8 +261,7 @@ def _file_name(number: int, title: str) -> str:
 
 def _scores(kind: str, runs: list[Run], worst: float) -> list[float]:
     if kind == "control":
-        return [float(r.trials_to_success) if r.trials_to_success is not None else float(r.max_trials + 1)
-                for r in runs]
+        return [censored_trials(r.trials_to_success, r.max_trials) for r in runs]
     return [math.log10(max(r.final_error, CONVERGED_FLOOR)) if math.isfinite(r.final_error) else worst for r in runs]
 
 

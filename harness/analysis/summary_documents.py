@@ -79,14 +79,13 @@ def _setting(registry, spec) -> dict[str, Any]:
 
 
 def _resolved(registry, kind: str, name: str, overrides: dict, preset: str | None = None) -> dict:
-    """An entry's parameters as a run of it resolves them: its defaults, its preset's values,
-    then `overrides`."""
+    """An entry's parameters as a run of it resolves them: its defaults, its preset's values
+    (`poleharness.preset.apply`, as the run's set-up applies them), then `overrides`."""
+    from poleharness import preset as presets
     from poleharness.params import resolve
 
     cls = registry.get(kind, name)
-    presets = getattr(cls, "presets", None) or {}
-    merged = {**(presets.get(preset, {}) if preset else {}), **overrides}
-    return dict(resolve(cls.parameters, merged, f"{kind[:-1]} {name!r}"))
+    return dict(resolve(cls.parameters, presets.apply(cls, preset, overrides, kind[:-1]), f"{kind[:-1]} {name!r}"))
 
 
 def training_documents_from_summary(path: Path, suites: Path, registry) -> list[dict]:
