@@ -109,15 +109,16 @@ def lnsrch(
             next_lam = -slope * lam * lam / (2.0 * (f_trial - f - slope * lam))
         else:
             flops.charge(LNSRCH_CUBIC_FLOPS)
-            next_lam = _cubic_step(f, slope, lam, f_trial, *previous)
+            next_lam = cubic_step(f, slope, lam, f_trial, *previous)
         flops.charge(LNSRCH_LIMIT_FLOPS)
         previous = None if f_trial == math.inf else (lam, f_trial)
         lam = max(min(next_lam, 0.5 * lam), 0.1 * lam)
 
 
-def _cubic_step(f0: float, slope: float, lam: float, f1: float, lam2: float, f2: float) -> float:
+def cubic_step(f0: float, slope: float, lam: float, f1: float, lam2: float, f2: float) -> float:
     """The minimiser of the cubic through f0 and slope at 0, f1 at lam and f2 at lam2 (lam <
-    lam2); 0.5 lam (the cap) where the cubic has no minimum ahead."""
+    lam2); 0.5 lam (the cap) where the cubic has no minimum ahead. Plain arithmetic and math.sqrt
+    only, so that compiled searches (the `predictor` learner's) compile this very function."""
     rhs1, rhs2 = f1 - f0 - slope * lam, f2 - f0 - slope * lam2
     q1, q2 = rhs1 / (lam * lam), rhs2 / (lam2 * lam2)
     a = (q1 - q2) / (lam - lam2)

@@ -19,7 +19,8 @@ from poleharness.nn.network import Network
 from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import predictor_eb
-from poleharness.plugins.learners.predictor import Predictor, _kernels_agree, _training_agrees
+from poleharness.plugins.learners.predictor import Predictor
+from poleharness.plugins.learners.predictor_kernels import TRTRS_CHARS, error_bar_point, passes_agree, training_agrees
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality, PredictorEb
 from poleharness.plugins.optimizers.qp import Quickprop
 from poleharness.plugins.plants.barto import Barto
@@ -27,7 +28,7 @@ from conftest import pinned_numerics
 
 NET = Network(5, 5, 1, "logsig")
 needs_kernels = pytest.mark.skipif(
-    not (_kernels_agree(NET) and predictor_eb._eb_kernels_agree(NET) and _training_agrees(NET)),
+    not (passes_agree(NET) and predictor_eb._eb_kernels_agree(NET) and training_agrees(NET)),
     reason="this machine's numpy/BLAS sums differently from poleharness.nn.compiled: the numpy search runs")
 
 #: (learner, seed, params, trials) -> (last five durations, total flops, digest of every trial's
@@ -174,9 +175,9 @@ def test_a_non_finite_jacobian_is_scipys_error_in_both_searches():
     with pytest.raises(ValueError, match="must not contain infs or NaNs"), np.errstate(invalid="ignore"):
         objective.f_and_grad(p)
     w1, w2, _ = NET.unpack(w)
-    *_, status = predictor_eb._eb_evaluate(
+    *_, status = error_bar_point(
         np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(objective.factor), p, 1e-5,
         0.01, np.inf, 0, np.zeros(10, dtype=np.int64), True, np.empty(5), np.empty(5), np.empty((11, 5)),
         np.empty((11, 5)), np.empty((11, NET.n_weights)), np.empty(11), np.empty(5), np.zeros(2),
-        (np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8), np.zeros(5, dtype=np.int32)))
+        (TRTRS_CHARS, np.zeros(5, dtype=np.int32)))
     assert status == 2

@@ -27,7 +27,8 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.nn.network import Network
-from poleharness.plugins.learners.predictor import Predictor, kernels_ready
+from poleharness.plugins.learners.predictor import Predictor
+from poleharness.plugins.learners.predictor_kernels import kernels_ready
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.plants.barto import Barto
 

@@ -22,9 +22,8 @@ next policy is the one with the greatest predicted quality. Per trial (the algor
    `bfgslnsrch`, as figure 6.8) on the sum-of-squares objective with weight decay
    (`weight_decay`, alpha of eq 3.6; the thesis trains the predictor without it, section 6.3.5).
    The default, 0.1, is tuned by tasks/tuning/predictor-weight-decay.toml on the tuning seeds
-   10000-10009 (results/tuning/predictor-weight-decay.md): with 0, 1e-4 and 1e-3 the predictor
-   balanced 1800 s within 1000 trials on 7, 6 and 8 of 10 seeds, with 1e-2 to 1 on all 10, 0.1
-   fastest (median 111 trials). It also keeps `predictor-eb`'s Hessian positive definite.
+   10000-10009 (results/tuning/predictor-weight-decay.md gives every value's successes and
+   trials). It also keeps `predictor-eb`'s Hessian positive definite.
 
 The predictor: `predictor_hidden` (5) log-sigmoid hidden nodes, one linear output, layered
 connections (6.5: 36 weights for the 5 parameters of the linear regulator), initial weights from
@@ -37,10 +36,11 @@ chosen start policy. What they spent is then charged to the run's counter; a
 `FlopBudgetExhausted` from that charge ends the run (the harness's flops stop). The defaults,
 2e5 and 5e4 flops, pay for about 8 BFGS iterations on 36 patterns and about 150 quickprop
 iterations, so a trial's learning costs at most 2.5e5 flops (besides the regulator's 8 flops a
-step, charged by the harness) and the main job runs well within a minute.
+step, charged by the harness).
 
 Speed, not a choice: with the defaults (`qp` searching q~, `bfgslnsrch` retraining) the whole
-search and the whole retraining each run in one compiled call, `_qp_search` and `_bfgs_train`,
+search and the whole retraining each run in one compiled call (`predictor_kernels`: `quickprop_search`
+and `bfgs_train`),
 which do exactly what `Quickprop.iterate` and `VariableMetric.iterate` (with `lnsrch`) driven by
 `Optimizer.minimize` do on `RegularisedQuality` and on the sum-of-squares `Objective` — the same
 operations in the same order, the same charges refused at the same point — with the network's
@@ -69,23 +69,29 @@ from collections import Counter
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from poleharness import hookimpl
-from poleharness.budget import FlopCounter, axpy, dot, matvec
+from poleharness.budget import FlopCounter, axpy, dot
 from poleharness.errors import HarnessError
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
-from poleharness.nn import compiled
 from poleharness.nn.derivatives import input_derivatives
 from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
 from poleharness.params import MAX_HIDDEN, Param
-from poleharness.preset import THESIS
+from poleharness.plugins.learners.predictor_kernels import (
+    compiled_training,
+    input_derivative_flops,
+    kernels_ready,
+    limit_of,
+    passes_agree,
+    quickprop_search,
+    training_agrees,
+)
 from poleharness.plugins.learners.simplex import initial_simplex
 from poleharness.plugins.optimizers.bfgslnsrch import BfgsLnsrch
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
-from poleharness.plugins.optimizers.variable_metric import bfgs_update_flops
+from poleharness.preset import THESIS
 
 
 class PredictedQuality:
@@ -183,389 +189,6 @@ class RegularisedQuality(PredictedQuality):
             return f, (None if dq is None else self.gamma * p - dq)
 
 
-@njit(cache=True)
-def _qp_evaluate(w1, w2, p, gamma, limit, spent, costs, z, g, best_p, best):
-    """One f_and_grad of `RegularisedQuality` at p, as `PredictedQuality._evaluate` does it: the
-    charges `costs` (forward pass, input derivatives, penalty, comparison) in order, each refused
-    when it would take `spent` past `limit`. Writes the gradient into g and a new best (best[0] its
-    value, best[1] 1 once any) into best and best_p; returns (spent, f, completed)."""
-    if spent + costs[0] > limit:
-        return spent, 0.0, False
-    spent += costs[0]
-    q = compiled.forward_one(w1, w2, p, z)
-    if spent + costs[1] > limit:
-        return spent, 0.0, False
-    spent += costs[1]
-    compiled.forward_one(w1, w2, p, z)  # input_derivatives' own forward pass, as charged
-    compiled.input_derivatives_one(w1, w2, z, g)  # dq/dp, turned into the gradient below
-    if spent + costs[2] > limit:
-        return spent, 0.0, False
-    spent += costs[2]
-    pp = 0.0
-    for i in range(p.size):
-        pp += p[i] * p[i]
-    f = 0.5 * gamma * pp - q
-    for i in range(p.size):
-        g[i] = gamma * p[i] - g[i]
-    if spent + costs[3] > limit:
-        return spent, f, False
-    spent += costs[3]
-    if np.isfinite(f) and (best[1] == 0.0 or f < best[0]):
-        best[0], best[1] = f, 1.0
-        best_p[:] = p
-    return spent, f, True
-
-
-@njit(cache=True)
-def _quickprop_step(g, g_prev, dw, mu):
-    """qp's `quickprop_step` (eq 3.61, Fahlman's growth bound mu) weight by weight, as the numpy
-    expression computes it: np.maximum(step, -bound), then np.minimum(., bound), NaN propagating."""
-    n = g.shape[0]
-    out = np.empty(n)
-    for i in range(n):
-        den = g_prev[i] - g[i]
-        step_i = (g[i] / den if den != 0 else 0.0) * dw[i]
-        growth = mu * dw[i]
-        bound = abs(growth)
-        if den * dw[i] > 0:
-            step_i = growth
-        low = -bound
-        step_i = step_i if (step_i >= low or step_i != step_i) else low
-        step_i = step_i if (step_i <= bound or step_i != step_i) else bound
-        out[i] = step_i
-    return out
-
-
-@njit(cache=True)
-def _qp_search(w1, w2, start, gamma, mu, eta_factor, fahlman, spent, limit, costs, step_flops, qp_flops, term_flops):
-    """The search of `Predictor.propose` with the optimizer `qp` in one compiled call: exactly
-    `Quickprop.iterate` (eqs 3.60-3.61 as harness/plugins/optimizers/qp.py mends them) on
-    `RegularisedQuality`, driven as `Optimizer.minimize` drives it on a counter of budget `limit`
-    (a refused charge ends the search; so does a non-finite value), `spent` flops already spent.
-    Returns the flops spent then, the best value and point evaluated, and whether there was one."""
-    n = start.size
-    z, g = np.empty(w2.size - 1), np.empty(n)
-    best_p, best = start.copy(), np.zeros(2)
-    w = start.copy()
-    spent, f, ok = _qp_evaluate(w1, w2, w, gamma, limit, spent, costs, z, g, best_p, best)
-    if not ok:
-        return spent, best[0], best_p, best[1] == 1.0
-    if spent + step_flops > limit:  # eq 3.17's default step from |g|
-        return spent, best[0], best_p, best[1] == 1.0
-    spent += step_flops
-    gg = 0.0
-    for i in range(n):
-        gg += g[i] * g[i]
-    norm = np.sqrt(gg)
-    step = 0.01 / norm if norm > 0 else 0.01
-    if spent + 1 > limit:
-        return spent, best[0], best_p, best[1] == 1.0
-    spent += 1
-    eta = eta_factor * step
-    g_prev, dw = np.zeros(n), np.zeros(n)
-    while np.isfinite(f):
-        if spent + qp_flops > limit:
-            break
-        spent += qp_flops
-        dw_qp = _quickprop_step(g, g_prev, dw, mu)
-        if spent + term_flops > limit:
-            break
-        spent += term_flops
-        for i in range(n):  # the gradient term of update
-            other = dw[i] if fahlman else g_prev[i]
-            if g[i] * other < 0 or dw[i] == 0:
-                dw_qp[i] = dw_qp[i] - eta * g[i]
-        dw = dw_qp
-        if spent + n > limit:
-            break
-        spent += n
-        w = w + dw
-        g_prev = g.copy()
-        spent, f, ok = _qp_evaluate(w1, w2, w, gamma, limit, spent, costs, z, g, best_p, best)
-        if not ok:
-            break
-    return spent, best[0], best_p, best[1] == 1.0
-
-
-
-@njit(cache=True)
-def _sse_point(w, need_grad, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o, e):
-    """`Objective._point` for the sse objective: reuse the last evaluation when w is the same,
-    charge (costs: f, grad) what is computed anew in one charge, refused past limit. last holds
-    (valid, f, has gradient). Returns (spent, completed)."""
-    fresh = last[0] == 0.0
-    if not fresh:
-        for k in range(w.size):
-            if not last_w[k] == w[k]:
-                fresh = True
-                break
-    cost = (costs[0] if fresh else 0) + (costs[1] if need_grad and (fresh or last[2] == 0.0) else 0)
-    if spent + cost > limit:
-        return spent, False
-    spent += cost
-    if fresh:
-        last_w[:] = w
-        last[1] = compiled.sse_value(last_w, x, t, alpha, z, o, e)
-        last[0], last[2] = 1.0, 0.0
-    if need_grad and last[2] == 0.0:
-        compiled.sse_gradient(last_w, x, alpha, z, e, last_g)
-        last[2] = 1.0
-    return spent, True
-
-
-@njit(cache=True)
-def _bfgs_train(w0, x, t, alpha, spent, limit, costs, stpmx, alf, tolx, eps, lnsrch_costs, vm_costs):
-    """The retraining of `Predictor.tell` with `bfgslnsrch` in one compiled call: exactly
-    `VariableMetric.iterate` (BFGS, lnsrch, first_step newton; harness/plugins/optimizers/variable_metric.py)
-    with `poleharness.linesearch.lnsrch` on the sum-of-squares `Objective`, driven as
-    `Optimizer.minimize` drives it (a refused charge or a non-finite value ends it), the network's
-    passes through numpy's own BLAS (`poleharness.nn.compiled`). Returns (spent, the weights
-    `minimize` returns: the last point it recorded)."""
-    n = w0.size
-    patterns, hidden = x.shape[0], (n - 1) // (x.shape[1] + 2)
-    last_w, last, last_g = np.empty(n), np.zeros(3), np.empty(n)
-    z, o, e = np.empty((patterns, hidden)), np.empty(patterns), np.empty(patterns)
-    recorded = w0.copy()
-    w = w0.copy()
-    spent, ok = _sse_point(w, True, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o, e)
-    if not ok:
-        return spent, recorded
-    f, g = last[1], last_g.copy()
-    if not np.isfinite(f):
-        return spent, recorded
-    recorded = w.copy()
-    if spent + vm_costs[0] > limit:  # lnsrch's stpmax from w0
-        return spent, recorded
-    spent += vm_costs[0]
-    root = np.sqrt(compiled.ddot(w0, w0))
-    stpmax = stpmx * (float(n) if float(n) > root else root)  # Python's max(root, n)
-    B = np.eye(n)
-    identity = True
-    p = np.empty(n)
-    while True:
-        if spent + vm_costs[1] > limit:  # p = -B g
-            return spent, recorded
-        spent += vm_costs[1]
-        compiled.matvec(B, g, p)
-        p = -p
-        # --- lnsrch(objective, w, f, g, p, stpmax, alf, tolx) ---
-        w_new, f_new, g_new = w, f, g
-        if spent + lnsrch_costs[0] > limit:
-            return spent, recorded
-        spent += lnsrch_costs[0]
-        length = np.sqrt(compiled.ddot(p, p))
-        if length > stpmax:
-            if spent + n + 1 > limit:
-                return spent, recorded
-            spent += n + 1
-            p = p * (stpmax / length)
-        if spent + lnsrch_costs[1] > limit:
-            return spent, recorded
-        spent += lnsrch_costs[1]
-        slope = compiled.ddot(g, p)
-        if slope < 0.0:
-            if spent + 5 * n > limit:
-                return spent, recorded
-            spent += 5 * n
-            top = np.max(np.abs(p) / np.maximum(np.abs(w), 1.0))
-            lam_min = tolx / top
-            lam, has_previous, lam2, f2 = 1.0, False, 0.0, 0.0
-            while True:
-                if spent + 6 > limit:
-                    return spent, recorded
-                spent += 6
-                if lam < lam_min:
-                    break
-                if spent + 2 * n > limit:
-                    return spent, recorded
-                spent += 2 * n
-                trial = w + lam * p
-                spent, ok = _sse_point(trial, False, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o, e)
-                if not ok:
-                    return spent, recorded
-                f_trial = last[1]
-                if not np.isfinite(f_trial):
-                    f_trial = np.inf
-                elif f_trial <= f + alf * lam * slope:
-                    spent, ok = _sse_point(trial, True, x, t, alpha, limit, spent, costs, last_w, last, last_g, z, o,
-                                           e)
-                    if not ok:
-                        return spent, recorded
-                    w_new, f_new, g_new = trial, f_trial, last_g.copy()
-                    break
-                if f_trial == np.inf:
-                    next_lam = 0.1 * lam
-                elif not has_previous:
-                    if spent + 8 > limit:
-                        return spent, recorded
-                    spent += 8
-                    next_lam = -slope * lam * lam / (2.0 * (f_trial - f - slope * lam))
-                else:
-                    if spent + 28 > limit:
-                        return spent, recorded
-                    spent += 28
-                    next_lam = _cubic(f, slope, lam, f_trial, lam2, f2)
-                if spent + 4 > limit:
-                    return spent, recorded
-                spent += 4
-                if f_trial == np.inf:
-                    has_previous = False
-                else:
-                    has_previous, lam2, f2 = True, lam, f_trial
-                capped = 0.5 * lam if 0.5 * lam < next_lam else next_lam  # Python's min(next_lam, 0.5 lam)
-                lam = 0.1 * lam if 0.1 * lam > capped else capped  # and max(., 0.1 lam)
-        # --- back in VariableMetric.iterate ---
-        if not f_new < f:
-            if identity:
-                return spent, recorded  # converged
-            B[:] = np.eye(n)
-            identity = True
-        else:
-            if spent + 2 * n > limit:
-                return spent, recorded
-            spent += 2 * n
-            s, d = w_new - w, g_new - g
-            if spent + vm_costs[2] > limit:  # _update: B d, four dots, the test
-                return spent, recorded
-            spent += vm_costs[2]
-            Bd = np.empty(n)
-            compiled.matvec(B, d, Bd)
-            sd, dBd, ss, dd = compiled.ddot(s, d), compiled.ddot(d, Bd), compiled.ddot(s, s), compiled.ddot(d, d)
-            if sd > np.sqrt(eps * ss * dd):
-                if spent + vm_costs[3] > limit:
-                    return spent, recorded
-                spent += vm_costs[3]
-                u = s / sd
-                c = sd + dBd
-                a = c * u - Bd
-                for i in range(n):
-                    for j in range(n):
-                        B[i, j] += a[i] * u[j] - u[i] * Bd[j]
-                identity = False
-            w, f, g = w_new, f_new, g_new
-        if not np.isfinite(f):
-            return spent, recorded
-        recorded = w.copy()
-
-
-@njit(cache=True)
-def _cubic(f0, slope, lam, f1, lam2, f2):
-    """`poleharness.linesearch._cubic_step`, the same operations."""
-    rhs1, rhs2 = f1 - f0 - slope * lam, f2 - f0 - slope * lam2
-    q1, q2 = rhs1 / (lam * lam), rhs2 / (lam2 * lam2)
-    a = (q1 - q2) / (lam - lam2)
-    b = (lam * q2 - lam2 * q1) / (lam - lam2)
-    if a == 0.0:
-        return -slope / (2.0 * b) if b > 0.0 else 0.5 * lam
-    disc = b * b - 3.0 * a * slope
-    if disc < 0.0:
-        return 0.5 * lam
-    if b <= 0.0:
-        return (-b + np.sqrt(disc)) / (3.0 * a)
-    return -slope / (b + np.sqrt(disc))
-
-
-#: The process compiling the kernels into numba's cache (see `kernels_ready`), once started.
-_WARMING: dict[tuple[int, int], Any] = {}
-
-
-def kernels_ready(net: Network) -> bool:
-    """Whether the compiled kernels for `net` can be used without compiling them in this process.
-
-    Compiling them takes numba tens of seconds on a busy machine, longer than a short run (the
-    main job) lasts, so the first learner of a process starts a helper process that compiles
-    them into numba's on-disk cache (`warm_up`) and searches and trains with numpy meanwhile (the
-    same results); once the helper has finished, the kernels load from the cache in a moment (a
-    helper outliving its process finishes filling the cache for the next). In a process that has
-    checked them already (`_kernels_agree`, `_training_agrees`), they are ready at once.
-    """
-    key = (net.n_in, net.n_hidden)
-    if key in _AGREES and key in _TRAINING_AGREES:
-        return True
-    state = _WARMING.get(key)
-    if state is None:
-        import subprocess
-        import sys
-        code = f"from poleharness.plugins.learners import predictor_eb; predictor_eb.warm_up({net.n_in}, {net.n_hidden})"
-        try:
-            state = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        except OSError:
-            state = "failed"
-        _WARMING[key] = state  # left to finish if this process ends first: the next one finds the cache warm
-    if isinstance(state, str):
-        return state == "ready"
-    code = state.poll()
-    if code is None:
-        return False
-    _WARMING[key] = "ready" if code == 0 else "failed"
-    return code == 0
-
-
-#: Architectures (inputs, hidden nodes) for which `poleharness.nn.compiled` was checked against numpy.
-_AGREES: dict[tuple[int, int], bool] = {}
-
-
-def _kernels_agree(net: Network) -> bool:
-    """Whether the compiled passes give numpy's floats for `net` here (`compiled.agrees`, once per
-    process and architecture, on its own generator)."""
-    key = (net.n_in, net.n_hidden)
-    if key not in _AGREES:
-        try:
-            _AGREES[key] = compiled.agrees(net, np.random.default_rng(20261218))
-        except Exception:  # a platform where the kernels do not compile: the numpy search
-            _AGREES[key] = False
-    return _AGREES[key]
-
-
-#: Architectures for which `_bfgs_train` was checked against `bfgslnsrch` on an `Objective`.
-_TRAINING_AGREES: dict[tuple[int, int], bool] = {}
-
-
-def _training_agrees(net: Network, cases: int = 24) -> bool:
-    """Whether `_bfgs_train` gives `bfgslnsrch`'s weights and flops bit for bit for `net` here:
-    random histories (2 to 36 policies), weights, weight decays and budgets."""
-    key = (net.n_in, net.n_hidden)
-    if key in _TRAINING_AGREES:
-        return _TRAINING_AGREES[key]
-    agree = compiled.BLAS is not None and compiled.supported(net)
-    rng = np.random.default_rng(20261220)
-    optimizer = BfgsLnsrch()
-    learner = Predictor.__new__(Predictor)  # only what `train` reads
-    learner.net, learner.train_optimizer, learner._compiled_training = net, optimizer, True
-    try:
-        for case in range(cases if agree else 0):
-            patterns = int(rng.integers(2, net.n_weights + 1))
-            learner.policies = rng.normal(0.0, 1.0, (patterns, net.n_in))
-            learner.log_durations = rng.uniform(0.0, 11.0, patterns)
-            learner.params = {"weight_decay": (0.0, 1e-2, 1e-4)[case % 3]}
-            learner.weights = rng.normal(0.0, (0.2, 1.0, 3.0)[case // 3 % 3], net.n_weights)
-            budget = (2e5, 2e4, float(rng.integers(100, 60000)))[case % 3]
-            results = []
-            for use in (True, False):
-                learner._compiled_training = use
-                counter = FlopCounter(budget)
-                results.append((learner.train(counter).tobytes(), counter.spent))
-            if results[0] != results[1]:
-                agree = False
-                break
-    except Exception:  # a platform where the kernels do not compile or link: the numpy training
-        agree = False
-    _TRAINING_AGREES[key] = agree
-    return agree
-
-
-def _limit(counter: FlopCounter) -> float:
-    """The counter's limit as the compiled searches compare with it (none: infinite)."""
-    return math.inf if counter.limit is None else float(counter.limit)
-
-
-def _input_derivative_flops(net: Network) -> int:
-    """What `input_derivatives` charges for one pattern (its forward pass included)."""
-    counter = FlopCounter()
-    input_derivatives(net, np.zeros(net.n_weights), np.zeros((1, net.n_in)), counter)
-    return counter.spent
-
 
 #: The parameters of the predictor, shared (some replaced) by `predictor-eb`.
 PARAMETERS = REGULATOR_PARAMS + (
@@ -584,13 +207,11 @@ PARAMETERS = REGULATOR_PARAMS + (
                  "exponentially), not its constants"),
     Param("weight_decay", 0.1, "weight decay alpha of the predictor's training objective (eq 3.6; 0: none, "
           "as section 6.3.5 trains it)", low=0.0,
-          source="tuned: for predictor (predictor-eb inherits it) on seeds 10000-10009 by "
-                 "tasks/tuning/predictor-weight-decay.toml (results/tuning/predictor-weight-decay.md; barto, "
-                 "perturbed-barto start, 1800 s, at most 1000 trials; the rule of tasks/tuning/README.md): "
-                 "weight_decay = 0, 1e-4, 1e-3, 1e-2, 0.1, 0.3 and 1 succeeded on 7, 6, 8, 10, 10, 10 and 10 of 10 "
-                 "seeds, median trials to success 226, 194.5, 341.5, 193, 111, 149.5 and 184; disjoint from every "
-                 "reported seed. The thesis trains the predictor without weight decay (section 6.3.5: 0, the "
-                 "thesis's value); the default before this sweep, 1e-2, was tuned on the reported seeds 0-7"),
+          source="tuned: for predictor (predictor-eb inherits it) on seeds 10000-10009, disjoint from every "
+                 "reported seed, by tasks/tuning/predictor-weight-decay.toml (barto, perturbed-barto start, 1800 s, "
+                 "at most 1000 trials; the rule of tasks/tuning/README.md; every value's successes and trials in "
+                 "results/tuning/predictor-weight-decay.md). Section 6.3.5 names no weight decay: preset thesis "
+                 "takes 0"),
     Param("train_optimizer", "bfgslnsrch", "optimizer (by registered name) retraining the predictor after "
           "every trial", kind=str, source="thesis: section 6.5 (figure 6.8: BFGS with lnsrch)"),
     Param("search_optimizer", "qp", "optimizer (by registered name) searching for the policy of greatest "
@@ -673,7 +294,7 @@ class Predictor(PolicySearchLearner):
     def search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
         """The best point the search optimizer evaluates from `start` on the search objective
         (None if no finite one), its flops charged to `counter`. With `qp` searching the regularised
-        quality (the defaults), one compiled call does it (`_qp_search`, the same arithmetic, where
+        quality (the defaults), one compiled call does it (`quickprop_search`, the same arithmetic, where
         this machine's numpy agrees with the compiled passes: `compiled_search`)."""
         if self.compiled_search:
             return self._compiled_search(start, counter)
@@ -690,7 +311,7 @@ class Predictor(PolicySearchLearner):
             if not (type(self.search_optimizer) is Quickprop and type(self).quality is Predictor.quality):
                 self._compiled = False
             elif kernels_ready(self.net):
-                self._compiled = _kernels_agree(self.net)
+                self._compiled = passes_agree(self.net)
             else:
                 return False  # the numpy search until the kernels are compiled (the same results)
         return self._compiled
@@ -698,12 +319,12 @@ class Predictor(PolicySearchLearner):
     def _compiled_search(self, start: np.ndarray, counter: FlopCounter) -> np.ndarray | None:
         q, qp, n = self.params, self.search_optimizer.params, self.n_params
         w1, w2, _ = self.net.unpack(self.weights)
-        costs = np.array([self.net.forward_flops(1), _input_derivative_flops(self.net),
+        costs = np.array([self.net.forward_flops(1), input_derivative_flops(self.net),
                           RegularisedQuality.penalty_flops(n, True), 1], dtype=np.int64)
-        spent, _, best, found = _qp_search(
+        spent, _, best, found, _ = quickprop_search(
             np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.array(start, dtype=np.float64),
-            float(q["gamma"]), float(qp["mu"]), float(qp["eta"]), qp["gradient_term"] == "fahlman", counter.spent,
-            _limit(counter), costs, dot(n) + 2, quickprop_flops(n), gradient_flops(n))
+            float(q["gamma"]), None, float(qp["mu"]), float(qp["eta"]), qp["gradient_term"] == "fahlman",
+            counter.spent, limit_of(counter), costs, dot(n) + 2, quickprop_flops(n), gradient_flops(n))
         counter.charge(int(spent) - counter.spent)
         return best if found else None
 
@@ -728,22 +349,11 @@ class Predictor(PolicySearchLearner):
     def train(self, counter: FlopCounter) -> np.ndarray:
         """The predictor's weights retrained on the history from the current ones by the training
         optimizer, its flops charged to `counter`. With `bfgslnsrch` (the default) on two or more
-        recorded policies, one compiled call does it (`_bfgs_train`, the same arithmetic, where this
+        recorded policies, one compiled call does it (`compiled_training`, the same arithmetic, where this
         machine's numpy agrees: `compiled_training`)."""
         objective = self.training_objective(counter)
         if self.log_durations.size >= 2 and self.compiled_training:
-            b = self.train_optimizer.params
-            n = self.net.n_weights
-            spent, w = _bfgs_train(
-                np.array(self.weights, dtype=np.float64), np.ascontiguousarray(objective.x),
-                np.ascontiguousarray(objective.t[:, 0]),
-                objective.alpha, counter.spent, _limit(counter),
-                np.array([objective.f_flops(), objective.grad_flops()], dtype=np.int64), float(b["stpmx"]),
-                float(b["alf"]), float(b["tolx"]), float(b["eps"]), np.array([dot(n) + 2, dot(n) + 1], dtype=np.int64),
-                np.array([dot(n) + 3, matvec(n, n) + n, matvec(n, n) + 4 * dot(n) + 4, bfgs_update_flops(n)],
-                         dtype=np.int64))
-            counter.charge(int(spent) - counter.spent)
-            return w
+            return compiled_training(objective, self.weights, self.train_optimizer.params, counter)
         return self.train_optimizer.minimize(objective, self.weights).w
 
     @property
@@ -756,7 +366,7 @@ class Predictor(PolicySearchLearner):
                     and type(self).training_objective is Predictor.training_objective):
                 self._compiled_training = False
             elif kernels_ready(self.net):
-                self._compiled_training = _training_agrees(self.net)
+                self._compiled_training = training_agrees(self.net)
             else:
                 return False  # the numpy training until the kernels are compiled (the same results)
         return self._compiled_training

@@ -13,9 +13,9 @@ q' <= 0, below any start the search comes from.)
 
 The Hessian. Eq 3.2 takes H at the misfit minimum, where it is positive definite. The predictor
 is retrained on a flop budget from its previous weights, so it is never exactly at a minimum, and
-there the full Hessian (`poleharness.nn.derivatives.hessian`) is indefinite: measured over runs on
-`barto`, it was positive definite after 0-11% of the retrainings (weight decay 1e-4 to 0.1), and
-`derivatives.error_bars` then gives negative variances. So H is the outer-product (Gauss-Newton)
+there the full Hessian (`poleharness.nn.derivatives.hessian`) is mostly indefinite (on `barto`,
+after most retrainings, at every weight decay from 1e-4 to 0.1), and `derivatives.error_bars` then
+gives negative variances. So H is the outer-product (Gauss-Newton)
 form H = J^T J + alpha I (J = d q / d w at the training policies, `derivatives.jacobian`; alpha the
 training objective's weight decay, `weight_decay`, predictor's tuned default 0.1; beta = 1
 because the sum of squares has unit noise): it is the Hessian of the sum-of-squares misfit without
@@ -29,9 +29,8 @@ Choices (the thesis gives no values):
   standard deviation of 1 log unit then costs 1.5% of the predicted quality, of 10 log units 78%:
   an error bar matters when it is of the size of q itself (log durations up to 11.4). Tuned by
   tasks/tuning/predictor-eb-alpha.toml on the tuning seeds 10000-10009 (1000 trials, weight
-  decay 0.1; results/tuning/predictor-eb-alpha.md): the runs that balanced 1800 s were, for
-  alpha_eb = 0, 0.003, 0.01, 0.03 and 0.1: 1, 8, 7, 10 and 6 of 10 (with 0 the error bars play
-  no part).
+  decay 0.1; results/tuning/predictor-eb-alpha.md gives every value's successes; with 0 the
+  error bars play no part).
 - d sigma^2 / dp by central differences with step h_i = fd_step (1 + |p_i|), all 2n points in
   one batch with p (n = 5 regulator parameters: 11 points). dq/dp is exact
   (`input_derivatives`), so d q'/dp = exp(-alpha_eb sigma^2 / 2) (dq/dp - q alpha_eb / 2
@@ -41,14 +40,15 @@ Choices (the thesis gives no values):
   `predictor`'s quickprop iterations.
 
 Speed, not a choice: as in `predictor`, the default search (`qp`) runs in one compiled call,
-`_eb_search`: the same arithmetic as `ErrorBarQuality` in the same order (the 2n + 1 points'
-hidden layer as OpenBLAS's dgemm sums it, the triangular solves by the same LAPACK dtrtrs, the
-squared norms in numpy einsum's order), the factor formed once per search in numpy before it and
-its flops charged where the numpy search would charge them (at the first evaluation). It is used
-only where it gives `ErrorBarQuality`'s floats bit for bit (checked once per process); a factor
-that cannot be formed (not positive definite, non-finite) hands the search to the numpy objective,
-which raises as before. The retraining is `predictor`'s (compiled `bfgslnsrch`). Same results
-(tests/test_predictor_speed.py), several times less wall time.
+`predictor_kernels.quickprop_search` with the error bars' objective (`error_bar_point`): the same
+arithmetic as `ErrorBarQuality` in the same order (the 2n + 1 points' hidden layer as OpenBLAS's
+dgemm sums it, the triangular solves by the same LAPACK dtrtrs, the squared norms in numpy einsum's
+order), the factor formed once per search in numpy before it and its flops charged where the numpy
+search would charge them (at the first evaluation). It is used only where it gives
+`ErrorBarQuality`'s floats bit for bit (checked once per process); a factor that cannot be formed
+(not positive definite, non-finite) hands the search to the numpy objective, which raises as before.
+The retraining is `predictor`'s (compiled `bfgslnsrch`). Same results
+(tests/test_predictor_speed.py); only the wall time differs.
 
 Flops: once per search J at the training policies (`jacobian`'s count), J^T J (an n x P by
 P x n product), adding alpha (n) and the Cholesky factorisation (n^3 / 3); per evaluation the
@@ -62,27 +62,25 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from llvmlite import binding
-from numba import njit, types
-from numba.extending import get_cython_function_address
 from scipy.linalg.lapack import dtrtrs
 
 from poleharness import hookimpl
 from poleharness.budget import FlopCounter, dot
-from poleharness.nn import compiled
 from poleharness.nn.derivatives import _jacobian_flops, jacobian
 from poleharness.nn.network import Network, matmul
 from poleharness.params import Param
-from poleharness.preset import FOLLOWS_THESIS
-from poleharness.plugins.learners.predictor import (
-    PARAMETERS, PredictedQuality, Predictor, _input_derivative_flops, _kernels_agree, _limit, _quickprop_step,
-    _training_agrees, kernels_ready)
+from poleharness.plugins.learners.predictor import PARAMETERS, PredictedQuality, Predictor
+from poleharness.plugins.learners.predictor_kernels import (
+    TRTRS_CHARS,
+    error_bar_point,
+    input_derivative_flops,
+    kernels_ready,
+    limit_of,
+    passes_agree,
+    quickprop_search,
+)
 from poleharness.plugins.optimizers.qp import Quickprop, gradient_flops, quickprop_flops
-
-#: LAPACK's dtrtrs, the routine `scipy.linalg.lapack.dtrtrs` wraps (scipy's own LAPACK), for the
-#: compiled search: bound by name, so that numba can cache the kernels that call it.
-binding.add_symbol("poleharness_dtrtrs", get_cython_function_address("scipy.linalg.cython_lapack", "dtrtrs"))
-_DTRTRS = types.ExternalFunction("poleharness_dtrtrs", types.void(*([types.voidptr] * 10)))
+from poleharness.preset import FOLLOWS_THESIS
 
 
 class ErrorBarQuality(PredictedQuality):
@@ -149,185 +147,10 @@ class ErrorBarQuality(PredictedQuality):
         return f, scale * (0.5 * self.alpha_eb * q * ds2 - dq)
 
 
-@njit(cache=True)
-def _hidden_many(w1, x, z):
-    """The hidden outputs of the patterns x (P x I) into z, as `Network.forward` computes them:
-    x @ W1^T is a BLAS dgemm (OpenBLAS's kernel fuses each product into the sum, inputs in
-    order), then the bias and the log-sigmoid."""
-    patterns, n_in = x.shape
-    for r in range(patterns):
-        for h in range(z.shape[1]):
-            a = w1[h, 0] * x[r, 0]
-            for i in range(1, n_in):
-                a = compiled.fma(w1[h, i], x[r, i], a)
-            a = a + w1[h, n_in]
-            z[r, h] = 1.0 / (1.0 + np.exp(-a))
-
-
-@njit(cache=True)
-def _squared_norms(z, out):
-    """sum_i z[r, i]^2 for each row r, as numpy's einsum("ij,ij->j") sums a contiguous column
-    (its baseline SIMD loop: two lanes, blocks of four pairs taken last pair first, then the
-    remaining pairs, the lanes added)."""
-    n = z.shape[1]
-    for r in range(z.shape[0]):
-        l0 = l1 = 0.0
-        i = 0
-        while n - i >= 8:
-            for u in (6, 4, 2, 0):
-                l0 = z[r, i + u] * z[r, i + u] + l0
-                l1 = z[r, i + u + 1] * z[r, i + u + 1] + l1
-            i += 8
-        while i < n:
-            l0 = z[r, i] * z[r, i] + l0
-            if i + 1 < n:
-                l1 = z[r, i + 1] * z[r, i + 1] + l1
-            i += 2
-        out[r] = 0.0 + (l0 + l1)
-
-
-@njit(cache=True)
-def _eb_evaluate(w1, w2, factor, p, fd_step, alpha_eb, limit, spent, costs, first, z1, g, x, zx, jac, s2,
-                 best_p, best, lapack):
-    """One f_and_grad of `ErrorBarQuality` at p, as `PredictedQuality._evaluate` and
-    `ErrorBarQuality._penalised` do it, charges (`costs`: forward pass, input derivatives, the
-    shifted points, the factor's two charges on the first evaluation, the Jacobian, the solves,
-    the discount, the chain rule, the comparison) in order, each refused past `limit`. Returns
-    (spent, f, status): status 0 completed, 1 refused, 2 a non-finite Jacobian (scipy's error)."""
-    n, hidden, n_w = p.size, z1.size, factor.shape[0]
-    if spent + costs[0] > limit:
-        return spent, 0.0, 1
-    spent += costs[0]
-    q = compiled.forward_one(w1, w2, p, z1)
-    if spent + costs[1] > limit:
-        return spent, 0.0, 1
-    spent += costs[1]
-    compiled.forward_one(w1, w2, p, z1)  # input_derivatives' own forward pass, as charged
-    compiled.input_derivatives_one(w1, w2, z1, g)  # dq/dp
-    if spent + costs[2] > limit:
-        return spent, 0.0, 1
-    spent += costs[2]
-    h = fd_step * (1.0 + np.abs(p))
-    for r in range(2 * n + 1):  # p, then p + h_i e_i and p - h_i e_i for each i
-        x[r, :] = p
-    for i in range(n):
-        x[1 + i, i] = p[i] + h[i]
-        x[n + 1 + i, i] = p[i] - h[i]
-    if first:  # the factor, formed (by the caller) at the first evaluation
-        for c in (3, 4):
-            if spent + costs[c] > limit:
-                return spent, 0.0, 1
-            spent += costs[c]
-    if spent + costs[5] > limit:  # the Jacobian at the 2n + 1 points
-        return spent, 0.0, 1
-    spent += costs[5]
-    _hidden_many(w1, x, zx)
-    finite = True
-    base = hidden * (n + 1)
-    for r in range(2 * n + 1):
-        a2 = 0.0  # the forward pass's output (charged with it; the Jacobian of a linear output needs only z)
-        for k in range(hidden):
-            a2 += zx[r, k] * w2[k]
-        s2[r] = a2 + w2[hidden]
-        for k in range(hidden):
-            c = w2[k] * (zx[r, k] * (1.0 - zx[r, k]))
-            for i in range(n):
-                jac[r, k * (n + 1) + i] = c * x[r, i]
-            jac[r, k * (n + 1) + n] = c * 1.0
-            jac[r, base + k] = zx[r, k]
-        jac[r, base + hidden] = 1.0
-        for k in range(n_w):
-            if not np.isfinite(jac[r, k]):
-                finite = False
-    if spent + costs[6] > limit:
-        return spent, 0.0, 1
-    spent += costs[6]
-    if not finite:
-        return spent, 0.0, 2
-    chars, ints = lapack
-    ints[0], ints[1], ints[2], ints[3] = n_w, 2 * n + 1, n_w, n_w
-    _DTRTRS(chars[0:].ctypes, chars[1:].ctypes, chars[2:].ctypes, ints[0:].ctypes, ints[1:].ctypes,
-            factor.ctypes, ints[2:].ctypes, jac.ctypes, ints[3:].ctypes, ints[4:].ctypes)
-    _squared_norms(jac, s2)
-    if spent + costs[7] > limit:
-        return spent, 0.0, 1
-    spent += costs[7]
-    scale = np.exp(-0.5 * alpha_eb * s2[0])
-    f = -q * scale
-    if spent + costs[8] > limit:
-        return spent, f, 1
-    spent += costs[8]
-    for i in range(n):
-        ds2 = (s2[1 + i] - s2[n + 1 + i]) / (2.0 * h[i])
-        g[i] = scale * (0.5 * alpha_eb * q * ds2 - g[i])
-    if spent + costs[9] > limit:
-        return spent, f, 1
-    spent += costs[9]
-    if np.isfinite(f) and (best[1] == 0.0 or f < best[0]):
-        best[0], best[1] = f, 1.0
-        best_p[:] = p
-    return spent, f, 0
-
-
-@njit(cache=True)
-def _eb_search(w1, w2, factor, start, fd_step, alpha_eb, mu, eta_factor, fahlman, spent, limit, costs, step_flops,
-               qp_flops, term_flops, chars, ints):
-    """The search of `PredictorEb.propose` with `qp` in one compiled call: `Quickprop.iterate` on
-    `ErrorBarQuality`, driven as `Optimizer.minimize` drives it (see `predictor._qp_search`).
-    Returns (spent, best value, best point, whether there was one, status of the last evaluation)."""
-    n, hidden, n_w = start.size, w2.size - 1, factor.shape[0]
-    z1, g = np.empty(hidden), np.empty(n)
-    x, zx = np.empty((2 * n + 1, n)), np.empty((2 * n + 1, hidden))
-    jac, s2 = np.empty((2 * n + 1, n_w)), np.empty(2 * n + 1)
-    lapack = (chars, ints)
-    best_p, best = start.copy(), np.zeros(2)
-    w = start.copy()
-    spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, True, z1, g, x, zx,
-                                    jac, s2, best_p, best, lapack)
-    if status != 0:
-        return spent, best[0], best_p, best[1] == 1.0, status
-    if spent + step_flops > limit:
-        return spent, best[0], best_p, best[1] == 1.0, 1
-    spent += step_flops
-    gg = 0.0
-    for i in range(n):
-        gg += g[i] * g[i]
-    norm = np.sqrt(gg)
-    step = 0.01 / norm if norm > 0 else 0.01
-    if spent + 1 > limit:
-        return spent, best[0], best_p, best[1] == 1.0, 1
-    spent += 1
-    eta = eta_factor * step
-    g_prev, dw = np.zeros(n), np.zeros(n)
-    while np.isfinite(f):
-        if spent + qp_flops > limit:
-            break
-        spent += qp_flops
-        dw_qp = _quickprop_step(g, g_prev, dw, mu)
-        if spent + term_flops > limit:
-            break
-        spent += term_flops
-        for i in range(n):
-            other = dw[i] if fahlman else g_prev[i]
-            if g[i] * other < 0 or dw[i] == 0:
-                dw_qp[i] = dw_qp[i] - eta * g[i]
-        dw = dw_qp
-        if spent + n > limit:
-            break
-        spent += n
-        w = w + dw
-        g_prev = g.copy()
-        spent, f, status = _eb_evaluate(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, False, z1, g,
-                                        x, zx, jac, s2, best_p, best, lapack)
-        if status != 0:
-            return spent, best[0], best_p, best[1] == 1.0, status
-    return spent, best[0], best_p, best[1] == 1.0, 0
-
-
 class PredictorEb(Predictor):
     """The predictor network search maximising q exp(-alpha sigma^2 / 2) with MacKay's error bars (8.1.1)."""
 
-    default_max_wall_s = None  # its failing runs take 80-120 s: no command-line cut-off
+    default_max_wall_s = None  # its failing runs take minutes: no command-line cut-off
     name = "predictor-eb"
     #: thesis: section 8.1.1 proposes eq 8.1 with the error bars of section 3.2, whose prior needs
     #: weight decay alpha > 0 (without it the misfit's Hessian is singular while the trials are
@@ -343,13 +166,11 @@ class PredictorEb(Predictor):
     ) + (
         Param("alpha_eb", 0.03, "alpha of eq 8.1, q' = q exp(-alpha sigma^2 / 2), per squared log unit",
               low=0.0,
-              source="tuned: on seeds 10000-10009 by tasks/tuning/predictor-eb-alpha.toml "
-                     "(results/tuning/predictor-eb-alpha.md; barto, perturbed-barto start, 1800 s, at most 1000 "
-                     "trials, weight_decay 0.1; the rule of tasks/tuning/README.md): alpha_eb = 0, 0.003, 0.01, 0.03 "
-                     "and 0.1 succeeded on 1, 8, 7, 10 and 6 of 10 seeds, median trials to success inf, 165.5, "
-                     "253.5, 184.5 and 250; disjoint from every reported seed. The thesis gives no value (section "
-                     "8.1.1, eq 8.1: alpha 'with appropriate dimensions'); the default before this sweep, 0.01, was "
-                     "tuned on the reported seeds 0-7"),
+              source="tuned: on seeds 10000-10009, disjoint from every reported seed, by "
+                     "tasks/tuning/predictor-eb-alpha.toml (barto, perturbed-barto start, 1800 s, at most 1000 "
+                     "trials, weight_decay 0.1; the rule of tasks/tuning/README.md; every value's successes and "
+                     "trials in results/tuning/predictor-eb-alpha.md). The thesis gives no value (section 8.1.1, "
+                     "eq 8.1: alpha 'with appropriate dimensions')"),
     )
 
     def quality(self, flops: FlopCounter) -> PredictedQuality:
@@ -359,12 +180,12 @@ class PredictorEb(Predictor):
 
     @property
     def compiled_search(self) -> bool:
-        """As `Predictor.compiled_search`, for `ErrorBarQuality` (`_eb_search`)."""
+        """As `Predictor.compiled_search`, for `ErrorBarQuality` (`quickprop_search` with error bars)."""
         if self._compiled is None:
             if not (type(self.search_optimizer) is Quickprop and type(self).quality is PredictorEb.quality):
                 self._compiled = False
             elif kernels_ready(self.net):  # the helper compiles predictor-eb's kernels too
-                self._compiled = _kernels_agree(self.net) and _eb_kernels_agree(self.net)
+                self._compiled = passes_agree(self.net) and _eb_kernels_agree(self.net)
             else:
                 return False  # the numpy search until the kernels are compiled (the same results)
         return self._compiled
@@ -382,27 +203,29 @@ class PredictorEb(Predictor):
             return None if objective.best is None else objective.best[1]
         w1, w2, _ = self.net.unpack(self.weights)
         n_w, points = self.net.n_weights, 2 * n + 1
-        costs = np.array([self.net.forward_flops(1), _input_derivative_flops(self.net), 5 * n,
+        costs = np.array([self.net.forward_flops(1), input_derivative_flops(self.net), 5 * n,
                           *objective.factor_flops(), self.net.forward_flops(points) + _jacobian_flops(self.net, points),
                           points * (n_w * n_w + dot(n_w)), 5, 6 * n + 1, 1], dtype=np.int64)
-        spent, _, best, found, status = _eb_search(
-            np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(factor),
-            np.array(start, dtype=np.float64), float(q["fd_step"]), float(q["alpha_eb"]), float(qp["mu"]),
-            float(qp["eta"]), qp["gradient_term"] == "fahlman", counter.spent, _limit(counter), costs, dot(n) + 2,
-            quickprop_flops(n), gradient_flops(n), np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8),
-            np.zeros(5, dtype=np.int32))
+        hidden = self.net.n_hidden
+        error_bars = (np.ascontiguousarray(factor), float(q["fd_step"]), float(q["alpha_eb"]), np.empty((points, n)),
+                      np.empty((points, hidden)), np.empty((points, n_w)), np.empty(points), TRTRS_CHARS,
+                      np.zeros(5, dtype=np.int32))
+        spent, _, best, found, status = quickprop_search(
+            np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.array(start, dtype=np.float64), 0.0,
+            error_bars, float(qp["mu"]), float(qp["eta"]), qp["gradient_term"] == "fahlman", counter.spent,
+            limit_of(counter), costs, dot(n) + 2, quickprop_flops(n), gradient_flops(n))
         counter.charge(int(spent) - counter.spent)
         if status == 2:
             raise ValueError("array must not contain infs or NaNs")
         return best if found else None
 
 
-#: Architectures for which `_eb_evaluate` was checked against `ErrorBarQuality`.
+#: Architectures for which `error_bar_point` was checked against `ErrorBarQuality`.
 _EB_AGREES: dict[tuple[int, int], bool] = {}
 
 
 def _eb_kernels_agree(net: Network, cases: int = 60) -> bool:
-    """Whether `_eb_evaluate` gives `ErrorBarQuality.f_and_grad`'s floats for `net` here: random
+    """Whether `error_bar_point` gives `ErrorBarQuality.f_and_grad`'s floats for `net` here: random
     weights, training policies and points, value and gradient compared bit for bit."""
     key = (net.n_in, net.n_hidden)
     if key in _EB_AGREES:
@@ -419,29 +242,16 @@ def _eb_kernels_agree(net: Network, cases: int = 60) -> bool:
         f, g = objective.f_and_grad(p)
         w1, w2, _ = net.unpack(w)
         got_g, best_p, best = np.empty(n), np.empty(n), np.zeros(2)
-        _, got_f, status = _eb_evaluate(
+        _, got_f, status = error_bar_point(
             np.ascontiguousarray(w1), np.ascontiguousarray(w2[0]), np.ascontiguousarray(objective.factor), p,
             1e-5, objective.alpha_eb, np.inf, 0, costs, True, np.empty(net.n_hidden), got_g, np.empty((points, n)),
             np.empty((points, net.n_hidden)), np.empty((points, n_w)), np.empty(points), best_p, best,
-            (np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8), np.zeros(5, dtype=np.int32)))
+            (TRTRS_CHARS, np.zeros(5, dtype=np.int32)))
         if status != 0 or np.float64(got_f).tobytes() != np.float64(f).tobytes() or got_g.tobytes() != g.tobytes():
             agree = False
             break
     _EB_AGREES[key] = agree
     return agree
-
-
-def warm_up(n_in: int, hidden: int) -> None:
-    """Compile (into numba's cache) and check every kernel of `predictor` and `predictor-eb` for an
-    architecture: what the helper process of `kernels_ready` runs."""
-    net = Network(n_in, hidden, 1, "logsig")
-    _kernels_agree(net) and _training_agrees(net) and _eb_kernels_agree(net)
-    start = np.zeros(n_in)
-    w1, w2 = np.zeros((hidden, n_in + 1)), np.zeros(hidden + 1)
-    from poleharness.plugins.learners.predictor import _qp_search
-    _qp_search(w1, w2, start, 0.0, 1.75, 1.0, True, 0, 0.0, np.ones(4, dtype=np.int64), 1, 1, 1)
-    _eb_search(w1, w2, np.eye(net.n_weights), start, 1e-5, 0.0, 1.75, 1.0, True, 0, 0.0, np.ones(10, dtype=np.int64),
-               1, 1, 1, np.array([ord("U"), ord("T"), ord("N")], dtype=np.uint8), np.zeros(5, dtype=np.int32))
 
 
 @hookimpl
