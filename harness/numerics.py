@@ -13,7 +13,7 @@ goes through: the console script, `python -m poleharness`, bench's spawned worke
 the variables) `pin` holds both to the environment the shipped results were computed in:
 `NPY_ENABLE_CPU_FEATURES=X86_V3` when the CPU has x86-64-v3, and `OPENBLAS_CORETYPE=Haswell` when
 that variable is unset and the CPU has AVX2 and FMA. A value the machine or the user set is never
-overridden; `POLEHARNESS_NATIVE_NUMERICS=1` opts out. `fingerprint()` records what actually held
+overridden; `POLEHARNESS_NATIVE_NUMERICS=1` opts out. `environment()` records what actually held
 (numpy's enabled dispatch targets, the OpenBLAS cores in use) and `pinned`, true only when it is
 the reference environment; where it is not, the harness says so once, in one line.
 """
@@ -100,7 +100,7 @@ _pin: Pin | None = None
 
 def pin(environ: MutableMapping[str, str] = os.environ) -> Pin:
     """Hold numpy and OpenBLAS to the reference environment (module docstring), before numpy's first
-    import; records the decision for `fingerprint`."""
+    import; records the decision for `environment`."""
     global _pin
     try:
         with open("/proc/cpuinfo", encoding="ascii", errors="replace") as f:
@@ -170,7 +170,7 @@ def leave_note_to_caller() -> None:
 
 
 @cache
-def fingerprint() -> dict[str, Any]:
+def environment() -> dict[str, Any]:
     """What decides the last bits of a result here, as it actually held: architecture, C library,
     numpy's enabled dispatch targets, the OpenBLAS cores of numpy and scipy, the numerical
     packages' versions, and `pinned` (module docstring)."""

@@ -64,7 +64,7 @@ def trace(durations: Sequence[float], tau: float = 0.2) -> np.ndarray:
 FINGERPRINT = ("trials", "trials_to_success", "total_steps", "flops", "best_duration_s")
 
 
-def fingerprint(metrics: Mapping[str, Any]) -> tuple[Any, ...]:
+def outcome_key(metrics: Mapping[str, Any]) -> tuple[Any, ...]:
     """A run's outcome apart from its seed: the FINGERPRINT metrics of a result document's
     `metrics` or of a summary row (whose values are text: numbers are compared as numbers, a
     blank or None trials_to_success as "never")."""
@@ -80,8 +80,8 @@ def fingerprint(metrics: Mapping[str, Any]) -> tuple[Any, ...]:
 
 
 def deterministic(runs: Sequence[tuple[int, tuple[Any, ...]]]) -> bool:
-    """True when a group of runs (same plant, learner and settings), given as (seed, fingerprint)
-    pairs, is one run repeated: at least two distinct seeds, and every fingerprint the same. Its
+    """True when a group of runs (same plant, learner and settings), given as (seed, outcome_key)
+    pairs, is one run repeated: at least two distinct seeds, and every outcome_key the same. Its
     result does not depend on the seed (e.g. `simplex` from its fixed perturbed start), so tables
     report it as one run, not as many seeds. One seed proves nothing: False."""
     return len({seed for seed, _ in runs}) >= 2 and len({f for _, f in runs}) == 1

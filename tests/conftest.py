@@ -9,7 +9,7 @@ import pytest
 from hypothesis import settings
 
 from poleharness.cli.app import main
-from poleharness.numerics import fingerprint
+from poleharness.numerics import environment
 from poleharness.checks.reference import SHIPPED, load as load_reference
 from poleharness.plugins.rig.server import Faults, RigCore, RigServer
 from poleharness.plugins.rig.rig import Rig
@@ -35,7 +35,7 @@ def shipped_numerics() -> bool:
     computed in: `poleharness.numerics` pinned it, with the numerical packages of the reference
     runs (results/reference-runs.json). Only then can a long run be expected to give the shipped
     trials to the last bit; elsewhere tests check what still holds (the same run twice is the same)."""
-    here, reference = fingerprint(), load_reference(SHIPPED)["numerics"]
+    here, reference = environment(), load_reference(SHIPPED)["numerics"]
     return here["pinned"] and all(here[k] == reference[k] for k in ("machine", "numpy", "scipy", "numba"))
 
 

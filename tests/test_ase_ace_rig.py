@@ -267,7 +267,7 @@ def test_the_imperfections_task_turns_each_off_in_turn():
                 "delay": p[rig.DELAY_F] + p[rig.DELAY_N] * p[rig.DT] > 0.0}
 
     jobs = load(TASKS / "rig864-imperfections.toml")
-    variants = {j.optimizer_label: j.spec for j in jobs if j.spec.seed == 0}
+    variants = {j.entry_label: j.spec for j in jobs if j.spec.seed == 0}
     assert len(jobs) == 3 * len(variants)
     figure = load(TASKS / "fig5.8-rig864.toml")[0].spec
     assert variants["all on"] == figure

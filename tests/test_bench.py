@@ -524,8 +524,8 @@ def test_a_failed_control_job_is_listed_beside_the_control_summary(registry, tmp
 
     monkeypatch.setattr(workers, "run_job", run)
     result = bench(load(suite), registry, tmp_path / "out", ["test"], workers=1)
-    assert result.summary == tmp_path / "out" / "control-summary.csv" and result.ran == 1
-    assert [(r["plant"], r["learner"], r["seed"]) for r in rows(result.summary)] == [("barto", "linear", "0")]
+    assert result.first_summary == tmp_path / "out" / "control-summary.csv" and result.ran == 1
+    assert [(r["plant"], r["learner"], r["seed"]) for r in rows(result.first_summary)] == [("barto", "linear", "0")]
     (row,) = rows(tmp_path / "out" / "failures.csv")
     assert (row["suite"], row["subject"], row["label"], row["name"], row["seed"], row["error"], row["message"]) == (
         "control", "barto", "linear", "linear", "1", "FloatingPointError", "the learner overflowed")

@@ -54,7 +54,7 @@ def test_every_cell_of_the_ci_suite_has_seeds_and_trials_to_spare(base):
     """Each cell runs at least 10 seeds and succeeds well inside its trial budget, so a lost
     success and a slower one can both show (a cell at its cap could only lose successes)."""
     rows = read_summary(base / "control-summary.csv")
-    budgets = {job.optimizer_label: job.spec.budget.max_trials for path in discover(SUITE) for job in load(path)}
+    budgets = {job.entry_label: job.spec.budget.max_trials for path in discover(SUITE) for job in load(path)}
     assert sorted(budgets) == ["ase-ace", "linear"]
     for cell, max_trials in budgets.items():
         outcomes = [int(r["trials_to_success"]) if r["trials_to_success"] else max_trials + 1

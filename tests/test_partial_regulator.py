@@ -148,11 +148,11 @@ def test_a_plant_with_only_velocities_has_nothing_for_it_to_see():
 
 def test_the_task_file_runs_three_learners_on_held_out_seeds():
     jobs = load(ROOT / "tasks/control/partial-state.toml")
-    assert {j.optimizer_label for j in jobs} == {"predictor", "simplex-sa block 10", "simplex-sa block 20", "cma-es"}
+    assert {j.entry_label for j in jobs} == {"predictor", "simplex-sa block 10", "simplex-sa block 20", "cma-es"}
     assert all(j.spec.learner_params["regulator"] == "partial" and j.spec.start == "perturbed-barto" for j in jobs)
     assert all((j.spec.budget.max_trials, j.spec.budget.max_steps) == (5000, 90_000) for j in jobs)
-    for label in {j.optimizer_label for j in jobs}:
-        assert sorted(j.spec.seed for j in jobs if j.optimizer_label == label) == list(range(1000, 1030))
+    for label in {j.entry_label for j in jobs}:
+        assert sorted(j.spec.seed for j in jobs if j.entry_label == label) == list(range(1000, 1030))
     reported = {j.spec.seed for j in load(ROOT / "tasks/control/policy-search-comparison.toml")}
     assert reported == set(range(2000, 2030)) and not reported & {j.spec.seed for j in jobs}
 

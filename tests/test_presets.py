@@ -101,12 +101,12 @@ def test_task_files_take_a_preset_at_the_top_or_per_variant(tmp_path, cli):
                        '[[variant]]\n[[variant]]\npreset = "thesis"\n[[variant]]\nlearner = "ase-ace"\npreset = "thesis"\n'
                        'label = "ASE/ACE as the thesis"\n')
     jobs = load(control)
-    assert [(j.optimizer_label, j.spec.preset) for j in jobs] == [
+    assert [(j.entry_label, j.spec.preset) for j in jobs] == [
         ("simplex-sa", None), ("simplex-sa (thesis preset)", "thesis"), ("ASE/ACE as the thesis", "thesis")]
     training = tmp_path / "t.toml"
     training.write_text('kind = "training"\ntasks = ["xor"]\npreset = "thesis"\nseeds = 1\n'
                         'optimizers = ["gd", {name = "rprop", label = "rprop", preset = "thesis"}]\n')
-    assert [(j.optimizer_label, j.spec.preset) for j in load(training)] == [("gd (thesis preset)", "thesis"),
+    assert [(j.entry_label, j.spec.preset) for j in load(training)] == [("gd (thesis preset)", "thesis"),
                                                                           ("rprop", "thesis")]
     bad = tmp_path / "bad.toml"
     bad.write_text('kind = "control"\nplant = "barto"\nlearner = "cma-es"\npreset = "thesis"\n')

@@ -19,7 +19,7 @@ from poleharness.analysis.report.groups import control_groups, training_panels
 from poleharness.analysis.report.tables import control_table, write_medians
 from poleharness.errors import HarnessError
 from poleharness.analysis.reproduction import Claim, Evidence, Inputs, VERDICTS, evaluate, load_claims, reproduction
-from poleharness.stats import CONVERGED_FLOOR, deterministic, fingerprint, wilson_interval
+from poleharness.stats import CONVERGED_FLOOR, deterministic, outcome_key, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
@@ -108,26 +108,26 @@ metrics = st.fixed_dictionaries({
 
 @given(metrics, st.sets(st.integers(0, 10**6), min_size=2, max_size=30))
 def test_copies_over_distinct_seeds_are_deterministic(m, seeds):
-    assert deterministic([(s, fingerprint(m)) for s in seeds])
+    assert deterministic([(s, outcome_key(m)) for s in seeds])
 
 
 @given(metrics, metrics, st.sets(st.integers(0, 10**6), min_size=2, max_size=30))
 def test_one_different_run_is_not_deterministic(m, other, seeds):
     seeds = sorted(seeds)
-    runs = [(s, fingerprint(m)) for s in seeds[:-1]] + [(seeds[-1], fingerprint(other))]
-    assert deterministic(runs) == (fingerprint(m) == fingerprint(other))
+    runs = [(s, outcome_key(m)) for s in seeds[:-1]] + [(seeds[-1], outcome_key(other))]
+    assert deterministic(runs) == (outcome_key(m) == outcome_key(other))
 
 
 @given(metrics, st.integers(0, 100), st.integers(1, 5))
 def test_one_seed_proves_nothing(m, seed, copies):
-    assert not deterministic([(seed, fingerprint(m))] * copies)
+    assert not deterministic([(seed, outcome_key(m))] * copies)
 
 
-def test_fingerprint_reads_summary_rows_and_documents_alike():
+def test_outcome_key_reads_summary_rows_and_documents_alike():
     row = {"trials": "346", "trials_to_success": "", "total_steps": "203008", "flops": "1782117",
            "best_duration_s": "22.3", "seed": "4", "wall_s": "0.07"}
     doc = {"trials": 346, "trials_to_success": None, "total_steps": 203008, "flops": 1782117, "best_duration_s": 22.3}
-    assert fingerprint(row) == fingerprint(doc)
+    assert outcome_key(row) == outcome_key(doc)
 
 
 def test_control_table_reports_a_deterministic_group_as_one_run(tmp_path):

@@ -184,7 +184,7 @@ def test_shipped_task_files_expand(registry):
     assert budgets[("fig3.19-gradient-descent", "simpole")] == 1e7
     assert budgets[("fig3.21-variable-metric", "simpole")] == 1e7
     assert budgets[("fig3.22-classify", "classify")] is None  # the task's default, 1e8
-    assert json.dumps([j.spec.optimizer_params for j in jobs if j.optimizer_label == "gdmom0.1"][0]) == '{"alpha": 0.1}'
+    assert json.dumps([j.spec.optimizer_params for j in jobs if j.entry_label == "gdmom0.1"][0]) == '{"alpha": 0.1}'
 
 
 def test_shipped_control_task_files_expand(registry):
@@ -198,14 +198,14 @@ def test_shipped_control_task_files_expand(registry):
     planned = plan(jobs, registry, Path("/nonexistent"))
     by_suite: dict[str, set] = {}
     for job in jobs:
-        by_suite.setdefault(job.suite, set()).add((job.optimizer_label, job.spec.learner))
+        by_suite.setdefault(job.suite, set()).add((job.entry_label, job.spec.learner))
     assert {label for label, _ in by_suite["fig6.6-simplex-sa"]} == {
         "simplex-sa block 10", "simplex-sa block 20", "simplex-sa block 10 (thesis preset)",
         "simplex-sa block 20 (thesis preset)"}
     comparison = [j for j in jobs if j.suite == "policy-search-comparison"]
     assert len(comparison) == 12 * 30
     assert {j.spec.seed for j in comparison} == set(range(2000, 2030))  # held out: no default was tuned on them
-    assert {j.optimizer_label for j in comparison if j.spec.preset == "thesis"} == {
+    assert {j.entry_label for j in comparison if j.spec.preset == "thesis"} == {
         "simplex-sa block 10 (thesis preset)", "simplex-sa block 20 (thesis preset)", "predictor (thesis preset)"}
     (fig64,) = [j for j in jobs if j.suite == "fig6.4-random-search"]
     assert fig64.spec.budget.max_trials == 50_000 and not fig64.spec.stop_on_success

@@ -115,7 +115,7 @@ def test_the_rule_applied_to_the_shipped_runs_gives_the_default(where, learner, 
         rows = list(csv.DictReader(f))
     jobs = load(task)
     # the shipped CSV holds exactly the sweep's runs: every variant on every seed, once
-    assert sorted((r["learner"], int(r["seed"])) for r in rows) == sorted((j.optimizer_label, j.spec.seed) for j in jobs)
+    assert sorted((r["learner"], int(r["seed"])) for r in rows) == sorted((j.entry_label, j.spec.seed) for j in jobs)
     assert {r["suite"] for r in rows} == {task.stem}
     assert select(rows, values, THESIS.get(param.name)) == param.default
 

@@ -247,7 +247,7 @@ class Comparison:
                  f"{_number(c.ratio)} [{_number(c.ci[0])}, {_number(c.ci[1])}]", _p(c.tests, "worse"),
                  _p(c.tests, "better"), c.verdict + (" FAIL" if c.failing else "")) for c in self.cells]
 
-    def summary(self) -> str:
+    def tally_line(self) -> str:
         """One line: the cells by verdict, those on one side only, and the failing ones."""
         counts = {v: sum(c.verdict == v for c in self.cells) for v in VERDICTS}
         fail = f"; {len(self.failing)} FAIL --fail-worse {self.fail_worse:g}%" if self.failing else ""
@@ -272,7 +272,7 @@ class Comparison:
         lines += ["| " + " | ".join(cell(text) for text in row) + " |" for row in self.rows()]
         one_side = [f"- only in {side}: {cell(label)}" for side, found in (("base", self.only_base),
                                                                           ("new", self.only_new)) for label in found]
-        lines += ([""] + one_side if one_side else []) + ["", f"**{self.summary()}**", ""]
+        lines += ([""] + one_side if one_side else []) + ["", f"**{self.tally_line()}**", ""]
         lines.append(f"A control cell is worse (better) when a one-sided Fisher exact test on its success counts or a "
                      f"one-sided log-rank test on its trials to success (censored at the trial budget) gives "
                      f"p < {alpha:g}; a training cell when the {self.confidence:g} bootstrap interval of its median "

@@ -109,7 +109,8 @@ class Run:
             self.entry_key = json.dumps([self.name, self.params, self.preset], sort_keys=True)
 
 
-def _provider(provenance: dict | None, role: str, fallback: str) -> str:
+def _provider_text(provenance: dict | None, role: str, fallback: str) -> str:
+    """The "DISTRIBUTION VERSION" of the plugin a document's provenance names for `role`, else `fallback`."""
     entry = (provenance or {}).get(role)
     return f"{entry['distribution']} {entry['version']}" if entry else fallback
 
@@ -131,7 +132,7 @@ def _setting_of(document: dict[str, Any], provider: str | None) -> dict[str, Any
         kind, entry, role = "training", document["optimizer"], "optimizer"
         preset = entry.get("preset")
     return {"kind": kind, "board": board, "name": entry["name"], "params": entry.get("params"), "preset": preset,
-            "provider": provider or _provider(document.get("provenance"), role, "unknown"),
+            "provider": provider or _provider_text(document.get("provenance"), role, "unknown"),
             "board_key": json.dumps([kind, board], sort_keys=True),
             "entry_key": json.dumps([entry["name"], entry.get("params"), preset], sort_keys=True)}
 
@@ -215,7 +216,10 @@ def gather(folders: Sequence[Path], suites: Path | None, registry, strict: bool 
 
 
 @dataclass
-class Entry:
+class BoardEntry:
+    """One row of a board: a learner or optimizer with its settings and provider, its seeds'
+    scores, and their statistics with intervals; `profile` its performance profile."""
+
     label: str
     name: str
     params: dict[str, Any] | None
@@ -241,7 +245,7 @@ class Board:
     note: str
     profile_x: list[float]
     profile_label: str
-    entries: list[Entry]
+    entries: list[BoardEntry]
     name: str = ""
 
 
@@ -299,7 +303,7 @@ def _board(kind: str, setting: dict, title: str, runs: list[Run], resamples: int
         label += f" (preset {first.preset})" if first.preset else ""
         scores = np.array(_scores(kind, members, worst))
         successes = sum(r.trials_to_success is not None for r in members) if kind == "control" else None
-        entry = Entry(
+        entry = BoardEntry(
             label, first.name, first.params, first.preset, first.provider, [r.seed for r in members],
             scores.tolist(), successes,
             wilson_interval(successes, len(members), confidence) if successes is not None else None,

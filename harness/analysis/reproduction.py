@@ -40,7 +40,7 @@ import numpy as np
 from poleharness.errors import HarnessError
 from poleharness.results import atomic_write, read_summary
 from poleharness.stats import (
-    CONVERGED_FLOOR, at_floor, bootstrap_median_ci, deterministic, fingerprint, median, trials_or_inf,
+    CONVERGED_FLOOR, at_floor, bootstrap_median_ci, deterministic, outcome_key, median, trials_or_inf,
     wilson_interval,
 )
 
@@ -210,7 +210,7 @@ def _runs(rows: list[dict[str, str]]) -> tuple[list[dict[str, str]], str]:
     """One row per run (a run id listed twice is one run); a group that is one run repeated is
     one run. Returns the runs and the seeds' description."""
     unique = list({r.get("run_id") or id(r): r for r in rows}.values())
-    if deterministic([(int(r["seed"]), fingerprint(r)) for r in unique]):
+    if deterministic([(int(r["seed"]), outcome_key(r)) for r in unique]):
         return unique[:1], f"1 run (deterministic: {len(unique)} seeds identical)"
     return unique, f"{len(unique)} seeds"
 

@@ -48,7 +48,7 @@ def control_documents_from_summary(path: Path, suites: Path | None = None, regis
         jobs = _suite_jobs(suites, row.get("suite", ""), cache)
         setting: dict[str, Any] = {}
         if jobs is not None:
-            spec = next((j.spec for j in jobs if j.optimizer_label == row["learner"]), None)
+            spec = next((j.spec for j in jobs if j.entry_label == row["learner"]), None)
             if spec is None:
                 raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
             preset = preset or spec.preset
@@ -104,7 +104,7 @@ def training_documents_from_summary(path: Path, suites: Path, registry) -> list[
         jobs = _suite_jobs(suites, row["suite"], cache)
         if jobs is None:
             raise HarnessError(f"{path}: no task file {row['suite']}.toml below {suites} for its rows")
-        spec = next((j.spec for j in jobs if (j.variant, j.optimizer_label, j.spec.task)
+        spec = next((j.spec for j in jobs if (j.variant, j.entry_label, j.spec.task)
                      == (row["variant"], row["optimizer"], row["task"])), None)
         if spec is None:
             raise HarnessError(f"{path}: suite {row['suite']!r} has no {row['task']} / {row['variant']} / "

@@ -6,9 +6,9 @@ budgets), with the command line recorded in its document and the registry's opti
 disabled plugins). On the worker, `run_remote` resolves the spec through the worker's own
 registry (loaded once per worker process, from the plugins installed there) and runs it as a
 local worker would (`poleharness.bench.workers.run_spec`). What comes back: the result document, the
-traceback of a plugin's error, and the worker's harness fingerprint. A worker whose harness code
+traceback of a plugin's error, and the worker's harness code hash. A worker whose harness code
 differs from the client's fails the job (`HarnessMismatch`): its documents would otherwise be
-resumed under the client's fingerprint. Workers write nothing; the client alone writes results,
+resumed under the client's code hash. Workers write nothing; the client alone writes results,
 atomically, as with local processes (`poleharness.bench.runner`).
 
 Retries. A job that raises, or whose document ends in an error, is a failed job, as locally, and
@@ -65,7 +65,7 @@ def run_remote(spec: RunSpec | TrainSpec, command: list[str], strict: bool,
                disabled: tuple[str, ...]) -> tuple[dict[str, Any], str, str, str]:
     """What a Dask worker runs for one job: the spec resolved through this worker's registry.
     Returns the document, the plugin's traceback ("" when none), this worker's harness
-    fingerprint and where it ran."""
+    code hash and where it ran."""
     key = (strict, tuple(disabled))
     with _registries_lock:
         registry = _registries.get(key)
@@ -115,7 +115,7 @@ class DaskExecutor:
 
         self.client, self.address, self.killed = client, address, KilledWorker
         self.options = (registry.strict, tuple(registry.disabled))
-        self.fingerprint = code_hash()
+        self.code_hash = code_hash()
         self.inflight: set[Any] = set()
         self.lock = threading.Lock()
 
@@ -158,14 +158,14 @@ class DaskExecutor:
                 outer.set_exception(exc.with_traceback(inner.traceback()))
             return
         try:
-            document, trace, fingerprint, where = inner.result()
+            document, trace, worker_hash, where = inner.result()
         except BaseException as exc:  # the connection went while the result was fetched
             outer.set_exception(self._lost(exc))
             return
-        if fingerprint != self.fingerprint:
+        if worker_hash != self.code_hash:
             outer.set_exception(HarnessMismatch(
-                f"the worker ({where}) runs other poleharness code than this client (fingerprint {fingerprint}, "
-                f"here {self.fingerprint}): install the same version on every worker"))
+                f"the worker ({where}) runs other poleharness code than this client (code hash {worker_hash}, "
+                f"here {self.code_hash}): install the same version on every worker"))
         else:
             outer.set_result((document, trace))
 

@@ -18,7 +18,7 @@ What a bench folder `OUT` holds:
 Resuming. A run is reused when its result is there, valid, of the same run id and of the same
 resume key: a hash of the run id, the distributions and versions of the entries the run uses
 (its provenance; before result documents record one, the job's plant and learner or task and
-optimizer) and a fingerprint of the harness's own code. A result whose key differs was computed
+optimizer) and a hash of the harness's own code (`code_hash`). A result whose key differs was computed
 by other code, and is rerun (or kept, with `reuse_stale`). A failed job is retried.
 
 Containment. A job whose run raises, ends with stop_reason "error" or takes its worker process
@@ -96,7 +96,7 @@ class Planned:
         return self.job.spec.task if isinstance(self.job.spec, TrainSpec) else self.job.spec.plant
 
     def describe(self) -> str:
-        return f"{self.job.suite}: {self.subject} {self.job.optimizer_label} seed {self.job.spec.seed}"
+        return f"{self.job.suite}: {self.subject} {self.job.entry_label} seed {self.job.spec.seed}"
 
 
 @dataclass(frozen=True)
@@ -129,14 +129,14 @@ class BenchResult:
     failures: list[Failure] = field(default_factory=list)
 
     @property
-    def summary(self) -> Path | None:
+    def first_summary(self) -> Path | None:
         """The first summary written (summary.csv, else control-summary.csv), if any."""
         return next((p for p in self.summaries if p.name != "failures.csv"), None)
 
     def to_dict(self, jobs: int) -> dict[str, Any]:
         """What the command prints with --json."""
         return {
-            "summary": str(self.summary) if self.summary else None, "summaries": [str(p) for p in self.summaries],
+            "summary": str(self.first_summary) if self.first_summary else None, "summaries": [str(p) for p in self.summaries],
             "jobs": jobs, "runs": self.runs, "ran": self.ran, "reused": self.reused, "stale": self.stale,
             "stale_reused": self.stale_reused, "retried": self.retried, "by_other": self.by_other,
             "failed": len(self.failures),
@@ -161,7 +161,7 @@ class BenchResult:
         return f"{jobs} jobs, {self.runs} distinct runs: {', '.join(parts)}; summaries: {', '.join(written) or 'none'}"
 
 
-def _provider(registry: Registry, kind: str, name: str) -> dict[str, str]:
+def _current_provider(registry: Registry, kind: str, name: str) -> dict[str, str]:
     """Who provides entry `name` of `kind` now (distribution "(missing)" when nobody does)."""
     try:
         entry = registry.entry(kind, name)
@@ -183,7 +183,7 @@ def _recorded(document: dict[str, Any]) -> list[dict[str, str]] | None:
 
 def resume_key(rid: str, providers: Iterable[dict[str, str]]) -> str:
     """The key bench resumes by: the run id, the providers' distributions and versions, and the
-    harness's fingerprint (the run id alone is version-free, so results of versions compare)."""
+    harness's code hash (the run id alone is version-free, so results of versions compare)."""
     canon = json.dumps({"run_id": rid, "providers": sorted({json.dumps(p, sort_keys=True) for p in providers}),
                         "harness": code_hash()}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canon.encode()).hexdigest()[:32]
@@ -205,7 +205,7 @@ def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
             else:
                 rid = run_id(run_identity(_checked(spec, registry)), CONTROL_KEYS)
         except HarnessError as exc:  # named by its suite and label: a file may hold many configurations
-            raise HarnessError(f"suite {job.suite!r}, {job.optimizer_label!r}: {exc}") from None
+            raise HarnessError(f"suite {job.suite!r}, {job.entry_label!r}: {exc}") from None
         except Exception as exc:
             rid = run_id({"spec": json.loads(json.dumps(asdict(spec), sort_keys=True, default=str))}, ("spec",))
             setup_error = (_error(exc), "".join(traceback.format_exception(exc)))
@@ -215,7 +215,7 @@ def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
         else:
             names = {"plant": {"name": spec.plant}, "learner": {"name": spec.learner}}
             direct = (("plants", spec.plant), ("learners", spec.learner))
-        providers = tuple(_provider(registry, kind, name) for kind, name in direct)
+        providers = tuple(_current_provider(registry, kind, name) for kind, name in direct)
         stem = run_stem({**names, "seed": spec.seed, "run_id": rid})
         planned.append(Planned(job, rid, out / "runs" / f"{stem}.json", resume_key(rid, providers), providers,
                                setup_error))
@@ -259,7 +259,7 @@ def stored_key(p: Planned, document: dict[str, Any], registry: Registry) -> str:
     recorded = _recorded(document)
     if recorded is None:
         return p.resume_key
-    return resume_key(p.run_id, [_provider(registry, r["kind"], r["name"]) for r in recorded])
+    return resume_key(p.run_id, [_current_provider(registry, r["kind"], r["name"]) for r in recorded])
 
 
 def _error(exc: BaseException) -> dict[str, Any]:
@@ -505,11 +505,11 @@ def _row(out: Path, p: Planned, d: dict[str, Any]) -> tuple[Any, ...]:
     file = str(p.path.relative_to(out))
     if isinstance(spec, TrainSpec):
         e = d["evaluations"]
-        return (job.suite, spec.task, job.variant, job.optimizer_label, spec.optimizer, spec.seed,
+        return (job.suite, spec.task, job.variant, job.entry_label, spec.optimizer, spec.seed,
                 repr(m["final_error"]), repr(m["objective"]), m["flops"], d["budget"]["max_flops"], d["iterations"],
                 e["f"], e["grad"], e["f_and_grad"], e["hvp"], f"{m['wall_s']:.6f}", f"{m['cpu_s']:.6f}",
                 d["stop_reason"], p.run_id, file)
-    return (job.suite, spec.plant, job.optimizer_label, spec.learner, spec.seed, m["trials"],
+    return (job.suite, spec.plant, job.entry_label, spec.learner, spec.seed, m["trials"],
             "" if m["trials_to_success"] is None else m["trials_to_success"], repr(m["best_duration_s"]),
             m["total_steps"], m["flops"], f"{m['wall_s']:.6f}", d["stop_reason"], p.run_id, file)
 
@@ -519,7 +519,7 @@ def _failure_row(out: Path, f: Failure) -> tuple[Any, ...]:
     name = p.job.spec.optimizer if isinstance(p.job.spec, TrainSpec) else p.job.spec.learner
     provider = " ".join(str(e[k]) for k in ("entry", "distribution", "version") if e.get(k))
     message = (str(e.get("message", "")).strip().splitlines() or [""])[0]
-    return (p.job.suite, p.job.variant, p.subject, p.job.optimizer_label, name, p.job.spec.seed, e.get("type", "error"),
+    return (p.job.suite, p.job.variant, p.subject, p.job.entry_label, name, p.job.spec.seed, e.get("type", "error"),
             message, provider, p.run_id, str(p.failure_path.relative_to(out)))
 
 

@@ -249,12 +249,13 @@ _TRAIN_SPEC_FIELDS = {f.name for f in fields(TrainSpec)}
 
 @dataclass(frozen=True)
 class Job:
-    """One run of a suite: its spec and the labels it is summarised under (for training, the
-    network variant and the optimizer's label; for control, 'default' and the learner's label)."""
+    """One run of a suite: its spec and the labels it is summarised under: the network variant
+    ('default' for control) and `entry_label`, the label of its optimizer (training) or learner
+    (control)."""
 
     suite: str
     variant: str
-    optimizer_label: str
+    entry_label: str
     spec: TrainSpec | RunSpec
 
 

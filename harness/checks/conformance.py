@@ -74,7 +74,7 @@ STATUS_OK, STATUS_FAILED, STATUS_SKIPPED = "ok", "FAILED", "skipped"
 
 
 @dataclass(frozen=True)
-class Outcome:
+class CheckResult:
     """One row of the report: which entry, which check, its status and what was found."""
 
     kind: str
@@ -124,7 +124,7 @@ def select(registry: Registry, target: str) -> list[Entry]:
 
 
 def check_entries(registry: Registry, entries: Iterable[Entry], command: list[str],
-                  on_entry: Callable[[Entry], None] | None = None) -> list[Outcome]:
+                  on_entry: Callable[[Entry], None] | None = None) -> list[CheckResult]:
     """Every applicable check of every entry, in order; never raises for a faulty entry."""
     outcomes = []
     for entry in entries:
@@ -141,7 +141,7 @@ def check_entries(registry: Registry, entries: Iterable[Entry], command: list[st
             except Exception as exc:  # the entry's own code failed: that is the finding
                 status, detail = STATUS_FAILED, f"raised {type(exc).__name__}: {exc}".strip()
             p = entry.plugin
-            outcomes.append(Outcome(entry.kind, entry.name, p.name, p.distribution, p.version, name, status, detail))
+            outcomes.append(CheckResult(entry.kind, entry.name, p.name, p.distribution, p.version, name, status, detail))
     return outcomes
 
 

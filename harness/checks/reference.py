@@ -19,7 +19,7 @@ from typing import Any
 
 from poleharness.budget import Budget
 from poleharness.errors import HarnessError
-from poleharness.numerics import fingerprint
+from poleharness.numerics import environment
 from poleharness.registry.manager import Registry
 from poleharness.results import atomic_write, canonical_json, parse
 from poleharness.engine.run import RunSpec, execute
@@ -103,7 +103,7 @@ def load(path: Path) -> dict[str, Any]:
 def check(path: Path, registry: Registry, names: tuple[str, ...] = (),
           on_run: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Run the file's reference runs (or those `names`) here: per run equal or its differences,
-    with this environment's fingerprint."""
+    with this environment's (`numerics.environment`)."""
     data = load(path)
     entries = [e for e in data["runs"] if not names or e["name"] in names]
     unknown = sorted(set(names) - {e["name"] for e in data["runs"]})
@@ -120,20 +120,20 @@ def check(path: Path, registry: Registry, names: tuple[str, ...] = (),
             raise HarnessError(f"{path}: run {entry['name']!r} has a malformed spec ({exc})") from None
         found = differences(entry["expected"], got)
         runs.append({"name": entry["name"], "equal": not found, "differences": found, "outcome": got})
-    return {"file": str(path), "numerics": fingerprint(), "reference_numerics": data.get("numerics"),
+    return {"file": str(path), "numerics": environment(), "reference_numerics": data.get("numerics"),
             "equal": all(r["equal"] for r in runs), "runs": runs}
 
 
 def rewrite(path: Path, registry: Registry, on_run: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Recompute every run's expected outcome here and write the file (only where pinned: the
     file is the reference environment's)."""
-    if not fingerprint()["pinned"]:
+    if not environment()["pinned"]:
         raise HarnessError("the reference runs are rewritten only in the pinned environment (poleharness numerics)")
     data = load(path)
     for entry in data["runs"]:
         if on_run is not None:
             on_run(entry["name"])
         entry["expected"] = run_entry(entry, registry)
-    data["numerics"] = fingerprint()
+    data["numerics"] = environment()
     atomic_write(path, json.dumps(data, indent=2) + "\n")
     return data

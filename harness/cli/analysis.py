@@ -112,7 +112,7 @@ def _print_comparison(result: Any) -> None:
         say(out_console, f"only in base: {label}")
     for label in result.only_new:
         say(out_console, f"only in new: {label}")
-    say(out_console, result.summary())
+    say(out_console, result.tally_line())
 
 
 def leaderboard_command(

@@ -52,7 +52,7 @@ def bench_command(
         notes = {"reused": " (done before)", "other": " (done by another bench)", "failed": " FAILED", "ran": ""}
 
         def on_done(p, status: str) -> None:
-            progress.update(bar, advance=1, status=f"{p.subject} {p.job.optimizer_label} seed "
+            progress.update(bar, advance=1, status=f"{p.subject} {p.job.entry_label} seed "
                                                    f"{p.job.spec.seed}{notes[status]}")
 
         result = run_planned(planned, registry, out, command_line(), jobs, on_done,

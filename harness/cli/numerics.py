@@ -16,14 +16,14 @@ def numerics_command(
     dispatch targets, the OpenBLAS cores, and whether they are pinned to the shipped results' own."""
     import os
 
-    from poleharness.numerics import NUMPY_VARIABLE, OPENBLAS_VARIABLE, fingerprint
+    from poleharness.numerics import NUMPY_VARIABLE, OPENBLAS_VARIABLE, environment
 
     if env:
         pin = (NUMPY_VARIABLE, OPENBLAS_VARIABLE)
         out_console.print(" ".join(f"{k}={os.environ[k]}" for k in pin if k in os.environ),
                           soft_wrap=True)
         return
-    info = fingerprint()
+    info = environment()
     if as_json:
         print_json(info)
         return

@@ -2,7 +2,7 @@
 
 The envelope is the schema, the run id, when the run started, the exact command, the harness's
 and every plugin's version, which plugin provided each role, and the floating-point environment
-(`poleharness.numerics.fingerprint`). The run id is a pure function of the fields that define the
+(`poleharness.numerics.environment`). The run id is a pure function of the fields that define the
 run (`CONTROL_KEYS`, `TRAINING_KEYS`), never of versions or times, so merging results by id is safe.
 """
 
@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import poleharness
-from poleharness.numerics import fingerprint
+from poleharness.numerics import environment
 from poleharness.registry.manager import Registry
 
 #: The fields of a control run's document that define it (`poleharness.engine.run.identity`).
@@ -49,5 +49,5 @@ def envelope(schema: str, rid: str, started: str, command: list[str], registry: 
         "poleharness_version": poleharness.__version__,
         "plugins": registry.versions(),
         "provenance": registry.provenance(**roles),
-        "numerics": fingerprint(),
+        "numerics": environment(),
     }

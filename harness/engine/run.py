@@ -101,7 +101,7 @@ class Actor(Protocol):
     def learn(self, reward: float, next_state: np.ndarray, failed: bool) -> None: ...
 
 
-class Outcome(NamedTuple):
+class TrialEnd(NamedTuple):
     """How one trial ended: its steps, `ended` (collapse, max_steps, goal, timeout, flops, wall,
     samples, aborted), the session's (or the trial cycle's) reason for an aborted trial, its
     return (the summed reward, on a plant that reports rewards; None otherwise), and on a plant
@@ -285,7 +285,7 @@ def _survived(s: Setup) -> str:
 
 
 def _stepwise_trial(s: Setup, start: np.ndarray, max_steps: int, deadline: float, actor: Actor | None = None,
-                    samples: float = float("inf")) -> Outcome:
+                    samples: float = float("inf")) -> TrialEnd:
     """One trial step by step (see `stepwise`), of at most `samples` steps (what is left of the
     run's `max_samples`: ended "samples" when it stops the trial before `max_steps`)."""
     steps, tally = 0, Tally()
@@ -294,50 +294,50 @@ def _stepwise_trial(s: Setup, start: np.ndarray, max_steps: int, deadline: float
         for _u, _state, failed in stepwise(s, start, actor, tally):
             steps += 1
             if failed:
-                return Outcome(steps, "collapse", None, ret())
+                return TrialEnd(steps, "collapse", None, ret())
             if tally.goal:
-                return Outcome(steps, "goal", None, ret())
+                return TrialEnd(steps, "goal", None, ret())
             if steps == max_steps:
-                return Outcome(steps, _survived(s), None, ret())
+                return TrialEnd(steps, _survived(s), None, ret())
             if steps >= samples:
-                return Outcome(steps, "samples", None, ret())
+                return TrialEnd(steps, "samples", None, ret())
             if steps % WALL_CHECK_STEPS == 0 and time.perf_counter() > deadline:
-                return Outcome(steps, "wall", None, ret())
+                return TrialEnd(steps, "wall", None, ret())
     except FlopBudgetExhausted:
-        return Outcome(steps, "flops", None, ret())
+        return TrialEnd(steps, "flops", None, ret())
     except TrialAborted as exc:
-        return Outcome(steps, "aborted", str(exc) or type(exc).__name__, ret())
+        return TrialEnd(steps, "aborted", str(exc) or type(exc).__name__, ret())
     except PluginFailure as failure:
         failure.steps = steps
         raise
-    return Outcome(steps, "goal" if tally.goal else "collapse", None, ret())
+    return TrialEnd(steps, "goal" if tally.goal else "collapse", None, ret())
 
 
 def _capped(s: Setup, start: np.ndarray, max_steps: int, flops_per_step: int, kind: str,
-            run: Callable[[np.ndarray, int], tuple], samples: float = float("inf")) -> Outcome:
+            run: Callable[[np.ndarray, int], tuple], samples: float = float("inf")) -> TrialEnd:
     """A compiled trial: capped so its flops fit the budget (and its steps the `samples` left of
     `max_samples`), then charged `steps * flops_per_step`. `run` returns (steps, collapsed) or,
     aware of goals, (steps, collapsed, reached_goal, return)."""
     rewards = s.plant.rewards
     zero = 0.0 if rewards else None
     if s.plant.failed(start):
-        return Outcome(0, "collapse", None, zero)
+        return TrialEnd(0, "collapse", None, zero)
     if s.plant.has_goal and s.plant.at_goal(start):
-        return Outcome(0, "goal", None, zero)
+        return TrialEnd(0, "goal", None, zero)
     cap = min(max_steps, samples, s.flops.affordable(flops_per_step))
     if cap <= 0:
-        return Outcome(0, "flops", None, zero)
+        return TrialEnd(0, "flops", None, zero)
     result = guarded(kind, run, start, int(cap))
     steps, collapsed = int(result[0]), bool(result[1])
     goal, ret = (bool(result[2]), float(result[3]) if rewards else None) if len(result) > 2 else (False, zero)
     s.flops.charge(steps * flops_per_step)
     if collapsed:
-        return Outcome(steps, "collapse", None, ret)
+        return TrialEnd(steps, "collapse", None, ret)
     if goal:
-        return Outcome(steps, "goal", None, ret)
+        return TrialEnd(steps, "goal", None, ret)
     if steps == max_steps:
-        return Outcome(steps, _survived(s), None, ret)
-    return Outcome(steps, "samples" if steps >= samples else "flops", None, ret)
+        return TrialEnd(steps, _survived(s), None, ret)
+    return TrialEnd(steps, "samples" if steps >= samples else "flops", None, ret)
 
 
 def _plain(s: Setup) -> bool:
@@ -346,7 +346,7 @@ def _plain(s: Setup) -> bool:
     return not (s.plant.has_goal or s.plant.rewards)
 
 
-def _kernel_trial(s: Setup, start: np.ndarray, max_steps: int, samples: float = float("inf")) -> Outcome | None:
+def _kernel_trial(s: Setup, start: np.ndarray, max_steps: int, samples: float = float("inf")) -> TrialEnd | None:
     """Run one trial in the learner's compiled kernel, or None when there is none to run (or it
     does not know goals and rewards and the plant has them)."""
     if not s.compiled:
@@ -358,7 +358,7 @@ def _kernel_trial(s: Setup, start: np.ndarray, max_steps: int, samples: float = 
         state = start.copy()
         guarded("learner", s.learner.start_trial, state)
     except FlopBudgetExhausted:
-        return Outcome(0, "flops", None, 0.0 if s.plant.rewards else None)
+        return TrialEnd(0, "flops", None, 0.0 if s.plant.rewards else None)
     return _capped(s, state, max_steps, kernel.flops_per_step, "learner", kernel.run, samples)
 
 
@@ -403,7 +403,7 @@ def linear_goal_trial(step_one, goal_one, reward_one, p, bounds, gains, bias, st
 
 
 def _policy_trial(s: Setup, params: np.ndarray, start: np.ndarray, max_steps: int, deadline: float,
-                  samples: float = float("inf")) -> Outcome:
+                  samples: float = float("inf")) -> TrialEnd:
     """One trial of a fixed regulator, the regulator's flops charged per step: compiled on a
     simulated plant with a compiled `step_one` (on a goal plant or one with its own rewards, for
     the linear regulator only), otherwise step by step through the session."""
@@ -420,8 +420,8 @@ def _policy_trial(s: Setup, params: np.ndarray, start: np.ndarray, max_steps: in
     return _capped(s, start, max_steps, regulator.flops_per_step, "plant", run, samples)
 
 
-def _cycle_trial(s: Setup, cycle: TrialCycle, learner_phase: Callable[[np.ndarray], Outcome],
-                 park_after_success: bool) -> tuple[Outcome, np.ndarray | None]:
+def _cycle_trial(s: Setup, cycle: TrialCycle, learner_phase: Callable[[np.ndarray], TrialEnd],
+                 park_after_success: bool) -> tuple[TrialEnd, np.ndarray | None]:
     """One trial of the plant's trial cycle (`poleharness.plant.TrialCycle`): the phases before the
     learner's, the learner's (`learner_phase(state)`, from the state handed over), then the
     phases after it when the learner's phase ended in a collapse (or, with `park_after_success`,
@@ -430,7 +430,7 @@ def _cycle_trial(s: Setup, cycle: TrialCycle, learner_phase: Callable[[np.ndarra
     over (None for an aborted trial)."""
     pre = guarded("plant", cycle.begin)
     if pre.state is None:
-        return Outcome(0, "aborted", pre.aborted, 0.0 if s.plant.rewards else None, dict(pre.samples), pre.park), None
+        return TrialEnd(0, "aborted", pre.aborted, 0.0 if s.plant.rewards else None, dict(pre.samples), pre.park), None
     outcome = learner_phase(pre.state)
     phases = {**pre.samples, LEARNER_PHASE: outcome.steps}
     park = None

@@ -464,7 +464,7 @@ def measure(name: str, rounds: int = ROUNDS) -> Measurement:
 
 def machine() -> dict[str, Any]:
     """The fingerprint of this machine: the harness's floating-point environment
-    (`poleharness.numerics.fingerprint`), the CPU, its count and Python's version."""
+    (`poleharness.numerics.environment`), the CPU, its count and Python's version."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -473,7 +473,7 @@ def machine() -> dict[str, Any]:
                 break
     except OSError:
         pass
-    return {**numerics.fingerprint(), "cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version()}
+    return {**numerics.environment(), "cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version()}
 
 
 def read_baseline(path: Path = BASELINE) -> dict[str, Any]:

@@ -24,7 +24,7 @@ def test_bench_tasks_training(benchmark, tmp_path_factory):
         return out, bench(jobs, registry, out, ["poleharness", "bench", str(SUITES)])
 
     out, result = benchmark.pedantic(run, rounds=1, iterations=1)
-    rows = list(csv.DictReader(result.summary.open()))
+    rows = list(csv.DictReader(result.first_summary.open()))
     ran, reused = result.ran, result.reused
     assert len(rows) == len(jobs) and ran + reused <= len(jobs) and reused == 0 and not result.failures
     assert all(float(r["flops"]) <= float(r["max_flops"]) for r in rows)

@@ -11,7 +11,7 @@ import numpy as np
 from poleharness.analysis.report.tables import cell, trials_text
 from poleharness.analysis.summary_documents import float_or_nan
 from poleharness.results import atomic_write, read_summary
-from poleharness.stats import bootstrap_median_ci, deterministic, fingerprint, median, trials_or_inf
+from poleharness.stats import bootstrap_median_ci, deterministic, outcome_key, median, trials_or_inf
 
 #: The summaries the chapter-4 comparison reads (file name below the results folder, what it holds).
 CHAPTER4_SUMMARIES = (
@@ -36,7 +36,7 @@ LITERATURE = {
 
 
 def _metrics(row: dict) -> dict:
-    """A summary row's metrics as `fingerprint` reads them from a run document."""
+    """A summary row's metrics as `outcome_key` reads them from a run document."""
     return {"trials": int(row["trials"]), "trials_to_success": row["trials_to_success"] or None,
             "best_duration_s": row["best_duration_s"], "total_steps": row["total_steps"], "flops": row["flops"]}
 
@@ -69,7 +69,7 @@ def chapter4_table(results_dir: Path, out: Path) -> Path:
             learner = rows[0].get("learner_name") or label
             literature = cell(next((text for key, text in LITERATURE.items()  # "anderson-ac (authors' setting)" too
                                      if learner == key or learner.startswith(key + " ")), "-"))
-            if len(rows) > 1 and deterministic([(int(r["seed"]), fingerprint(_metrics(r))) for r in rows]):
+            if len(rows) > 1 and deterministic([(int(r["seed"]), outcome_key(_metrics(r))) for r in rows]):
                 seeds, successes, interval = f"1 ({len(rows)} identical)", f"{int(np.isfinite(values[0]))}/1", "-"
                 middle = values[0]
             else:

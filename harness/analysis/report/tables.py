@@ -16,7 +16,7 @@ from poleharness.stats import (
     bootstrap_median_ci,
     converged,
     deterministic,
-    fingerprint,
+    outcome_key,
     median,
     trials_or_inf,
 )
@@ -90,7 +90,7 @@ def control_table(groups: dict[tuple[str, str, str], list[dict]], out: Path) -> 
     for (plant, learner, _params), runs in sorted(groups.items()):
         params = cell(settings_text(runs[0], settings[(plant, learner)]))
         values = trials_or_inf([d["metrics"]["trials_to_success"] for d in runs])
-        if deterministic([(d["seed"], fingerprint(d["metrics"])) for d in runs]):
+        if deterministic([(d["seed"], outcome_key(d["metrics"])) for d in runs]):
             success = int(np.isfinite(values[0]))
             lines.append(f"| {cell(plant)} | {cell(learner)} | {params} | 1 (deterministic: {len(runs)} seeds "
                          f"identical) | {success}/1 | {trials_text(values[0])} | - |")

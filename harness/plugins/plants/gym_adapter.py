@@ -158,7 +158,7 @@ def _time_step(env) -> tuple[float, str]:
     return 1.0, "harness: the environment declares no time step; one step counts as 1 s"
 
 
-def _provider(spec) -> tuple[str, str, str]:
+def _environment_provider(spec) -> tuple[str, str, str]:
     """(distribution, version, entry point) of the package that ships the environment."""
     point = spec.entry_point
     text = point if isinstance(point, str) else f"{getattr(point, '__module__', '?')}:{getattr(point, '__qualname__', '?')}"
@@ -312,7 +312,7 @@ def plant_class(name: str) -> type[GymPlant]:
         "name": name, "description": description, "parameters": tuple(parameters), "env_id": env_id,
         "state_names": state_map.names, "state_map": state_map, "starts": MappingProxyType({"env": start}),
         "bounds": np.array(state_map.bounds, dtype=np.float64), "__module__": __name__, **attributes,
-        "provided_by": MappingProxyType(dict(zip(("distribution", "version", "module"), _provider(spec)))),
+        "provided_by": MappingProxyType(dict(zip(("distribution", "version", "module"), _environment_provider(spec)))),
     })
 
 
