@@ -111,9 +111,11 @@ class FlopAudit:
     def check(self) -> int:
         spent = self.counter._spent  # this module's own counter: the slot, not the property
         if type(spent) is not int or spent < self.spent:
-            raise BudgetViolation(f"the flop total went from {self.spent} to {spent!r}: it was changed other than by charging")
+            raise BudgetViolation(f"the flop total went from {self.spent} to {spent!r}: it was changed other than by "
+                                  "charging")
         if self.limit is not None and spent > self.limit:
-            raise BudgetViolation(f"the flop total {spent} exceeds the budget of {self.limit:g}: it was changed other than by charging")
+            raise BudgetViolation(f"the flop total {spent} exceeds the budget of {self.limit:g}: it was changed other "
+                                  "than by charging")
         self.spent = spent
         return spent
 

@@ -27,7 +27,8 @@ TABLE_UNITS = (("theta_deg", math.pi / 180), ("theta_dot_deg", math.pi / 180), (
 
 
 @njit(cache=True)
-def find_box(state, edges: np.ndarray, offsets: np.ndarray, strides: np.ndarray, low: np.ndarray, high: np.ndarray) -> int:
+def find_box(state, edges: np.ndarray, offsets: np.ndarray, strides: np.ndarray, low: np.ndarray,
+             high: np.ndarray) -> int:
     """The index of the box holding `state`, or -1 when it is outside the bounds (or NaN)."""
     box = 0
     for j in range(offsets.shape[0] - 1):
@@ -59,10 +60,12 @@ class Decoder:
     def __post_init__(self) -> None:
         if len(self.edges) != 4 or len(self.low) != 4 or len(self.high) != 4:
             raise HarnessError(f"decoder {self.name!r} needs edges and bounds for the 4 state variables")
-        for (unit, _), edges in zip(TABLE_UNITS, self.edges):
+        for (unit, _), edges in zip(TABLE_UNITS, self.edges, strict=True):
             values = list(edges)
-            if any(not math.isfinite(v) for v in values) or any(b <= a for a, b in zip(values, values[1:])):
-                raise HarnessError(f"decoder {self.name!r}: {unit} edges must be finite and strictly increasing, got {values}")
+            increasing = all(a < b for a, b in zip(values, values[1:], strict=False))
+            if any(not math.isfinite(v) for v in values) or not increasing:
+                raise HarnessError(f"decoder {self.name!r}: {unit} edges must be finite and strictly increasing, got "
+                                   f"{values}")
         counts = [len(e) + 1 for e in self.edges]
         strides = np.cumprod([1] + counts[:-1]).astype(np.int64)
         offsets = np.cumsum([0] + [len(e) for e in self.edges]).astype(np.int64)
@@ -87,7 +90,7 @@ class Decoder:
 
     @classmethod
     def from_table(cls, name: str, description: str, table: dict[str, Sequence[float]],
-                   low: Sequence[float] | None = None, high: Sequence[float] | None = None) -> "Decoder":
+                   low: Sequence[float] | None = None, high: Sequence[float] | None = None) -> Decoder:
         """A decoder from edges in appendix D's units: keys theta_deg, theta_dot_deg, x_m, x_dot_m."""
         unknown = set(table) - {u for u, _ in TABLE_UNITS}
         missing = {u for u, _ in TABLE_UNITS} - set(table)
@@ -97,7 +100,9 @@ class Decoder:
                                + (f"; missing: {', '.join(sorted(missing))}" if missing else ""))
         for unit, _ in TABLE_UNITS:
             values = table[unit]
-            if not isinstance(values, (list, tuple)) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+            numbers = isinstance(values, (list, tuple)) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+            if not numbers:
                 raise HarnessError(f"decoder {name!r}: {unit} must be a list of numbers, got {values!r}")
         edges = tuple(tuple(float(v) * factor for v in table[unit]) for unit, factor in TABLE_UNITS)
         return cls(name, description, edges, tuple(low or (-math.inf,) * 4), tuple(high or (math.inf,) * 4))

@@ -8,7 +8,8 @@ sees every sample: `start_trial(state)`, then per step `act(state) -> u` and
 at a collapse (Barto et al. 1983), unless the plant reports its own per-step reward
 (`Plant.rewards`, e.g. minus the quadratic cost of the `lqr` plant), which is passed on as it is.
 On a goal plant (`Plant.has_goal`) the step that reaches a goal state is learned with
-`failed` False and ends the trial; the learner's next call is the next trial's `start_trial`. Each learner charges the run's flop counter for its own
+`failed` False and ends the trial; the learner's next call is the next trial's `start_trial`. Each learner charges the
+run's flop counter for its own
 arithmetic, using the counts of `poleharness.budget`.
 
 A learner may offer a `TrialKernel`: a compiled loop that runs a whole trial on a simulated plant
@@ -128,7 +129,8 @@ REGULATOR_PARAMS = (
     Param("regulator", "linear", "regulator whose parameters are searched: linear (figure 6.1), mlp, or partial "
           "(linear in the current and previous theta and x, no velocities: section 8.1.2)",
           kind=str, choices=("linear", "mlp", "partial"),
-          source="thesis: figure 6.1 (the linear regulator; mlp and partial, section 8.1.2's proposal, are this harness's additions)"),
+          source="thesis: figure 6.1 (the linear regulator; mlp and partial, section 8.1.2's proposal, are this "
+                 "harness's additions)"),
     Param("hidden", 5, "hidden tanh nodes of the mlp regulator", kind=int, low=1, high=MAX_HIDDEN,
           source="harness: the mlp regulator is this harness's; 5 as the thesis's default network (section 3.9.2)"),
 )

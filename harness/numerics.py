@@ -140,7 +140,8 @@ def judge(numpy_dispatch: list[str], openblas: list[str | None], opted_out: bool
     if opted_out:
         return False, f"{OPT_OUT}=1"
     if numpy_dispatch != [NUMPY_TARGET]:
-        return False, f"numpy dispatches to {', '.join(numpy_dispatch) or 'its baseline only'}, not {NUMPY_TARGET} alone"
+        targets = ", ".join(numpy_dispatch) or "its baseline only"
+        return False, f"numpy dispatches to {targets}, not {NUMPY_TARGET} alone"
     cores = sorted({str(c) for c in openblas if c != OPENBLAS_CORE})
     if cores:
         return False, f"OpenBLAS runs its {', '.join(cores)} kernels, not {OPENBLAS_CORE}"

@@ -86,7 +86,8 @@ class Curve:
             self.last = (iteration, flops, f, w)
 
     def _point(self, iteration: int, flops: int, f: float, w: np.ndarray) -> dict[str, float]:
-        return {"iteration": iteration, "flops": flops, "objective": f, "training_error": self.objective.training_error(w)}
+        return {"iteration": iteration, "flops": flops, "objective": f,
+                "training_error": self.objective.training_error(w)}
 
     def to_list(self) -> list[dict[str, float]]:
         return self.points + ([self._point(*self.last)] if self.last is not None else [])
@@ -133,8 +134,10 @@ class Progress:
             raise StopOptimizing("iterations")
         if self.max_wall_s is not None and time.perf_counter() - self.t0 >= self.max_wall_s:
             raise StopOptimizing("wall")
-        if self.max_iterations is None and self.max_wall_s is None and self.iterations - self.charged_at >= STALL_ITERATIONS:
-            raise BudgetViolation(f"the optimizer made no evaluation (no flop charge) in {STALL_ITERATIONS:,} iterations; "
+        unlimited = self.max_iterations is None and self.max_wall_s is None
+        if unlimited and self.iterations - self.charged_at >= STALL_ITERATIONS:
+            raise BudgetViolation(f"the optimizer made no evaluation (no flop charge) in {STALL_ITERATIONS:,} "
+                                  "iterations; "
                                   "give --max-iterations or --max-wall-s to bound it")
 
     def result(self, stop_reason: str) -> OptimizeResult:

@@ -320,12 +320,13 @@ class SimulatedPlant(Plant):
             return np.array(step_one(tuple(state), float(u), self.p), dtype=np.float64)
         forces = np.ascontiguousarray(np.broadcast_to(np.asarray(u, dtype=np.float64), state.shape[:1]))
         if type(self).step_rows is None:
-            return np.array([step_one(tuple(row), float(f), self.p) for row, f in zip(state, forces)], dtype=np.float64)
+            rows = [step_one(tuple(row), float(f), self.p) for row, f in zip(state, forces, strict=True)]
+            return np.array(rows, dtype=np.float64)
         out = np.empty_like(state)
         type(self).step_rows(np.ascontiguousarray(state), forces, self.p, out)
         return out
 
-    def session(self) -> "SimulatedSession":
+    def session(self) -> SimulatedSession:
         return SimulatedSession(self)
 
 

@@ -9,7 +9,8 @@ position x"): u = k.(θ_t, x_t, θ_{t-1}, x_{t-1}) + b, no velocities, five para
 earlier; at a trial's first step there is none, and the regulator sees the start state as its own
 previous (as if the plant had rested there a step), so a start at rest (eq 6.1's) shows no motion.
 The force law is the `linear` regulator's: continuous ("a continuous regulator", section 6.2.3),
-not bang-bang, and unclipped (the plant takes the force as it is). The observed variables are the plant's state variables that are
+not bang-bang, and unclipped (the plant takes the force as it is). The observed variables are the plant's state
+variables that are
 not velocities (names not ending in `_dot`: θ and x on the cart-pole). A trial holds the parameters
 fixed (section 6.3.5) and runs compiled on a simulated plant's `step_one` until a collapse (the
 state leaves the bounds, or a NaN/infinite force makes it NaN) or `max_steps`; on a live plant,
@@ -193,7 +194,8 @@ class Regulator:
         step_one, p, bounds = type(plant).step_one, plant.p, plant.bounds
         weights = self.weights(params)
         if self.kind == "linear":
-            steps, collapsed, _ = linear_trial(step_one, p, bounds, weights[0], weights[1], 0.0, tuple(start), max_steps)
+            steps, collapsed, _ = linear_trial(step_one, p, bounds, weights[0], weights[1], 0.0, tuple(start),
+                                               max_steps)
         elif self.kind == "partial":
             steps, collapsed, _ = partial_trial(step_one, p, bounds, *weights, tuple(start), max_steps)
         else:

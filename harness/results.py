@@ -205,7 +205,8 @@ def _resolve(document: Any, pointer: str) -> tuple[Any, str | int]:
 
 def _index(node: Any, token: str) -> str | int:
     if isinstance(node, list):
-        if not (token.isascii() and token.isdigit()) or (token != "0" and token.startswith("0")) or int(token) >= len(node):
+        digits = token.isascii() and token.isdigit() and not (token != "0" and token.startswith("0"))
+        if not digits or int(token) >= len(node):
             raise KeyError(token)
         return int(token)
     if isinstance(node, dict) and token in node:
@@ -372,9 +373,11 @@ def _check_marks(document: Mapping[str, Any]) -> None:
         try:
             container, key = _resolve(document, pointer)
         except (KeyError, TypeError, ValueError):
-            raise HarnessError(f"invalid {document['schema']} document at nonfinite: {pointer!r} names no value") from None
+            raise HarnessError(f"invalid {document['schema']} document at nonfinite: {pointer!r} "
+                               "names no value") from None
         if container[key] is not None:
-            raise HarnessError(f"invalid {document['schema']} document at nonfinite: the value at {pointer!r} is not null")
+            raise HarnessError(f"invalid {document['schema']} document at nonfinite: the value at {pointer!r} is not "
+                               "null")
 
 
 def finite_or_none(value: float) -> float | None:

@@ -48,11 +48,18 @@ from typing import Any
 
 import numpy as np
 
-from poleharness.errors import HarnessError
 from poleharness.analysis.labels import distinct, settings
 from poleharness.analysis.resultset import ResultSet, load
+from poleharness.errors import HarnessError
 from poleharness.stats import (
-    OneSided, at_floor, bootstrap_ratio_ci, censored_trials, fisher_rates, logrank_trials, median, median_ratio,
+    OneSided,
+    at_floor,
+    bootstrap_ratio_ci,
+    censored_trials,
+    fisher_rates,
+    logrank_trials,
+    median,
+    median_ratio,
 )
 
 VERDICTS = ("better", "worse", "no significant change")
@@ -103,7 +110,7 @@ def labels(cells: list[dict[str, Any]]) -> list[str]:
     otherwise share a label."""
     plain = [label_of(c) for c in cells]
     plants = [c["plant"]["params"] if c["kind"] == "control" else {} for c in cells]
-    return [label_of(c, keys) for c, keys in zip(cells, distinct(plain, plants))]
+    return [label_of(c, keys) for c, keys in zip(cells, distinct(plain, plants), strict=True)]
 
 
 def score(document: dict[str, Any]) -> float:
@@ -353,7 +360,7 @@ def compare(base_dir: Path, new_dir: Path, ignore_params: bool = False, fail_wor
     base_cells, new_cells = _group(base, ignore_params, "base"), _group(new, ignore_params, "new")
     result = Comparison(base, new, ignore_params, confidence, fail_worse)
     keys = sorted(base_cells.keys() | new_cells.keys())
-    named = dict(zip(keys, labels([(base_cells.get(k) or new_cells[k])[0] for k in keys])))
+    named = dict(zip(keys, labels([(base_cells.get(k) or new_cells[k])[0] for k in keys]), strict=True))
     result.only_base = sorted(named[k] for k in base_cells.keys() - new_cells.keys())
     result.only_new = sorted(named[k] for k in new_cells.keys() - base_cells.keys())
     for key in sorted(base_cells.keys() & new_cells.keys(), key=named.get):

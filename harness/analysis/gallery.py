@@ -117,7 +117,8 @@ def html_page(drawn: Sequence[Drawn], tables: Sequence[str]) -> str:
             redraws = f"figure {d.number}" if d.number else "no thesis figure"
             text = [f'<p class="number">{e(redraws)}</p>', f"<p>{e(d.caption)}</p>"]
             if d.number in captions:
-                text.append(f'<blockquote class="thesis">Thesis, figure {e(d.number)}: {e(captions[d.number])}</blockquote>')
+                text.append(f'<blockquote class="thesis">Thesis, figure {e(d.number)}: '
+                            f'{e(captions[d.number])}</blockquote>')
             if d.tables:
                 text.append("<p>Draws from: " + ", ".join(f'<a href="{e(t)}">{e(t)}</a>' for t in d.tables) + ".</p>")
             text.append(f"<p><code>{e(d.path.name)}</code></p>")

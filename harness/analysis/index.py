@@ -147,7 +147,7 @@ class Index:
     def close(self) -> None:
         self.db.close()
 
-    def __enter__(self) -> "Index":
+    def __enter__(self) -> Index:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -27,7 +27,7 @@ def distinct(names: Sequence[str], params: Sequence[Mapping[str, Any]]) -> list[
     (empty when its name is unique)."""
     out = []
     for name in names:
-        group = [p for n, p in zip(names, params) if n == name]
+        group = [p for n, p in zip(names, params, strict=True) if n == name]
         out.append(varying(group) if len(group) > 1 else ())
     return out
 
@@ -37,8 +37,8 @@ def unusual(names: Sequence[str], params: Sequence[Mapping[str, Any]]) -> list[t
     from the value most entries of its name share (all of them where no value is the most common):
     an ablation that turns one of many settings off is named by that one setting."""
     out = []
-    for name, mine, keys in zip(names, params, distinct(names, params)):
-        group = [p for n, p in zip(names, params) if n == name]
+    for name, mine, keys in zip(names, params, distinct(names, params), strict=True):
+        group = [p for n, p in zip(names, params, strict=True) if n == name]
         shown = []
         for k in keys:
             counts = Counter(json.dumps(p.get(k, "<absent>"), sort_keys=True) for p in group)

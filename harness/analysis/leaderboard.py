@@ -39,9 +39,9 @@ from typing import Any
 
 import numpy as np
 
-from poleharness.errors import HarnessError
 from poleharness.analysis.index import CURVE_GRID
 from poleharness.analysis.labels import distinct, name_part, settings, unusual
+from poleharness.errors import HarnessError
 from poleharness.results import read_summary
 from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, censored_trials, median, wilson_interval
 
@@ -175,8 +175,8 @@ def _is_summary(path: Path) -> str | None:
 def gather(folders: Sequence[Path], suites: Path | None, registry, strict: bool = False,
            note: Callable[[str], None] | None = None) -> list[Run]:
     """Every run of the folders (documents and summary rows; see the module docstring)."""
-    from poleharness.analysis.summary_documents import control_documents_from_summary, training_documents_from_summary
     from poleharness.analysis.resultset import load
+    from poleharness.analysis.summary_documents import control_documents_from_summary, training_documents_from_summary
 
     runs: list[Run] = []
     seen: set[str] = set()
@@ -260,7 +260,8 @@ def _board_title(kind: str, setting: dict[str, Any], plant_keys: Sequence[str]) 
 
 def _file_name(number: int, title: str) -> str:
     """A figure's file name from its board's number and title: readable, never a hash."""
-    return f"profile-{number:02d}-" + name_part(title.lower().replace(", ", "-").replace(" = ", "-"))[:100].rstrip("-.") + ".png"
+    words = name_part(title.lower().replace(", ", "-").replace(" = ", "-"))[:100].rstrip("-.")
+    return f"profile-{number:02d}-{words}.png"
 
 
 def _scores(kind: str, runs: list[Run], worst: float) -> list[float]:
@@ -278,7 +279,7 @@ def boards(runs: list[Run], resamples: int = RESAMPLES, confidence: float = CONF
     plain = [_board_title(json.loads(k)[0], json.loads(k)[1], ()) for k in keys]
     plant_params = [json.loads(k)[1].get("plant_params", {}) for k in keys]
     out = []
-    for key, base, plant_keys in zip(keys, plain, unusual(plain, plant_params)):
+    for key, plant_keys in zip(keys, unusual(plain, plant_params), strict=True):
         kind, setting = json.loads(key)
         out.append(_board(kind, setting, _board_title(kind, setting, plant_keys), grouped[key], resamples, confidence))
     out.sort(key=lambda b: (b.kind, b.title))
@@ -297,7 +298,7 @@ def _board(kind: str, setting: dict, title: str, runs: list[Run], resamples: int
               if kind == "training" and math.isfinite(r.final_error)]
     worst = max(finite, default=0.0)
     ranked = []
-    for members, keys_shown in zip(groups, shown):
+    for members, keys_shown in zip(groups, shown, strict=True):
         first = members[0]
         label = first.name + (f" [{settings(first.params or {}, keys_shown)}]" if keys_shown else "")
         label += f" (preset {first.preset})" if first.preset else ""
@@ -312,7 +313,8 @@ def _board(kind: str, setting: dict, title: str, runs: list[Run], resamples: int
         ranked.append((entry, members))
     ranked.sort(key=lambda p: (p[0].iqm, -(p[0].successes or 0) / len(p[0].seeds), p[0].label))
     if kind == "control":
-        grid = [float(t) for t in sorted({int(round(v)) for v in np.logspace(0, math.log10(setting["max_trials"]), 60)})]
+        steps = np.logspace(0, math.log10(setting["max_trials"]), 60)
+        grid = [float(t) for t in sorted({int(round(v)) for v in steps})]
         for entry, members in ranked:
             solved = [r.trials_to_success for r in members if r.trials_to_success is not None]
             entry.profile = [sum(t <= g for t in solved) / len(members) for g in grid]
@@ -333,7 +335,7 @@ def _board(kind: str, setting: dict, title: str, runs: list[Run], resamples: int
 def _reached(run: Run, grid: list[float], target: float) -> float | None:
     """The flops by which a training run's error was at or below `target` (None if never)."""
     if run.curve_grid is not None:
-        for g, best in zip(grid, run.curve_grid):
+        for g, best in zip(grid, run.curve_grid, strict=False):
             if best <= target:
                 return g
         return None

@@ -9,8 +9,8 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from poleharness.errors import HarnessError
 from poleharness.analysis.leaderboard import Board, html_page, markdown, to_dict
+from poleharness.errors import HarnessError
 from poleharness.results import atomic_write
 
 

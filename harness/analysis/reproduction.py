@@ -40,7 +40,13 @@ import numpy as np
 from poleharness.errors import HarnessError
 from poleharness.results import atomic_write, read_summary
 from poleharness.stats import (
-    CONVERGED_FLOOR, at_floor, bootstrap_median_ci, deterministic, outcome_key, median, trials_or_inf,
+    CONVERGED_FLOOR,
+    at_floor,
+    bootstrap_median_ci,
+    deterministic,
+    median,
+    outcome_key,
+    trials_or_inf,
     wilson_interval,
 )
 
@@ -496,7 +502,8 @@ def inside(e: Evidence, rule: Mapping[str, Any]) -> tuple[str, str]:
         side = "above" if value > pivot else "at or below"
         return "partly", f"the thesis's {_g(value)} lies outside {span}, but both are {side} {_g(pivot)}"
     side = "at or below" if value > pivot else "above"
-    return "does not", f"the thesis's {_g(value)} lies outside {span}, and the harness's {_g(e.value)} is {side} {_g(pivot)}"
+    return "does not", (f"the thesis's {_g(value)} lies outside {span}, and the harness's {_g(e.value)} is {side} "
+                        f"{_g(pivot)}")
 
 
 def _bound(e: Evidence, rule: Mapping[str, Any], default: str) -> tuple[float, str]:

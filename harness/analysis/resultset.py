@@ -17,8 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from poleharness.errors import HarnessError
 from poleharness.analysis.index import open_index
+from poleharness.errors import HarnessError
 
 
 @dataclass
@@ -51,7 +51,8 @@ def load(folder: Path, strict: bool = False, note: Callable[[str], None] | None 
             earlier = seen.get(run_id)
             if earlier is not None:
                 if earlier[1] != outcome:
-                    skip(f"skipped {folder / path}: run {run_id} is also in {folder / earlier[0]} with a different outcome")
+                    skip(f"skipped {folder / path}: run {run_id} is also in {folder / earlier[0]} with a different "
+                         "outcome")
                 continue
             seen[run_id] = (path, outcome)
             found.documents.append(record)

@@ -148,7 +148,8 @@ class Claims:
                         path.unlink(missing_ok=True)
                 continue
             with os.fdopen(fd, "w", encoding="utf-8") as handle:
-                json.dump({"pid": os.getpid(), "host": HOST, "start": _start_time(os.getpid()), "at": time.time()}, handle)
+                claim = {"pid": os.getpid(), "host": HOST, "start": _start_time(os.getpid()), "at": time.time()}
+                json.dump(claim, handle)
             self.held.add(key)
             return None
 

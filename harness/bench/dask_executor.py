@@ -38,12 +38,12 @@ from urllib.parse import urlsplit
 from poleharness import numerics
 from poleharness.bench.claims import HOST
 from poleharness.bench.code_hash import code_hash
+from poleharness.bench.suite import Job
+from poleharness.bench.workers import ExecutorLost, Executors, run_spec
+from poleharness.engine.run import RunSpec
+from poleharness.engine.train import TrainSpec
 from poleharness.errors import HarnessError
 from poleharness.registry.manager import Registry
-from poleharness.engine.run import RunSpec
-from poleharness.bench.suite import Job
-from poleharness.engine.train import TrainSpec
-from poleharness.bench.workers import ExecutorLost, Executors, run_spec
 
 SCHEMES = ("tcp", "tls")
 EXAMPLE = "tcp://127.0.0.1:8786"
@@ -213,7 +213,8 @@ class DaskExecutors(Executors):
             from dask.utils import parse_timedelta
             from distributed import Client
         except ImportError:
-            raise HarnessError("--executor dask needs the `distributed` package: pip install 'poleharness[dask]'") from None
+            raise HarnessError("--executor dask needs the `distributed` package: "
+                               "pip install 'poleharness[dask]'") from None
         timeout = parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), default="seconds")
         reason = _probe(scheme, host, port, timeout)
         if reason is not None:

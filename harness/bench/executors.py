@@ -7,9 +7,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 
+from poleharness.bench.workers import Executors
 from poleharness.errors import HarnessError, unknown_name
 from poleharness.registry.manager import Registry
-from poleharness.bench.workers import Executors
 
 
 def _check_processes(address: str | None) -> None:
@@ -26,7 +26,8 @@ def _check_dask(address: str | None) -> None:
     from poleharness.bench.dask_executor import parse_address
 
     if address is None:
-        raise HarnessError("--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see docs/dask.md)")
+        raise HarnessError("--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see "
+                           "docs/dask.md)")
     parse_address(address)
 
 

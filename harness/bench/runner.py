@@ -45,23 +45,23 @@ from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict, dataclass, field
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from poleharness import numerics
 from poleharness.bench.claims import HOST, Claims, Owner, locked
 from poleharness.bench.code_hash import code_hash
-from poleharness.errors import HarnessError
-from poleharness.registry.failure import PluginFailure
-from poleharness.registry.manager import Registry
-from poleharness import numerics
-from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
 from poleharness.bench.suite import Job
+from poleharness.bench.workers import Executor, ExecutorLost, Executors
 from poleharness.engine.envelope import CONTROL_KEYS, TRAINING_KEYS, run_id
 from poleharness.engine.run import Setup, setup
 from poleharness.engine.run import identity as run_identity
 from poleharness.engine.train import TrainSpec, identity, prepare
-from poleharness.bench.workers import Executor, ExecutorLost, Executors
+from poleharness.errors import HarnessError
+from poleharness.registry.failure import PluginFailure
+from poleharness.registry.manager import Registry
+from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
                   "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")
@@ -136,7 +136,8 @@ class BenchResult:
     def to_dict(self, jobs: int) -> dict[str, Any]:
         """What the command prints with --json."""
         return {
-            "summary": str(self.first_summary) if self.first_summary else None, "summaries": [str(p) for p in self.summaries],
+            "summary": str(self.first_summary) if self.first_summary else None,
+            "summaries": [str(p) for p in self.summaries],
             "jobs": jobs, "runs": self.runs, "ran": self.ran, "reused": self.reused, "stale": self.stale,
             "stale_reused": self.stale_reused, "retried": self.retried, "by_other": self.by_other,
             "failed": len(self.failures),
@@ -350,7 +351,8 @@ class _Runner:
         if isinstance(at, (int, float)) and at > self.started and (record.get("pid"), record.get("host")) != (
                 os.getpid(), HOST):  # another process ran it meanwhile, and it failed there
             error = record.get("error")
-            self.failures[p.run_id] = Failure(p, error if isinstance(error, dict) else {"type": "error", "message": str(error)})
+            record = error if isinstance(error, dict) else {"type": "error", "message": str(error)}
+            self.failures[p.run_id] = Failure(p, record)
             self._settle(p, "failed")
             return False
         return True
@@ -384,7 +386,8 @@ class _Runner:
 
     def _finished(self, p: Planned, document: dict[str, Any], trace: str) -> None:
         if document.get("stop_reason") == "error":
-            self.failed(p, dict(document.get("error") or {"type": "error", "message": "the run ended in an error"}), trace)
+            record = document.get("error") or {"type": "error", "message": "the run ended in an error"}
+            self.failed(p, dict(record), trace)
             return
         recorded = _recorded(document)
         document = {**document, "resume_key": p.resume_key if recorded is None else resume_key(p.run_id, recorded)}
@@ -410,7 +413,7 @@ class _Runner:
         now = time.time()
         record = {"run_id": p.run_id, "resume_key": p.resume_key, "job": p.describe(), "error": error,
                   "traceback": trace, "pid": os.getpid(), "host": HOST, "at": now,
-                  "at_utc": datetime.fromtimestamp(now, timezone.utc).isoformat(timespec="seconds")}
+                  "at_utc": datetime.fromtimestamp(now, UTC).isoformat(timespec="seconds")}
         atomic_write(p.failure_path, json.dumps(record, indent=2, default=str) + "\n")
         self.failures[p.run_id] = Failure(p, error)
         self._settle(p, "failed")

@@ -72,10 +72,10 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.budget import Budget
-from poleharness.errors import HarnessError
-from poleharness.params import HIDDEN, MAX_JOBS, STEPS, MAX_SEEDS, Param, verbatim
 from poleharness.engine.run import RunSpec
 from poleharness.engine.train import TrainSpec
+from poleharness.errors import HarnessError
+from poleharness.params import HIDDEN, MAX_JOBS, MAX_SEEDS, STEPS, Param, verbatim
 
 DEFAULT_SEEDS = 5
 #: A task file is a page of settings; anything far larger is not one (and is not read into memory).
@@ -157,7 +157,8 @@ class Table:
         unknown = set(value) - set(self.keys)
         if unknown:
             inside = f" in {_where(path)}" if path else ""
-            raise HarnessError(f"unknown key(s) {', '.join(sorted(unknown))}{inside}; allowed: {', '.join(sorted(self.keys))}")
+            raise HarnessError(f"unknown key(s) {', '.join(sorted(unknown))}{inside}; allowed: "
+                               f"{', '.join(sorted(self.keys))}")
         for key in self.required:
             if key not in value:
                 raise HarnessError(f"missing {_where(f'{path}.{key}' if path else key)}")
@@ -238,7 +239,8 @@ CONTROL = Table({
     "decoders": TableOf(Table({unit: _EDGES for unit in ("theta_deg", "theta_dot_deg", "x_m", "x_dot_m")},
                               required=("theta_deg", "theta_dot_deg", "x_m", "x_dot_m")), "decoder tables"),
     "stop_on_success": Value(Param("stop_on_success", True, "stop at the first success", kind=bool)),
-    "variant": ListOf(Table({"label": _text("label", "the variant's label"), "learner": _text("learner", "learner name"),
+    "variant": ListOf(Table({"label": _text("label", "the variant's label"),
+                             "learner": _text("learner", "learner name"),
                              "params": _PARAMS, "plant_params": _PLANT_PARAMS, "preset": _PRESET,
                              "seeds": _SEEDS}), "variant tables"),
 }, required=("plant",))
@@ -346,7 +348,7 @@ def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> li
     _count(path, sum(counts), "variants x seeds")
     first = data.get("first_seed", 0)
     jobs = []
-    for variant, seeds in zip(variants, counts):
+    for variant, seeds in zip(variants, counts, strict=True):
         learner = variant.get("learner", data.get("learner"))
         if learner is None:
             raise _fail(path, "missing key 'learner' (at the top, or in every [[variant]])")

@@ -19,13 +19,12 @@ import traceback
 from concurrent.futures import Future, ProcessPoolExecutor
 from typing import Any, Protocol
 
-from poleharness.errors import HarnessError
-
 from poleharness import numerics
-from poleharness.registry.manager import Registry
-from poleharness.engine.run import RunSpec, execute
 from poleharness.bench.suite import Job
+from poleharness.engine.run import RunSpec, execute
 from poleharness.engine.train import TrainSpec, train
+from poleharness.errors import HarnessError
+from poleharness.registry.manager import Registry
 
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
@@ -36,7 +35,10 @@ def run_spec(spec: RunSpec | TrainSpec, registry: Registry, command: list[str]) 
     """Run one plain spec (a training or a control run), resolved through `registry`: its result
     document, and the traceback of the plugin's exception that ended it in an error ("" when none)."""
     traces: list[str] = []
-    keep = lambda failure: traces.append("".join(traceback.format_exception(failure.error)))
+
+    def keep(failure) -> None:
+        traces.append("".join(traceback.format_exception(failure.error)))
+
     if isinstance(spec, TrainSpec):
         return train(spec, registry, command, on_error=keep), "".join(traces)
     return execute(spec, registry, command, on_error=keep), "".join(traces)

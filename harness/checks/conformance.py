@@ -43,6 +43,8 @@ import numpy as np
 import poleharness
 from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
+from poleharness.engine.run import RunSpec, Setup, execute, stepwise
+from poleharness.engine.train import TrainSpec, prepare, train
 from poleharness.errors import HarnessError, close_matches
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.nn.losses import LOSSES
@@ -51,9 +53,7 @@ from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
 from poleharness.registry.manager import KINDS, Entry, PluginInfo, Registry, canonical
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, Setup, execute, stepwise
 from poleharness.task import TrainingTask
-from poleharness.engine.train import TrainSpec, prepare, train
 
 #: The entry each kind is run with.
 PARTNERS = {"plants": "linear", "learners": "barto", "optimizers": "sin", "tasks": "gd", "decoders": "q-boxes"}
@@ -113,7 +113,8 @@ def select(registry: Registry, target: str) -> list[Entry]:
     if sep:
         kinds = {k: k for k in KINDS} | {k[:-1]: k for k in KINDS}
         if kind not in kinds:
-            raise HarnessError(f"unknown kind {kind!r} in {target!r}{close_matches(kind, kinds)}; known: {', '.join(KINDS)}")
+            raise HarnessError(f"unknown kind {kind!r} in {target!r}{close_matches(kind, kinds)}; known: "
+                               f"{', '.join(KINDS)}")
         return [registry.entry(kinds[kind], name)]
     named = [e for e in every if e.name == target] or [e for e in every if e.plugin.name == target]
     if named:
@@ -141,7 +142,8 @@ def check_entries(registry: Registry, entries: Iterable[Entry], command: list[st
             except Exception as exc:  # the entry's own code failed: that is the finding
                 status, detail = STATUS_FAILED, f"raised {type(exc).__name__}: {exc}".strip()
             p = entry.plugin
-            outcomes.append(CheckResult(entry.kind, entry.name, p.name, p.distribution, p.version, name, status, detail))
+            outcomes.append(CheckResult(entry.kind, entry.name, p.name, p.distribution, p.version, name, status,
+                                        detail))
     return outcomes
 
 
@@ -168,7 +170,7 @@ def first_difference(a: Any, b: Any, pointer: str = "") -> tuple[str, Any, Any] 
                 return found
         return None
     if isinstance(a, list) and isinstance(b, list):
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=False)):
             found = first_difference(x, y, f"{pointer}/{i}")
             if found:
                 return found
@@ -367,7 +369,7 @@ class PlantSubject(ControlSubject):
         states = np.array([s for _, s in starts for _ in range(3)])
         forces = np.tile([-10.0, 0.0, 10.0], len(starts))
         batch = plant.step(states, forces)
-        for i, (state, u) in enumerate(zip(states, forces)):
+        for i, (state, u) in enumerate(zip(states, forces, strict=True)):
             one = plant.step(state, u)
             session = plant.session()
             session.reset(state)
@@ -385,7 +387,8 @@ class PlantSubject(ControlSubject):
             session.reset(state)
             after, _ = session.apply(0.0)
             if not np.all(np.isfinite(after)):
-                raise Failed(f"one step from start {name!r} with u=0 gave the non-finite state {np.asarray(after).tolist()}")
+                raise Failed(f"one step from start {name!r} with u=0 gave the non-finite state "
+                             f"{np.asarray(after).tolist()}")
         return "one step from every start is finite"
 
     def nonfinite(self) -> str:
@@ -455,7 +458,7 @@ class LearnerSubject(ControlSubject):
 
     def kernel_agreement(self) -> str:
         stepwise = self.stepwise
-        for a, b in zip(self.first["trials"], stepwise["trials"]):
+        for a, b in zip(self.first["trials"], stepwise["trials"], strict=False):
             if (a["steps"], a["ended"]) != (b["steps"], b["ended"]):
                 raise Failed(f"trial {a['trial']}: the kernel took {a['steps']} steps ({a['ended']}), "
                              f"the step-by-step path {b['steps']} ({b['ended']})")
@@ -468,7 +471,7 @@ class LearnerSubject(ControlSubject):
         stepwise = self.stepwise
         declared = self.kernel.flops_per_step
         before_a = before_b = 0
-        for a, b in zip(self.first["trials"], stepwise["trials"]):
+        for a, b in zip(self.first["trials"], stepwise["trials"], strict=False):
             spent_a, spent_b = a["flops"] - before_a, b["flops"] - before_b
             if spent_a != spent_b:
                 raise Failed(f"trial {a['trial']}: {b['steps']} steps charged {spent_b:,} flops step by step, "
@@ -536,7 +539,7 @@ def _within_budget(document: dict[str, Any], limit: int, counts: list[int]) -> s
     spent = document["metrics"]["flops"]
     if spent > limit or any(c > limit for c in counts):
         raise Failed(f"recorded {max([spent, *counts]):,} flops against a budget of {limit:,}")
-    if any(later < earlier for earlier, later in zip(counts, counts[1:])):
+    if any(later < earlier for earlier, later in zip(counts, counts[1:], strict=False)):
         raise Failed(f"the cumulative flop count went down: {counts}")
     if document["stop_reason"] != "flops":
         return (f"within a budget of {limit:,} flops (half of the first run's): it stopped "
@@ -552,7 +555,8 @@ class DecoderSubject(ControlSubject):
         return {"decoder": self.entry.name}
 
     def checks(self):
-        return super().checks()[:1] + [("box-range", self.box_range), ("nonfinite", self.nonfinite)] + super().checks()[2:]
+        inherited = super().checks()
+        return inherited[:1] + [("box-range", self.box_range), ("nonfinite", self.nonfinite)] + inherited[2:]
 
     def interface(self) -> str:
         if not isinstance(self.obj, Decoder):
@@ -706,7 +710,8 @@ class TrainingSubject(Subject):
 
     def runs(self) -> str:
         d = self.first
-        return f"with {self.partner}: stop {d['stop_reason']}, {d['iterations']} iterations, {d['metrics']['flops']:,} flops"
+        return (f"with {self.partner}: stop {d['stop_reason']}, {d['iterations']} iterations, "
+                f"{d['metrics']['flops']:,} flops")
 
     def finite(self) -> str:
         d = self.first
@@ -812,5 +817,6 @@ class TaskSubject(TrainingSubject):
         return "NaN weights give NaN values, without an exception"
 
 
-SUBJECTS: dict[str, type[Subject]] = {"plants": PlantSubject, "learners": LearnerSubject, "optimizers": OptimizerSubject,
+SUBJECTS: dict[str, type[Subject]] = {"plants": PlantSubject, "learners": LearnerSubject,
+                                      "optimizers": OptimizerSubject,
                                       "tasks": TaskSubject, "decoders": DecoderSubject}

@@ -18,12 +18,12 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.train import TrainSpec, train
 from poleharness.errors import HarnessError
 from poleharness.numerics import environment
 from poleharness.registry.manager import Registry
 from poleharness.results import atomic_write, canonical_json, parse
-from poleharness.engine.run import RunSpec, execute
-from poleharness.engine.train import TrainSpec, train
 
 SCHEMA = "poleharness/reference-runs"
 #: The shipped file, beside the results it vouches for.

@@ -52,10 +52,10 @@ so far kept.
 from __future__ import annotations
 
 import time
-from functools import partial
-from itertools import islice
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
+from functools import partial
+from itertools import islice
 from typing import Any, NamedTuple, Protocol
 
 import numpy as np
@@ -63,13 +63,22 @@ from numba import njit
 
 from poleharness import preset
 from poleharness.budget import Budget, FlopAudit, FlopBudgetExhausted, FlopCounter
-from poleharness.errors import HarnessError
-from poleharness.registry.failure import PluginFailure, contained
-from poleharness.learner import OnlineLearner, PolicySearchLearner, default_start
-from poleharness.plant import (LEARNER_PHASE, CycleStart, Plant, PlantSession, SessionLost, SimulatedPlant, TrialAborted,
-                               TrialCycle, outside)
 from poleharness.decoder import Decoder
 from poleharness.engine.envelope import CONTROL_KEYS, envelope, run_id, started_at
+from poleharness.errors import HarnessError
+from poleharness.learner import OnlineLearner, PolicySearchLearner, default_start
+from poleharness.plant import (
+    LEARNER_PHASE,
+    CycleStart,
+    Plant,
+    PlantSession,
+    SessionLost,
+    SimulatedPlant,
+    TrialAborted,
+    TrialCycle,
+    outside,
+)
+from poleharness.registry.failure import PluginFailure, contained
 from poleharness.registry.manager import PluginInfo, Registry
 from poleharness.regulator import Fixed, linear_force
 
@@ -88,7 +97,7 @@ _CONTROL = (FlopBudgetExhausted, TrialAborted, PluginFailure, SessionLost)
 guarded = partial(contained, passes=_CONTROL)
 
 
-def attribute(failure: PluginFailure, spec: "RunSpec", registry: Registry) -> PluginFailure:
+def attribute(failure: PluginFailure, spec: RunSpec, registry: Registry) -> PluginFailure:
     """Fill `failure.record`, the contract's `error` object, from the run's names."""
     return failure.attribute(registry, spec.plant if failure.kind == "plant" else spec.learner)
 
@@ -411,12 +420,14 @@ def _policy_trial(s: Setup, params: np.ndarray, start: np.ndarray, max_steps: in
     plain = _plain(s)
     if not s.compiled or not (plain or regulator.kind == "linear"):
         return _stepwise_trial(s, start, max_steps, deadline, Fixed(regulator, params, s.flops), samples)
-    if plain:
-        run = lambda state, cap: regulator.trial(s.plant, params, state, cap)
-    else:
-        plant, (gains, bias) = s.plant, regulator.weights(params)
-        run = lambda state, cap: linear_goal_trial(type(plant).step_one, plant.goal_fn, plant.reward_fn, plant.p,
-                                                   plant.bounds, gains, bias, tuple(state), cap)
+    plant, (gains, bias) = s.plant, (None, None) if plain else regulator.weights(params)
+
+    def run(state: np.ndarray, cap: int) -> tuple:
+        if plain:
+            return regulator.trial(plant, params, state, cap)
+        return linear_goal_trial(type(plant).step_one, plant.goal_fn, plant.reward_fn, plant.p, plant.bounds, gains,
+                                 bias, tuple(state), cap)
+
     return _capped(s, start, max_steps, regulator.flops_per_step, "plant", run, samples)
 
 
@@ -544,10 +555,13 @@ def execute(
                 except FlopBudgetExhausted:
                     running, stop_reason = 0, "flops"
                     break
-                phase = lambda state: _policy_trial(s, policy, state, budget.max_steps, deadline, samples_left)
-            else:
-                phase = lambda state: (_kernel_trial(s, state, budget.max_steps, samples_left)
-                                       or _stepwise_trial(s, state, budget.max_steps, deadline, None, samples_left))
+
+            def phase(state: np.ndarray, policy=policy, samples_left=samples_left) -> TrialEnd:
+                if searching:
+                    return _policy_trial(s, policy, state, budget.max_steps, deadline, samples_left)
+                return (_kernel_trial(s, state, budget.max_steps, samples_left)
+                        or _stepwise_trial(s, state, budget.max_steps, deadline, None, samples_left))
+
             if cycle is None:
                 outcome = phase(state0)
             else:
@@ -664,11 +678,12 @@ def _cycle_trajectory(s: Setup, cycle: TrialCycle, steps: int, actor: Actor | No
     if pre.state is None:
         return
     true_state = getattr(s.plant, "true_state", None)
-    failed = False
+    collapsed = False  # whether the last step recorded ended the trial
     for u, state, failed in islice(stepwise(s, pre.state, actor), steps):
         true = None if true_state is None else tuple(np.asarray(guarded("plant", true_state)).tolist())
         rows.append(Step(len(rows) * dt + dt, tuple(state.tolist()), u, LEARNER_PHASE, true))
-    if failed:
+        collapsed = failed
+    if collapsed:
         rows += _cycle_rows(cycle, guarded("plant", cycle.end, True).rows, len(rows) * dt, dt)
 
 

@@ -29,18 +29,16 @@ from typing import Any
 
 import numpy as np
 
+from poleharness import preset
 from poleharness.budget import BudgetViolation, FlopCounter
+from poleharness.engine.envelope import TRAINING_KEYS, envelope, run_id, started_at
 from poleharness.errors import HarnessError
 from poleharness.nn.network import Network
 from poleharness.nn.objective import Objective
-from poleharness.optimizer import Optimizer
+from poleharness.optimizer import Optimizer, Progress
 from poleharness.registry.failure import PluginFailure, contained
-from poleharness.task import TrainingTask
-from poleharness import preset
-from poleharness.optimizer import Progress
 from poleharness.registry.manager import Registry
-from poleharness.engine.envelope import TRAINING_KEYS, envelope, run_id, started_at
-
+from poleharness.task import TrainingTask
 
 
 @dataclass(frozen=True)
@@ -148,7 +146,8 @@ def train(spec: TrainSpec, registry: Registry, command: list[str],
             progress.check()  # the charges made since the last iteration count, unless they broke the budget
     wall_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     final_error, value = objective.training_error(result.w), result.f
-    if progress.iterations < 0:  # no point recorded (stopped or failed before the first): the start's value, not charged
+    # no point recorded (stopped or failed before the first): the start's value, not charged
+    if progress.iterations < 0:
         value = task.objective(net, FlopCounter()).f(result.w)
     extras: dict[str, Any] = {}
     if failure is None:

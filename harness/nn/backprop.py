@@ -52,7 +52,8 @@ def gradient_flops(net: Network, p: int) -> int:
     return flops + matmul(h, p, i) + h * (p - 1)  # hidden weights and biases
 
 
-def r_forward(net: Network, w: np.ndarray, v: np.ndarray, fwd: Forward, d1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def r_forward(net: Network, w: np.ndarray, v: np.ndarray, fwd: Forward,
+              d1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """R{a1}, R{z}, R{a2} (eqs A.5-A.6; inputs have R{x} = 0)."""
     _, w2, _ = net.unpack(w)
     v1, v2, v3 = net.unpack(v)

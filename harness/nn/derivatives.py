@@ -36,7 +36,8 @@ def hessian_fd(objective: Objective, w: np.ndarray, eps: float = FD_STEP) -> np.
 
 def gradient_fd(objective: Objective, w: np.ndarray, eps: float = FD_STEP) -> np.ndarray:
     """The gradient by central differences of f."""
-    return np.array([(objective.f(w + eps * e) - objective.f(w - eps * e)) / (2 * eps) for e in np.eye(objective.n_weights)])
+    return np.array([(objective.f(w + eps * e) - objective.f(w - eps * e)) / (2 * eps)
+                     for e in np.eye(objective.n_weights)])
 
 
 def relative_error(exact: np.ndarray, approx: np.ndarray) -> float:

@@ -104,7 +104,7 @@ class Network:
         """sigma''(a) from z and d1 = sigma'(a): tanh -2 z sigma'; logsig sigma' (1 - 2z)."""
         return -2.0 * z * d1 if self.activation == "tanh" else d1 * (1.0 - 2.0 * z)
 
-    def forward(self, w: np.ndarray, x: np.ndarray) -> "Forward":
+    def forward(self, w: np.ndarray, x: np.ndarray) -> Forward:
         """The forward pass over patterns `x` (P x I): hidden outputs and output activations.
         (The biases and the log-sigmoid are applied in place: the same operations, fewer arrays.)"""
         w1, w2, w3 = self.unpack(w)

@@ -54,7 +54,8 @@ class Objective:
             raise HarnessError(f"the {loss} objective needs {losses.OUTPUT_OF[loss]} outputs, not {net.output}{also}")
         x, t = np.asarray(x, dtype=np.float64), np.asarray(t, dtype=np.float64)
         if x.ndim != 2 or x.shape[1] != net.n_in or t.shape != (x.shape[0], net.n_out):
-            raise HarnessError(f"data of shape {x.shape} -> {t.shape} does not fit a {net.n_in}-{net.n_hidden}-{net.n_out} network")
+            raise HarnessError(f"data of shape {x.shape} -> {t.shape} does not fit a "
+                               f"{net.n_in}-{net.n_hidden}-{net.n_out} network")
         self.net, self.x, self.t, self.loss = net, x, t, loss
         self.alpha, self.beta = float(alpha), float(beta)
         self.flops = flops if flops is not None else FlopCounter()

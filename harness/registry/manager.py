@@ -47,7 +47,8 @@ STRICT_ENV = "POLEHARNESS_STRICT_PLUGINS"
 DISABLE_ENV = "POLEHARNESS_DISABLE_PLUGINS"
 #: The entry-point group through which a plugin adds a sub-command (a typer app).
 COMMANDS = "poleharness.commands"
-_SINGULAR = {"plants": "plant", "learners": "learner", "optimizers": "optimizer", "tasks": "task", "decoders": "decoder"}
+_SINGULAR = {"plants": "plant", "learners": "learner", "optimizers": "optimizer", "tasks": "task",
+             "decoders": "decoder"}
 #: The roles of a result document's `provenance` that a run uses directly, and their kinds.
 ROLES = {"plant": "plants", "learner": "learners", "task": "tasks", "optimizer": "optimizers"}
 
@@ -151,7 +152,7 @@ class Registry:
         points: Iterable[EntryPoint] | None = None,
         warn: Callable[[str], None] = _stderr,
         disable: Iterable[str] | None = None,
-    ) -> "Registry":
+    ) -> Registry:
         """Load every plugin of the ``poleharness`` entry-point group (or the given points) but
         those `disable` names (``POLEHARNESS_DISABLE_PLUGINS``'s when None)."""
         names = tuple(disabled_from_env() if disable is None else disable)
@@ -159,7 +160,8 @@ class Registry:
         pm = pluggy.PluginManager(hookspecs.PROJECT)
         pm.add_hookspecs(hookspecs)
         found = entry_points(group=hookspecs.PROJECT) if points is None else points
-        infos = sorted(((point, _info(point)) for point in found), key=lambda pair: (pair[1].name, pair[1].distribution))
+        infos = sorted(((point, _info(point)) for point in found),
+                       key=lambda pair: (pair[1].name, pair[1].distribution))
         off = registry._to_disable([info for _point, info in infos], names)
         loaded: dict[str, PluginInfo] = {}
         for i, (point, info) in enumerate(infos):
@@ -190,7 +192,8 @@ class Registry:
                 listed = ", ".join(infos[i].label() for i in hits)
                 raise HarnessError(
                     f"cannot disable {name!r}: it names entry points of {len(providers)} distributions: {listed}; "
-                    f"name one as DISTRIBUTION:ENTRY_POINT (e.g. {infos[hits[-1]].distribution}:{infos[hits[-1]].name}) "
+                    "name one as DISTRIBUTION:ENTRY_POINT (e.g. "
+                    f"{infos[hits[-1]].distribution}:{infos[hits[-1]].name}) "
                     "or name a distribution"
                 )
             off.update(hits)
@@ -268,7 +271,8 @@ class Registry:
             raise HarnessError(f"cannot add {_SINGULAR[kind]}: {'; '.join(verdict.problems)}")
         existing = self.entries[kind].get(obj.name)
         if existing is not None and existing.obj != obj:
-            raise HarnessError(f"{_SINGULAR[kind]} {obj.name!r} is already registered by plugin {existing.plugin.name!r}")
+            raise HarnessError(f"{_SINGULAR[kind]} {obj.name!r} is already registered by plugin "
+                               f"{existing.plugin.name!r}")
         self.entries[kind][obj.name] = Entry(kind, obj.name, obj, plugin)
 
     def names(self, kind: str) -> list[str]:
@@ -318,13 +322,13 @@ class Registry:
         """Every object of `kind` by name (a name in conflict left out), none recorded as used."""
         return {name: entry.obj for name, entry in self.entries[kind].items() if (kind, name) not in self.conflicts}
 
-    def extended(self) -> "Registry":
+    def extended(self) -> Registry:
         """A view of this registry with entry tables of its own (the entries themselves shared), so
         that what is added to it (a task file's decoders) stays in it; it records into the same
         `used` as this registry."""
         return replace(self, entries={kind: dict(table) for kind, table in self.entries.items()})
 
-    def recording(self) -> "Registry":
+    def recording(self) -> Registry:
         """A view of this registry (as `extended`) that records every entry looked up through it
         in `used`, for `provenance`."""
         return replace(self.extended(), used=[])
@@ -357,8 +361,10 @@ class Registry:
             ]
             rows.append({
                 **info.__dict__,
-                "skipped": [{"kind": r.kind, "name": r.name, "reason": r.message} for r in mine if r.status == "skipped"],
-                "failed_hooks": [{"hook": f"register_{r.kind}", "error": r.message} for r in mine if r.status == "failed"],
+                "skipped": [{"kind": r.kind, "name": r.name, "reason": r.message}
+                            for r in mine if r.status == "skipped"],
+                "failed_hooks": [{"hook": f"register_{r.kind}", "error": r.message}
+                                 for r in mine if r.status == "failed"],
                 "conflicts": conflicts,
                 "notes": [{"kind": r.kind, "name": r.name, "note": r.message} for r in mine if r.status == "note"],
             })

@@ -103,25 +103,31 @@ def _plant(cls: Any, verdict: Verdict, stubs: frozenset[Callable[..., Any]]) -> 
     else:
         bad = [k for k, s in starts.items() if not isinstance(s, Start) or s.name != k]
         if bad:
-            problems.append(f"has starts that are not a poleharness.plant.Start of their own name: {', '.join(map(repr, bad))}")
+            problems.append("has starts that are not a poleharness.plant.Start of their own name: "
+                            f"{', '.join(map(repr, bad))}")
         elif names is not None:
             wrong = [k for k, s in starts.items() if s.state is not None and len(s.state) != len(names)]
             if wrong:
-                problems.append(f"has starts of another length than its {len(names)} state_names: {', '.join(map(repr, wrong))}")
+                problems.append(f"has starts of another length than its {len(names)} state_names: "
+                                f"{', '.join(map(repr, wrong))}")
         default = getattr(cls, "default_start", None)
         if default not in starts:
-            problems.append(f"has no default start: default_start {default!r} is not one of its starts ({', '.join(starts)})")
+            problems.append(f"has no default start: default_start {default!r} is not one of its starts "
+                            f"({', '.join(starts)})")
     required = ("start", "session")
     if isinstance(cls, type) and issubclass(cls, SimulatedPlant):
         required += ("step_one", "packed")
-        if isinstance(getattr(cls, "parameters", None), tuple) and "dt" not in {getattr(p, "name", None) for p in cls.parameters}:
+        declared = getattr(cls, "parameters", None)
+        if isinstance(declared, tuple) and "dt" not in {getattr(p, "name", None) for p in declared}:
             problems.append("is a simulated plant without a 'dt' parameter (its time step, s)")
         bounds = getattr(cls, "bounds", None)
         if bounds is not None and names is not None and getattr(bounds, "shape", None) != (len(names), 2):
-            problems.append(f"has bounds of shape {getattr(bounds, 'shape', None)}, not ({len(names)}, 2) for its state_names")
+            problems.append(f"has bounds of shape {getattr(bounds, 'shape', None)}, not ({len(names)}, 2) for its "
+                            "state_names")
         step_one = getattr(cls, "step_one", None)
         if callable(step_one) and not hasattr(step_one, "py_func"):
-            verdict.notes.append("step_one is plain Python (not numba-compiled): runs on it take the slow step-by-step path")
+            verdict.notes.append("step_one is plain Python (not numba-compiled): runs on it take the slow "
+                                 "step-by-step path")
     missing = _missing(cls, required, stubs)
     if missing:
         problems.append(f"does not provide {_methods(missing)}")
@@ -146,7 +152,7 @@ def _optimizer(cls: Any, verdict: Verdict, stubs: frozenset[Callable[..., Any]])
 
     if _missing(cls, ("minimize",), stubs):
         verdict.problems.append("does not provide minimize()")
-    elif getattr(cls, "minimize") is Optimizer.minimize and _missing(cls, ("iterate",), stubs):
+    elif cls.minimize is Optimizer.minimize and _missing(cls, ("iterate",), stubs):
         verdict.problems.append("does not provide iterate() (Optimizer.minimize drives it)")
 
 

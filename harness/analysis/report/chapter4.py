@@ -11,7 +11,7 @@ import numpy as np
 from poleharness.analysis.report.tables import cell, trials_text
 from poleharness.analysis.summary_documents import float_or_nan
 from poleharness.results import atomic_write, read_summary
-from poleharness.stats import bootstrap_median_ci, deterministic, outcome_key, median, trials_or_inf
+from poleharness.stats import bootstrap_median_ci, deterministic, median, outcome_key, trials_or_inf
 
 #: The summaries the chapter-4 comparison reads (file name below the results folder, what it holds).
 CHAPTER4_SUMMARIES = (

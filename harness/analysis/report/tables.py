@@ -16,8 +16,8 @@ from poleharness.stats import (
     bootstrap_median_ci,
     converged,
     deterministic,
-    outcome_key,
     median,
+    outcome_key,
     trials_or_inf,
 )
 
