@@ -63,8 +63,15 @@ from poleharness.nn.network import Network
 from poleharness.nn.td import accumulate, apply, finite, finite_flops, td_error
 from poleharness.params import MAX_HIDDEN, Param
 from poleharness.plant import SimulatedPlant, outside
-from poleharness.plugins.learners.anderson_ac import (ANDERSON_CODE, N_IN, AndersonAC, NetworkLearner, hidden_layer,
-                                                      scale_into, specialised)
+from poleharness.plugins.learners.anderson_ac import (
+    ANDERSON_CODE,
+    N_IN,
+    AndersonAC,
+    NetworkLearner,
+    hidden_layer,
+    scale_into,
+    specialised,
+)
 
 #: U(0, 1) draws taken from the run's generator at a time (five a step).
 DRAWS = 5

@@ -115,11 +115,11 @@ from poleharness import hookimpl
 from poleharness.decoder import Decoder, find_box
 from poleharness.learner import TrialKernel
 from poleharness.params import Param
-from poleharness.preset import THESIS
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 from poleharness.plugins.learners.prefill import prefilled_weights
 from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1
+from poleharness.preset import THESIS
 
 #: N(0, 1) exploration draws taken from the run's generator at a time.
 NOISE_BLOCK = 16384

@@ -83,7 +83,6 @@ from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import MAX_POPULATION, Param
 from poleharness.plugins.learners.simplex import initial_simplex
 
-
 SQRT5 = math.sqrt(5.0)
 #: Bounds of (signal variance, length scale, noise variance) in normalised log-duration units and
 #: parameter units: the signal around the normalised data's unit variance, length scales from 0.1

@@ -67,8 +67,20 @@ from poleharness.nn.objective import Objective
 from poleharness.params import MAX_HIDDEN, MAX_PATTERNS, Param
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.forward_model import (
-    FORCE, HAS_PREV, LAST_P, LAST_TARGET, SCALES, NoiseStream, check_cart_pole, unaffordable,
-    control_update, eq47_target, ground_or_keep, linear_action, model_forward, model_update,
+    FORCE,
+    HAS_PREV,
+    LAST_P,
+    LAST_TARGET,
+    SCALES,
+    NoiseStream,
+    check_cart_pole,
+    control_update,
+    eq47_target,
+    ground_or_keep,
+    linear_action,
+    model_forward,
+    model_update,
+    unaffordable,
 )
 
 #: N(0, 1) exploration draws taken from the run's generator at a time.

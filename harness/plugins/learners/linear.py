@@ -14,8 +14,8 @@ from poleharness.budget import dot
 from poleharness.learner import OnlineLearner, TrialKernel
 from poleharness.params import Param
 from poleharness.plant import SimulatedPlant
-from poleharness.regulator import linear_force, linear_trial
 from poleharness.preset import FOLLOWS_THESIS
+from poleharness.regulator import linear_force, linear_trial
 
 
 class Linear(OnlineLearner):

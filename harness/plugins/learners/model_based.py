@@ -58,8 +58,7 @@ from poleharness.learner import OnlineLearner, PolicySearchLearner, TrialKernel
 from poleharness.nn.network import Network
 from poleharness.params import MAX_HIDDEN, Param
 from poleharness.plant import SimulatedPlant, outside
-from poleharness.plugins.learners.dynamics_models import (MODELS, DynamicsModel, NoModel, fit_gp, fit_linear,
-                                                          fit_network)
+from poleharness.plugins.learners.dynamics_models import MODELS, DynamicsModel, NoModel, fit_gp, fit_linear, fit_network
 from poleharness.plugins.learners.model_search import SearchResult, search_in_model
 from poleharness.plugins.plants.lqr import discounted_lqr_gain, stabilisable
 from poleharness.regulator import linear_force

@@ -60,7 +60,6 @@ from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 from poleharness.preset import FOLLOWS_THESIS
 
-
 #: Traces decayed below the smallest normal double are flushed to 0: lambda times the smallest
 #: subnormals rounds back to themselves, so without it a trace never reaches 0 and every later
 #: step does subnormal arithmetic, 10-20 times slower on x86.

@@ -38,8 +38,8 @@ from typing import Any
 
 from poleharness import hookimpl
 from poleharness.params import Param
-from poleharness.preset import THESIS
 from poleharness.plugins.learners.simplex import Simplex
+from poleharness.preset import THESIS
 
 
 class SimplexSA(Simplex):

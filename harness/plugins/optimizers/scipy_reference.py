@@ -17,7 +17,7 @@ import scipy.optimize
 
 from poleharness import hookimpl
 from poleharness.budget import FlopBudgetExhausted
-from poleharness.optimizer import OptimizeResult, Optimizer, Progress, StopOptimizing
+from poleharness.optimizer import Optimizer, OptimizeResult, Progress, StopOptimizing
 
 _OPTIONS = {
     "BFGS": {"gtol": 0.0, "maxiter": 10**9},

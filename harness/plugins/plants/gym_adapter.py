@@ -50,7 +50,7 @@ import importlib.metadata
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache
 from types import MappingProxyType
 from typing import Any
 
@@ -58,9 +58,9 @@ import numpy as np
 
 from poleharness import hookimpl
 from poleharness.errors import HarnessError, close_matches
-from poleharness.registry.failure import PluginFailure
 from poleharness.params import Param
 from poleharness.plant import Plant, Start, TrialAborted
+from poleharness.registry.failure import PluginFailure
 
 PREFIX = "gym:"
 NAMESPACE = "poleharness"  # the ids of the harness's own environments (poleharness.gym.env)
@@ -87,7 +87,7 @@ class StateMap:
 
     @classmethod
     def identity(cls, n: int, names: tuple[str, ...] | None = None,
-                 bounds: tuple[tuple[float, float], ...] | None = None) -> "StateMap":
+                 bounds: tuple[tuple[float, float], ...] | None = None) -> StateMap:
         return cls(names or tuple(f"obs_{i}" for i in range(n)), tuple(range(n)), (1.0,) * n,
                    bounds or ((-math.inf, math.inf),) * n)
 
@@ -236,7 +236,7 @@ class GymPlant(Plant):
             self._env.close()
             self._env = None
 
-    def session(self) -> "GymSession":
+    def session(self) -> GymSession:
         return GymSession(self)
 
 
@@ -283,7 +283,7 @@ def _action(space, env_id: str) -> dict[str, Any]:
                        "or a one-dimensional Box")
 
 
-@lru_cache(maxsize=None)
+@cache
 def plant_class(name: str) -> type[GymPlant]:
     """The plant class of `name` (``gym:ID``): the environment is made once to read its spaces."""
     gymnasium = _gymnasium()
@@ -307,7 +307,7 @@ def plant_class(name: str) -> type[GymPlant]:
                                 source="thesis: table B.3 (the bang-bang force F = 10 N of Barto et al.)"))
     description = (f"Gymnasium environment {env_id} as a plant (poleharness.plugins.plants.gym_adapter): state "
                    f"({', '.join(state_map.names)}), action {env.action_space}, its time limit removed")
-    start = Start("env", f"the environment's own reset distribution, env.reset(seed) with a seed drawn from the run's")
+    start = Start("env", "the environment's own reset distribution, env.reset(seed) with a seed drawn from the run's")
     return type(f"Gym[{env_id}]", (GymPlant,), {
         "name": name, "description": description, "parameters": tuple(parameters), "env_id": env_id,
         "state_names": state_map.names, "state_map": state_map, "starts": MappingProxyType({"env": start}),

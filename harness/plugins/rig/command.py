@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import json
 import sys
-from typing import Optional
 
 import typer
 
@@ -49,8 +48,8 @@ def serve_command(
     park_seconds: float = typer.Option(0.0, "--park-seconds", help="How long the park takes before PARKED, s "
                                        "(the simulated rig parks at once by default)."),
     watchdog: int = typer.Option(10, "--watchdog", help="Periods without a command after which the rig parks itself."),
-    connections: Optional[int] = typer.Option(None, "--connections", help="Stop after this many controllers "
-                                              "have come and gone (default: serve until interrupted)."),
+    connections: int | None = typer.Option(None, "--connections", help="Stop after this many controllers "
+                                          "have come and gone (default: serve until interrupted)."),
     drop: list[int] = typer.Option([], "--drop", help="Fault: do not send sample INDEX (over the rig's life, from 0; "
                                    "repeatable)."),
     delay: list[str] = typer.Option([], "--delay", help="Fault: hold sample INDEX back SECONDS (INDEX=SECONDS, "
@@ -58,9 +57,9 @@ def serve_command(
     garble: list[int] = typer.Option([], "--garble", help="Fault: send sample INDEX garbled (repeatable)."),
     disconnect: list[int] = typer.Option([], "--disconnect", help="Fault: drop the connection instead of sending "
                                          "sample INDEX (repeatable)."),
-    stop_at: Optional[int] = typer.Option(None, "--stop-at", help="Fault: stop for good instead of sending sample "
-                                          "INDEX."),
-    speak_version: Optional[int] = typer.Option(None, "--speak-version", help="Fault: speak this protocol version."),
+    stop_at: int | None = typer.Option(None, "--stop-at", help="Fault: stop for good instead of sending sample "
+                                      "INDEX."),
+    speak_version: int | None = typer.Option(None, "--speak-version", help="Fault: speak this protocol version."),
     as_json: bool = typer.Option(False, "--json", help="At the end, print what was served as JSON."),
 ) -> None:
     """Run the simulated rig in real time and serve it over TCP, one controller at a time, as a
@@ -70,8 +69,8 @@ def serve_command(
     (or at once with --lockstep). Ctrl-C stops it."""
     from poleharness.cli.console import err_console, say
     from poleharness.plugins.rig.protocol import VERSION
-    from poleharness.plugins.rig.server import Faults, RigCore, RigServer
     from poleharness.plugins.rig.rig import Rig
+    from poleharness.plugins.rig.server import Faults, RigCore, RigServer
 
     if not 0 <= port <= 65535:
         raise HarnessError(f"--port must be in 0-65535, got {port}")

@@ -72,8 +72,8 @@ import math
 import numpy as np
 from numba import njit
 
-from poleharness.plant import LEARNER_PHASE, Postlude, Prelude
 from poleharness.params import Param
+from poleharness.plant import LEARNER_PHASE, Postlude, Prelude
 from poleharness.plugins.rig.physics import HAS_OUTPUT, LATCH, MEASURED, TABLE_E1, TRUE, rig_step
 
 _CYCLE = "harness: the thesis gives none (section 5.3.1); "

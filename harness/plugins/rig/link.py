@@ -61,14 +61,35 @@ import numpy as np
 
 from poleharness import hookimpl
 from poleharness.errors import HarnessError
-from poleharness.plugins.rig.protocol import (FLAG_CUTOUT, FLAG_LATE_COMMAND, VERSION, Aborted, Bye, Catch, Error,
-                                       Heartbeat, Hello, LinkFailed, LinkLost, Park, Parked, Phases, ProtocolError,
-                                       Reset, Sample, Seed, Torque, parse, parse_address, shown)
-from poleharness.plugins.rig.transport import open_transport
 from poleharness.params import Param
 from poleharness.plant import CycleStart, Plant, Postlude, Prelude, Start, TrialAborted
-from poleharness.plugins.rig.physics import SEED_HIGH as RIG_SEED_HIGH
 from poleharness.plugins.rig.cycle import PHASES, ROW
+from poleharness.plugins.rig.physics import SEED_HIGH as RIG_SEED_HIGH
+from poleharness.plugins.rig.protocol import (
+    FLAG_CUTOUT,
+    FLAG_LATE_COMMAND,
+    VERSION,
+    Aborted,
+    Bye,
+    Catch,
+    Error,
+    Heartbeat,
+    Hello,
+    LinkFailed,
+    LinkLost,
+    Park,
+    Parked,
+    Phases,
+    ProtocolError,
+    Reset,
+    Sample,
+    Seed,
+    Torque,
+    parse,
+    parse_address,
+    shown,
+)
+from poleharness.plugins.rig.transport import open_transport
 
 #: What the client counts (see the module note).
 COUNTS = ("samples", "deadline_misses", "late_samples", "missing_samples", "garbled_lines", "rig_parked",
@@ -143,8 +164,8 @@ class RigLink(Plant):
         self.transport = self._connect()
 
     def _sim_core(self):
-        from poleharness.plugins.rig.server import RigCore
         from poleharness.plugins.rig.rig import Rig
+        from poleharness.plugins.rig.server import RigCore
 
         if self._core is None:
             self._core = RigCore(Rig(dt=self.params["dt"]), lockstep=True)
@@ -241,13 +262,13 @@ class RigLink(Plant):
         raise LinkFailed(f"the link to the rig at {self.address} was lost and could not be re-established "
                          f"after {n} attempt{'' if n == 1 else 's'}: {last}")
 
-    def session(self) -> "RigLinkSession":
+    def session(self) -> RigLinkSession:
         """The plant's one session (the trial cycle and the trial loop share it) until it is closed."""
         if self._session is None or self._session.closed:
             self._session = RigLinkSession(self)
         return self._session
 
-    def trial_cycle(self) -> "LinkCycle":
+    def trial_cycle(self) -> LinkCycle:
         """The rig's own trial cycle over the link, the `cycle` start's (see the module note)."""
         return LinkCycle(self)
 

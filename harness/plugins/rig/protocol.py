@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Union
 
 from poleharness.errors import HarnessError
 from poleharness.plant import SessionLost
@@ -212,7 +211,7 @@ class Error:
         return "ERROR " + " ".join(self.text.split())
 
 
-Message = Union[Hello, Seed, Reset, Catch, Phases, Aborted, Torque, Sample, Park, Parked, Heartbeat, Bye, Error]
+Message = Hello | Seed | Reset | Catch | Phases | Aborted | Torque | Sample | Park | Parked | Heartbeat | Bye | Error
 _NAME = re.compile(r"[a-z][a-z_-]{0,31}")
 
 

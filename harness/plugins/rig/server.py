@@ -35,12 +35,30 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from poleharness.errors import HarnessError
-from poleharness.plugins.rig.protocol import (FLAG_CUTOUT, FLAG_LATE_COMMAND, VERSION, Aborted, Bye, Catch, Error,
-                                       Heartbeat, Hello, Park, Parked, Phases, ProtocolError, Reset, Sample, Seed,
-                                       Torque, parse, shown)
-from poleharness.plugins.rig.physics import HAS_OUTPUT, LATCH, MEASURED
-from poleharness.plugins.rig.rig import Rig
 from poleharness.plugins.rig.cycle import PHASES, RigCycle
+from poleharness.plugins.rig.physics import HAS_OUTPUT, LATCH, MEASURED
+from poleharness.plugins.rig.protocol import (
+    FLAG_CUTOUT,
+    FLAG_LATE_COMMAND,
+    VERSION,
+    Aborted,
+    Bye,
+    Catch,
+    Error,
+    Heartbeat,
+    Hello,
+    Park,
+    Parked,
+    Phases,
+    ProtocolError,
+    Reset,
+    Sample,
+    Seed,
+    Torque,
+    parse,
+    shown,
+)
+from poleharness.plugins.rig.rig import Rig
 
 #: Periods without a command after which a streaming rig parks itself.
 WATCHDOG_PERIODS = 10

@@ -95,7 +95,7 @@ class TcpTransport(LineTransport):
         super().__init__()
         try:
             self.sock = socket.create_connection((address.host, address.port), timeout=timeout)
-        except socket.timeout:
+        except TimeoutError:
             raise HarnessError(f"cannot reach the rig at {address}: no answer within {timeout:g} s") from None
         except OSError as exc:
             raise HarnessError(f"cannot reach the rig at {address}: {exc.strerror or exc}") from None
@@ -186,7 +186,7 @@ class LockstepTransport:
     sample, or by the timeout of a `receive` that finds nothing), so a run is a pure function of its
     inputs and seed, and its deadlines are those of a controller that decides in no time."""
 
-    def __init__(self, core: "RigCore") -> None:
+    def __init__(self, core: RigCore) -> None:
         self.core = core
         self.now = 0.0
         self._lines: deque[str] = deque()

@@ -26,8 +26,8 @@ from poleharness.nn.derivatives import FD_STEP
 from poleharness.nn.network import DERIVATIVE_FLOPS, Forward, Network, matmul
 from poleharness.nn.objective import Objective
 from poleharness.params import Param
-from poleharness.task import TrainingTask
 from poleharness.plugins.tasks.functions import grid
+from poleharness.task import TrainingTask
 
 
 @dataclass(frozen=True)

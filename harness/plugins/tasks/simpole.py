@@ -15,8 +15,8 @@ import numpy as np
 
 from poleharness import hookimpl
 from poleharness.params import MAX_PATTERNS, Param
-from poleharness.task import TrainingTask
 from poleharness.plugins.plants.barto import Barto
+from poleharness.task import TrainingTask
 
 
 class SimPole(TrainingTask):
