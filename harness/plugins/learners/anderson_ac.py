@@ -101,7 +101,7 @@ class UniformStart(Start):
 
     def draw(self, rng: np.random.Generator, size: int) -> np.ndarray:
         """rng.uniform(-h, h), computed as numpy does it (-h + 2h u, u = rng.random()) without
-        its per-call argument checks (~150 us, more than a short trial)."""
+        its per-call argument checks (which cost more than a short trial)."""
         h = np.array(self.half_widths)
         return -h + (2.0 * h) * rng.random(h.shape[0])
 
@@ -247,8 +247,9 @@ def anderson_trial(step_one, p, bounds, wc, wa, ec, gc, ga, hidden, x, yc, za, x
 
 def specialised(trial, step_one):
     """`trial` with the plant's `step_one` bound at compile time, once per process and pair: numba
-    types a function passed as an argument on every call (~60 us), which would dominate the short
-    trials of early learning; a compiled wrapper that names it as a global costs nothing per call."""
+    types a function passed as an argument on every call, which would dominate the short trials of
+    early learning (tests/benchmarks/test_anderson_speed.py measures the trial kernels); a compiled
+    wrapper that names it as a global costs nothing per call."""
     key = (trial, step_one)
     bound = _BOUND.get(key)
     if bound is None:

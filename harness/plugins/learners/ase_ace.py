@@ -152,11 +152,12 @@ def learning(k: np.ndarray, mem: np.ndarray) -> bool:
     return _learns(k[LEARN], k[STOP_AFTER], mem[COLLAPSES])
 
 
-# Speed (b32c47e lost 28x here): a compiled call that passes arrays costs numba an atomic
-# reference-count increment and decrement per array (NRT_incref/NRT_decref, which LLVM does not
-# remove). So the per-box helper `_updated` and `_learns` take scalars, `act_step` and
-# `learn_step` are inlined into the trial kernel, and the queue's loop is a function of its own,
-# so that the loop over every box (the default) compiles as tight as before the queue existed.
+# Speed (tests/benchmarks/test_ase_ace_speed.py measures it): a compiled call that passes arrays
+# costs numba an atomic reference-count increment and decrement per array (NRT_incref/NRT_decref,
+# which LLVM does not remove), far more than the per-box work. So the per-box helper `_updated`
+# and `_learns` take scalars, `act_step` and `learn_step` are inlined into the trial kernel, and
+# the queue's loop is a function of its own, so that the loop over every box (the default)
+# compiles as tight as a loop with no queue to handle.
 @njit(cache=True)
 def _learns(learn: float, stop_after: float, collapses: float) -> bool:
     """`learning` from the three numbers it reads."""

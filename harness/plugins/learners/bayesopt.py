@@ -22,11 +22,10 @@ Larochelle and Adams 2012).
   cost's plateau, where the fitted set changes by a point or two a trial) on every
   `refit_every`-th proposal (default 8, from the first with max_points points), the proposals in
   between keeping the last fit's hyperparameters (no restarts drawn) and only factoring the GP on
-  the current points. `refit_every = 1` fits on every proposal, the algorithm as it was before the
-  parameter existed, bit for bit. (8 was chosen for speed, about half a trial's cost at
-  max_points points; against 1, 5 successes of 8 within 400 trials on the tuning seeds
-  10000-10007 against 4 of 8, and on the policy-search comparison's seeds 0-19 19 of 20 with a
-  median of 134.5 trials, within the old 95% interval, 132 to 232.5.)
+  the current points. `refit_every = 1` fits on every proposal, the plain algorithm. (8 was
+  chosen for speed: at max_points points the likelihood fits are most of a proposal's cost, and
+  the hyperparameters move little as one point of the fitted set changes;
+  results/control/policy-search-table.md records bayesopt's results at the default.)
 - Acquisition: expected improvement over the best fitted value y*, EI(x) = (mu - y* - xi) Phi(z)
   + s phi(z), z = (mu - y* - xi) / s, from the latent posterior (mu, s^2) (the objective is
   deterministic, so the noise term models only the surrogate's misfit), with its analytic
@@ -63,7 +62,8 @@ Flops (poleharness.budget's counts; m points fitted in n dimensions), charged be
   2m^2 - m, mu 2m - 1, s 2m + 2, z, Phi, phi and EI 11; its gradient 5mn + 3m + 2n more;
 - ranking the screened points, ceil(log2(ei_samples + 1)) comparisons each; uniform draws, 1 each.
 L-BFGS-B's own bookkeeping inside setulb (its O(10 n) two-loop products and projections per
-iteration) is not charged, as it was not when scipy's wrapper ran the same loop.
+iteration) is not charged: it is scipy's own arithmetic, which the harness does not count (as for
+the scipy references, `poleharness.plugins.optimizers.scipy_reference`).
 """
 
 from __future__ import annotations
@@ -96,7 +96,7 @@ DISTANCE_BLOCK = 100
 #: The most dimensions in which NumPy's sum of a q x m x n array over its last axis adds the n
 #: terms in order (checked by tests/test_bayesopt_speed.py); beyond, it adds them in another order.
 SEQUENTIAL_SUM_MAX = 7
-#: `refit_every`'s default (1 is the algorithm before it existed).
+#: `refit_every`'s default (1 fits the hyperparameters on every proposal).
 REFIT_EVERY = 8
 #: The first fit's starting hyperparameters: unit signal, length scale 10, noise 1e-2.
 HYPER_START = np.array([0.0, math.log(10.0), math.log(1e-2)])
@@ -322,10 +322,10 @@ class BayesOpt(PolicySearchLearner):
               source="harness: bounds each L-BFGS-B run"),
         Param("refit_every", REFIT_EVERY, "once max_points points are fitted, the hyperparameters are fitted on "
               "every this many-th proposal and kept on the others (below max_points, on every proposal); 1 fits "
-              "on every proposal, the algorithm before the parameter", kind=int, low=1, high=MAX_POPULATION,
-              source="harness: at max_points points the likelihood fits were most of a trial's cost, and the "
+              "on every proposal, the plain algorithm", kind=int, low=1, high=MAX_POPULATION,
+              source="harness: at max_points points the likelihood fits are most of a proposal's cost, and the "
                      "hyperparameters move little as one point of max_points changes (8 chosen for speed; "
-                     "results checked against 1 on tuning seeds 10000-10007)"),
+                     "results at the default: results/control/policy-search-table.md)"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

@@ -51,14 +51,14 @@ upright (0, 0, 0, 0) with q = 1/scale^2 on Anderson's 1989 scales (12 deg, 115 d
 
 Differences from Nguyen and Widrow, documented choices: the thesis describes trials run on the
 plant with the error propagated back through the model's copies; here the controller is trained
-on rollouts through the model itself (the brief of issue 12; the gradient is then the exact
+on rollouts through the model itself (the harness's choice: the gradient is then the exact
 derivative of the error being minimised), by a registered batch optimizer rather than
 per-trial gradient descent. Their lessons of increasing difficulty are a parameter (`lessons`),
-1 lesson by default (the cart-pole's); tasks/control/lorry-bptt.toml uses 5 lessons of 40
-iterations and `controller_output_scale` = 0.1, chosen on tuning seeds (results/control/
-lorry-bptt.md): without the lessons, or with the full-sized initial output (a controller that
-jack-knifes the lorry within 110-160 model steps, where the BPTT gradient explodes), the
-controller does not learn to dock.
+1 lesson by default (the cart-pole's); tasks/control/lorry-bptt.toml runs 5 lessons (and, as a
+second variant, 10) of 40 iterations with `controller_output_scale` = 0.1, chosen on tuning
+seeds (results/control/lorry-bptt.md records the choice and the results): without the lessons,
+or with the full-sized initial output (a controller that soon jack-knifes the lorry in the
+model, where the BPTT gradient explodes), the controller does not learn to dock.
 
 Networks are poleharness.nn's one-hidden-layer tanh networks with linear outputs, weights in its
 flat layout (W1: H x (I + 1), then W2: O x (H + 1), biases last in each row). `rollout_gradient`
@@ -316,7 +316,8 @@ class BPTT(OnlineLearner):
         Param("objective", "auto", "the rollout error: final (whole trials, the last state's distance from the dock), "
               "per_step (a fixed horizon, every step's distance from upright), or auto (final on a goal plant, "
               "per_step otherwise)", kind=str, choices=OBJECTIVES,
-              source="thesis: section 4.1.4 (the final state's error); per_step is issue 12's for the cart-pole"),
+              source="thesis: section 4.1.4 (the final state's error); per_step is the harness's choice for the "
+                     "cart-pole"),
         Param("model_transitions", 10_000, "random-action transitions recorded before the model is fitted", kind=int,
               low=10, high=MAX_PATTERNS, source="harness: a priori; Nguyen and Widrow's emulator saw far more (tens "
               "of thousands of runs, in a 1991 reproduction's account)"),

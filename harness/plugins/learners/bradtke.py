@@ -182,11 +182,12 @@ _COMMON = (
           low_open=True, high=1e30,
           source="harness: the prior must weigh far less than the information of the states' smallest "
                  "features ((1e-4)^2 a transition); chosen after a sweep on seeds 20000-20009, none reported "
-                 "(tasks/control/bradtke-tuning.toml, results/control/bradtke-tuning.md: 1e6 biases H and diverges, "
-                 "1e12 stalls near 1e-4, 1e20 reaches rounding level); its criterion, U's error, is not the "
-                 "trials-to-success rule of tasks/tuning/, so it is kept beside the reported task files"),
+                 "(tasks/control/bradtke-tuning.toml; its results: results/control/bradtke-tuning.md); its "
+                 "criterion, U's error, is not the trials-to-success rule of tasks/tuning/, so it is kept beside "
+                 "the reported task files"),
     Param("initial", "table-b4", "starting policy: table-b4, zero or optimal (the plant's U*)", kind=str,
-          choices=("table-b4", "zero", "optimal"), source="thesis: table B.4 (its gains; zero and optimal for experiments)"),
+          choices=("table-b4", "zero", "optimal"),
+          source="thesis: table B.4 (its gains; zero and optimal for experiments)"),
     Param("perturbation", 0.0, "each starting gain times (1 + perturbation N(0, 1))", low=0.0, high=1e3,
           source="harness: none; experiments perturb the start"),
 )

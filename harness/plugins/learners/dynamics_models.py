@@ -1,4 +1,4 @@
-"""The dynamics models of the `model-based` learner (issue 12): fitted to transitions
+"""The dynamics models of the `model-based` learner: fitted to transitions
 (x_t, u_t, x_{t+1}), they predict the next state and give a linearisation about the upright
 equilibrium (x = 0, u = 0) for LQR.
 

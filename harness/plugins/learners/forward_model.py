@@ -289,8 +289,8 @@ def check_cart_pole(plant, learner: str) -> None:
 
 
 #: What the a-priori defaults of eta_model, eta_control and noise say of how they were chosen.
-EXPLORED = ("; not tuned: tasks/control/forward-model-sweep.toml explored other values on seed 10000 only "
-            "(results/control/forward-model-sweep-summary.csv); the experiments run the best of them as a labelled "
+EXPLORED = ("; not tuned: tasks/tuning/forward-model-sweep.toml explored other values on seed 10000 only "
+            "(results/tuning/forward-model-sweep-summary.csv); the experiments run the best of them as a labelled "
             "variant beside the defaults")
 
 

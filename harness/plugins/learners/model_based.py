@@ -1,6 +1,6 @@
 """Learner `model-based`: identify a dynamics model from every transition so far, derive the
-next regulator from the model (LQR on it, or policy search inside it), repeat (issue 12; beyond
-the thesis, in the spirit of PILCO, Deisenroth and Rasmussen 2011).
+next regulator from the model (LQR on it, or policy search inside it), repeat (beyond the
+thesis, in the spirit of PILCO, Deisenroth and Rasmussen 2011).
 
 An online learner: it acts and observes every step and updates between trials.
 
@@ -103,7 +103,8 @@ class ModelBased(OnlineLearner):
               source="authors: Barto et al. 1983 (the cart-pole task's 10 N force)"),
         Param("model", "linear", "dynamics model: linear (least squares on (x, u, 1)), gp (a Gaussian process with "
               "that mean) or network", kind=str, choices=MODELS,
-              source="harness: the simplest model that can regulate near upright (issue 12's first model)"),
+              source="harness: the simplest model that can regulate near upright (the affine model the gp "
+                     "builds on)"),
         Param("policy", "lqr", "how the regulator comes from the model: lqr, or search:NAME (policy search inside "
               "the model with the registered policy-search learner NAME, e.g. search:cma-es)", kind=str,
               source="harness: LQR is exact for the linear model's quadratic cost (eq 4.11)"),
@@ -115,7 +116,7 @@ class ModelBased(OnlineLearner):
               source="harness: twice the n + 2 = 6 unknowns per state variable on the cart-pole"),
         Param("max_condition", 1e10, "a design matrix with a larger condition number is ill-conditioned: explore "
               "again", low=1.0, high=1e300,
-              source="harness: far above what the exploring trials give (about 1e2-1e3), far below rank deficiency"),
+              source="harness: far above what the exploring trials give, far below rank deficiency"),
         Param("force_limit", 0.0, "every command is clipped to +-force_limit (0: no clip), e.g. the rig's "
               "0.4 N m", low=0.0, high=1e12,
               source="harness: off, as on the barto plant, whose force is unbounded"),
@@ -134,10 +135,13 @@ class ModelBased(OnlineLearner):
         Param("net_alpha", 0.01, "model network: weight decay of the sum-of-squares error", low=0.0, high=1e6,
               source="harness: a little, against over-fitting the tens of transitions of the first trial"),
         Param("search_evaluations", 2000, "policy search: at most this many model rollouts per search", kind=int,
-              low=1, high=10**7, source="harness: many times what the policy-search learners need on the plant (about 100-300)"),
+              low=1, high=10**7,
+              source="harness: many times the trials the policy-search learners need on the plant "
+                     "(results/control/policy-search-table.md)"),
         Param("search_horizon", 3000, "policy search: a rollout lasting this many steps ends the search", kind=int,
               low=1, high=10**7,
-              source="harness: 60 s of the model: a linear closed loop that survives it grows by at most 12x per 3000 steps"),
+              source="harness: 60 s of the model: a linear closed loop that survives it grows by at most 12x "
+                     "per 3000 steps"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

@@ -1,5 +1,5 @@
-"""Policy search inside an identified model (the `model-based` learner's `policy = "search:NAME"`,
-issue 12): any registered policy-search learner (chapter 6's ask/tell shape,
+"""Policy search inside an identified model (the `model-based` learner's `policy = "search:NAME"`):
+any registered policy-search learner (chapter 6's ask/tell shape,
 `poleharness.learner.PolicySearchLearner`) runs its loop on rollouts of the model instead of
 trials of the plant.
 

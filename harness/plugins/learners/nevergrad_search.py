@@ -36,8 +36,8 @@ mutation scale `sigma` = 10, the scale of the random search of section 6.3.1 and
   the candidate it asked for.
 
 nevergrad is an optional dependency (``pip install 'poleharness[nevergrad]'``, also in the dev
-extra): it is imported when a `nevergrad` learner is made, so that its import (pandas,
-scikit-learn: seconds) never slows another command, and a missing install is one line (exit 2).
+extra): it is imported when a `nevergrad` learner is made, so that its import (which brings
+pandas and scikit-learn) never slows another command, and a missing install is one line (exit 2).
 """
 
 from __future__ import annotations

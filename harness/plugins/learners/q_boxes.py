@@ -62,7 +62,7 @@ from poleharness.preset import FOLLOWS_THESIS
 
 #: Traces decayed below the smallest normal double are flushed to 0: lambda times the smallest
 #: subnormals rounds back to themselves, so without it a trace never reaches 0 and every later
-#: step does subnormal arithmetic, 10-20 times slower on x86.
+#: step does subnormal arithmetic, which is far slower on x86.
 TINY = float(np.finfo(np.float64).tiny)
 
 

@@ -19,7 +19,7 @@ mended as the thesis describes after eq 3.60:
 Then a gradient step -eta g(i) is added (eq 3.61), with eta the default step of eq 3.17 times
 the parameter `eta`.
 
-Correction of eq 3.61 (DESIGN.md's known slips). As printed, eq 3.61 adds the gradient term only
+Correction of eq 3.61 (a slip of the printed thesis). As printed, eq 3.61 adds the gradient term only
 where g(i) g(i-1) < 0, so from a zero start (dw(0) = 0, hence dw_qp = 0, and no g(0)) the weights
 never move, and a weight whose change became zero stays stuck, contradicting the text beside it
 ("this starts the algorithm when all the quickprop steps are zero, and helps to change weights

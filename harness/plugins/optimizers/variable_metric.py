@@ -20,9 +20,8 @@ machine epsilon); this keeps B symmetric positive definite, so p is downhill.
 Start and line search: B starts as the identity (as dfpmin), so the first step is -g, the full
 quasi-Newton step for B = I (`first_step = "newton"`, the default); `first_step = "eq3.17"`
 shortens that first step to eq 3.17's default step, -eta g with eta = 0.01 / |g(1)|, B still the
-identity. (Scaling B itself to eta I was tried and rejected: on sin at 1e6 flops it ends about two
-orders of magnitude higher for BFGS and far worse for DFP, which corrects a badly scaled B only
-slowly; with lnsrch's step bound the full first step is harmless.) lnsrch limits every step to
+identity. (B itself is not scaled to eta I: a badly scaled B is corrected only slowly, by DFP
+especially; with lnsrch's step bound the full first step is harmless.) lnsrch limits every step to
 stpmax = stpmx max(|w(1)|, n) (dfpmin's bound; stpmx = 100); linmin minimises along p and then
 takes the gradient at its point (one more `grad`, charged). When a line search finds no lower
 point, B is reset to the identity; when that happens with B already the identity (a

@@ -207,7 +207,7 @@ class Lqr(SimulatedPlant):
     parameters = (
         MatrixParam("A", None, "state matrix, n x n (task file only; default: barto linearised at upright, "
                     "see the plant's docstring)", source="thesis: eqs 4.9 and B.23-B.24 (the barto plant, Euler, "
-                    "linearised about upright with friction off, as issue 12 asks)"),
+                    "linearised about upright with friction off: the harness's choice of a default A)"),
         MatrixParam("B", None, "control matrix, n x 1 (task file only; default: barto linearised)",
                     source="thesis: eqs 4.9 and B.23-B.24 (linearised as A)"),
         MatrixParam("E", None, "state cost, n x n symmetric positive definite (default: identity)",

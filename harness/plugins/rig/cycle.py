@@ -41,8 +41,9 @@ drift, quantisation and delay act throughout, and every controller sees the *mea
    at rest (|theta_dot| < `rest_theta_dot`, |x_dot| < `rest_x_dot` for `rest_hold` samples) or
    `park_timeout` s. The model has no pivot friction, so the park must damp the swing itself;
    the carriage friction makes the last of the swing slow to damp (a park takes 15-30 s at the
-   defaults), and a stricter `rest_theta_dot` than 0.1 rad/s matters: the kick is open loop, and
-   from a pendulum still swinging by 0.3 rad/s a third of the kicks failed to reach the catch.
+   defaults), and a strict `rest_theta_dot` (0.1 rad/s) matters: the kick is open loop, and a
+   kick that starts while the pendulum still swings (by 0.3 rad/s, say) often fails to reach the
+   catch.
    The friction leaves the carriage where it stops, within a few mm of the centre at the
    defaults (the next trial's "middle of the track"). A higher `park_swing` (10 and more)
    drives the carriage into a limit cycle or the cut-out.

@@ -30,7 +30,7 @@ the client has sent PARK; the step that failed is not learned from (the harness'
   "link", the reason in the result's `link.failure`), the trials so far kept.
 
 The trial cycle (start ``cycle``, section 5.3.1): the rig runs its own phases before and after
-the learner's, as the simulated `rig`'s cycle does in process (`rig_cycle`). Each trial sends
+the learner's, as the simulated `rig`'s cycle does in process (`poleharness.plugins.rig.cycle`). Each trial sends
 CATCH (protocol version 3); the rig hangs, kicks, swings and catches the pendulum by table E.1,
 reports the samples of those phases (PHASES) and streams from the hand-over (S 0, the learner's
 start); after the collapse the client's PARK has the rig park and pause, reported likewise before
@@ -135,7 +135,7 @@ class RigLink(Plant):
         Param("cycle_timeout", 120.0, "cycle: longest wait for the rig's own phases (its catch after CATCH, its park "
               "and pause after PARK), s", low=0.0, low_open=True, high=3600.0,
               source="harness: the simulated rig's catch takes at most 12 s and its park and pause 61 s at their "
-                     "defaults (rig_cycle)"),
+                     "defaults (poleharness.plugins.rig.cycle)"),
         Param("connect_timeout", 2.0, "longest wait to connect and greet, s", low=0.0, low_open=True, high=600.0,
               source="harness: a safeguard"),
         Param("reconnects", 3, "attempts to reconnect after the link is lost", kind=int, low=0, high=100,
@@ -502,7 +502,7 @@ class RigLinkSession:
 class LinkCycle:
     """The rig's own trial cycle over the link (`poleharness.plant.TrialCycle`, the `cycle` start):
     `begin` is the session's CATCH, `end` the rig's park and pause (see the module note). Its
-    phases are the simulated rig's (`rig_cycle.PHASES`); no rows are recorded over a link."""
+    phases are the simulated rig's (`cycle.PHASES`); no rows are recorded over a link."""
 
     phases = PHASES
 

@@ -87,11 +87,11 @@ from `numpy.random.default_rng(rig_seed)`. Two identical histories measure ident
 deterministic simulator must; any difference in the true state changes the noise that follows.
 `true_state()` reads the rig's true state after the last step.
 
-The trial cycle (section 5.3.1; `rig_cycle`): the start `cycle`, the rig's default, runs every
+The trial cycle (section 5.3.1; `poleharness.plugins.rig.cycle`): the start `cycle`, the rig's default, runs every
 trial as hanging at rest, a kick, table E.1's catch, the learner from the hand-over, a park and a
 logging pause, on this same packed vector (so the rig runs on, continuously, through a whole
 run); its parameters are the rig's (`hang_s` ... `pause_s`). The starts `upright` and `random`
-start the learner there directly, as before.
+start the learner there directly, with no cycle.
 """
 
 from __future__ import annotations
@@ -146,7 +146,8 @@ from poleharness.plugins.rig.physics import (
 
 _STARTS = MappingProxyType({
     "cycle": CycleStart("cycle", "the trial cycle of section 5.3.1 (the default): hanging at rest mid-track, a kick, "
-                        "table E.1's catch, the learner from the hand-over, a park and a pause (rig_cycle)",
+                        "table E.1's catch, the learner from the hand-over, a park and a pause "
+                        "(poleharness.plugins.rig.cycle)",
                         (math.pi, 0.0, 0.0, 0.0)),
     "upright": Start("upright", "a caught start: upright, still and centred, as the catch hands over to the "
                      "learner (section 5.3.1)", (0.0, 0.0, 0.0, 0.0)),
@@ -302,7 +303,7 @@ class Rig(SimulatedPlant):
         return p
 
     def trial_cycle(self):
-        """The trial cycle of section 5.3.1 (`rig_cycle.RigCycle`), the `cycle` start's."""
+        """The trial cycle of section 5.3.1 (`cycle.RigCycle`), the `cycle` start's."""
         from poleharness.plugins.rig.cycle import RigCycle
 
         return RigCycle(self)
