@@ -43,11 +43,13 @@ them), as in `anderson-ac`.
 
 Flops per step (`step_flops`), I = 4, H hidden, O = 2, n = H (I + 1) + O (H + 1) + O I weights:
 the scalings 2 I each; two forward passes, each `Network.forward_flops(1)` = H (2 I + 4) +
-O (2 H + 2 I) and the hidden biases' products with the bias input 1 (H, `anderson_ac.hidden_layer`); action choice 2 (the exploration test, the comparison of the two Q values); the
-maximum 1; the TD error 3; the gradient H (I + 3); the trace 2 n (0 when lambda = 0); the update
-3 n; the divergence test n + 1. With restarting: the sensitivity averages and their minimum 10 H,
-the criterion 3, and a restart's 5 I + 1 (direction and scale 3 I, the bias 2 I + 1), charged on
-every step so that every step costs the same (an upper bound on a step that does not restart).
+O (2 H + 2 I) and the hidden biases' products with the bias input 1 (H,
+`anderson_ac.hidden_layer`); action choice 2 (the exploration test, the comparison of the two Q
+values); the maximum 1; the TD error 3; the gradient H (I + 3); the trace 2 n (0 when
+lambda = 0); the update 3 n; the divergence test n + 1. With restarting: the sensitivity
+averages and their minimum 10 H, the criterion 3, and a restart's 5 I + 1 (direction and scale
+3 I, the bias 2 I + 1), charged on every step so that every step costs the same (an upper bound
+on a step that does not restart).
 """
 
 from __future__ import annotations

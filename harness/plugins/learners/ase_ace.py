@@ -95,10 +95,11 @@ computed once); eq 2.16: 3; alpha r_hat and beta r_hat: 2; per box w_i += (alpha
 v_i += (beta r_hat) x_bar_i (2 each), the two decays (1 each) and their flush to zero below the
 smallest normal double (1 each; `TINY`: delta times the smallest subnormals rounds back to
 itself, so a trace would never reach 0 and every later step would do subnormal arithmetic,
-several times slower): 8 n. Total 8 n + 12 + sum_j (2 + E_j) (`step_flops`); the sums of eqs 2.11 and 2.13 are lookups (x is
-one-hot). A collapse step decays the traces and then zeroes them (stores, not flops), so every
-step costs the same and the kernel's steps * flops_per_step is exact. `act` charges the
-whole step, before it changes anything, so a flop budget stops both paths at the same step.
+several times slower): 8 n. Total 8 n + 12 + sum_j (2 + E_j) (`step_flops`); the sums of eqs
+2.11 and 2.13 are lookups (x is one-hot). A collapse step decays the traces and then zeroes them
+(stores, not flops), so every step costs the same and the kernel's steps * flops_per_step is
+exact. `act` charges the whole step, before it changes anything, so a flop budget stops both
+paths at the same step.
 With `update_queue` = Q > 0 the update runs over Q entries instead of n boxes: 8 Q + 12 +
 sum_j (2 + E_j) (the queue's empty slots in a run's first Q - 1 steps are charged as full ones,
 the transputer's fixed pass; entering a box and the collapse's zeroing are stores, not flops).
@@ -314,7 +315,8 @@ class AseAce(BoxesLearner):
         Param("update_queue", 0, "update only the boxes in a circular queue of this many last visits, a box "
               "visited twice entered twice (section 5.2.3: 200 on the rig); 0 updates every box", kind=int, low=0,
               high=1_000_000,
-              source="thesis: section 5.2.3 (200 on the rig, preset rig; 0, every box, as Barto et al. and section 2.3)"),
+              source="thesis: section 5.2.3 (200 on the rig, preset rig; 0, every box, as Barto et al. and "
+                     "section 2.3)"),
         Param("collapse_prediction", "zero", "p(t) at a collapse: zero (Barto et al., no box for a collapsed state) "
               "or box (the collapsed state's own box, section 5.3.2)", kind=str, choices=("zero", "box"),
               source="thesis: section 5.3.2 (box, preset rig: the rig's boxes cover the state space; zero: "

@@ -90,7 +90,7 @@ SQRT5 = math.sqrt(5.0)
 #: noise from near-interpolation (kept above 1e-6 so that K is well conditioned) to the data's
 #: whole variance.
 HYPER_BOUNDS = ((math.log(1e-2), math.log(1e2)), (math.log(0.1), math.log(300.0)), (math.log(1e-6), 0.0))
-HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS))
+HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS, strict=True))
 #: Rows of query points whose differences to the fitted points `distances` forms at once.
 DISTANCE_BLOCK = 100
 #: The most dimensions in which NumPy's sum of a q x m x n array over its last axis adds the n

@@ -27,8 +27,9 @@ The learner, in three phases of one run:
    training starts drawn at random from the states recorded in phase 1 (a fixed set: the
    objective is deterministic), in `lessons` lessons: lesson k of L starts each rollout the
    fraction k / L of the way from the target to its recorded state (`_lessons`), so the first
-   lessons' trials are short and near the dock, the last the recorded states themselves. Each rollout runs through the frozen model only
-   (figure 4.3's chain of C and M copies), and the gradient is exact BPTT (`rollout_gradient`).
+   lessons' trials are short and near the dock, the last the recorded states themselves. Each
+   rollout runs through the frozen model only (figure 4.3's chain of C and M copies), and the
+   gradient is exact BPTT (`rollout_gradient`).
    Then every later trial runs the trained controller on the plant, unchanged (the learner does
    not learn from those trials).
 
@@ -114,7 +115,8 @@ def _forward(net: Network, w: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
     return h @ W2[:, :-1].T + W2[:, -1], h
 
 
-def _backward(net: Network, w: np.ndarray, v: np.ndarray, h: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _backward(net: Network, w: np.ndarray, v: np.ndarray, h: np.ndarray,
+              g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(dE/dw summed over rows, dE/dv per row) at inputs v (P x I), hidden h, given g = dE/d(outputs)."""
     W1, W2, _ = net.unpack(w)
     ones = np.ones((v.shape[0], 1))
@@ -201,7 +203,8 @@ def rollout_backward(r: Rollout, controller: Network, wc: np.ndarray, model: Net
         mask = r.running[t - 1]
         if flops is not None:
             rows = int(mask.sum())
-            flops.charge(rows * cost.backward + (r.zs[0].shape[0] * cost.cost if kind == "per_step" or t == horizon else 0))
+            flops.charge(rows * cost.backward
+                         + (r.zs[0].shape[0] * cost.cost if kind == "per_step" or t == horizon else 0))
         if kind == "per_step" or t == horizon:
             lam = lam + 2.0 * q * (r.zs[t] - target)
         z, v = r.zs[t - 1], r.vs[t - 1]
@@ -264,7 +267,8 @@ class RolloutObjective(Objective):
         """The mean rollout error, not charged (the last evaluation's when w is its point)."""
         if self._last is not None and np.array_equal(self._last.w, w):
             return self._last.f
-        r = rollout(self.net, np.asarray(w, dtype=np.float64), self.model, self.wm, self.x, self.horizon, True, self.ended)
+        r = rollout(self.net, np.asarray(w, dtype=np.float64), self.model, self.wm, self.x, self.horizon, True,
+                    self.ended)
         with np.errstate(over="ignore", invalid="ignore"):
             return float(rollout_error(r, self.q, self.target, self.kind).mean())
 

@@ -18,11 +18,12 @@ The Bellman equation of Q_U (eq 4.14 with v_U(x') = Q_U(x', U x')) makes every t
 squares, as Bradtke does, from theta = 0 and P = `rls_p0` I — in its QR (square-root) form
 (Haykin, "Adaptive Filter Theory", QR-RLS): the information matrix I/p0 + sum psi psi^T is kept
 as R^T R with R upper triangular, and R^T b = sum c psi; each transition appends the row
-[psi, c] to [R | b] and re-triangularises (Givens rotations, `givens_append`), and theta = R^-1 b. It gives the
-estimate of the textbook update (k = P psi / (1 + psi^T P psi), theta += k e, P -= k psi^T P)
-without that update's loss of precision: the features of the plant's small states are 1e-4 and
-below, so the prior's weight 1/p0 must be tiny (see `rls_p0`), and the textbook P update then
-loses every digit. A transition with a non-finite number is not learned from.
+[psi, c] to [R | b] and re-triangularises (Givens rotations, `givens_append`), and
+theta = R^-1 b. It gives the estimate of the textbook update (k = P psi / (1 + psi^T P psi),
+theta += k e, P -= k psi^T P) without that update's loss of precision: the features of the
+plant's small states are 1e-4 and below, so the prior's weight 1/p0 must be tiny (see `rls_p0`),
+and the textbook P update then loses every digit. A transition with a non-finite number is not
+learned from.
 
 - `bradtke-pi`, policy-based Q-learning (eq 4.16 as a least-squares problem, Bradtke's
   "policy iteration"): U is held fixed while RLS estimates H_U from `evaluation_steps`
@@ -205,7 +206,8 @@ class BradtkeBase(OnlineLearner):
         q = self.params
         self.n = len(plant.state_names)
         plant_gamma = plant.params.get("gamma") if hasattr(plant, "params") else None
-        self.gamma = q["gamma"] if q["gamma"] is not None else (plant_gamma if plant_gamma is not None else DEFAULT_GAMMA)
+        self.gamma = (q["gamma"] if q["gamma"] is not None
+                      else (plant_gamma if plant_gamma is not None else DEFAULT_GAMMA))
         self.U = self._initial_gain()
         self.history: list[np.ndarray] = [self.U.copy()]
         self.kept = 0
@@ -305,7 +307,8 @@ class BradtkeOpt(BradtkeBase):
         self.flops.charge(rls_flops(self._p, self.n) + self._p * (self._p + 1))
         if self.params["forgetting"] < 1.0:
             self.rls.Rb *= math.sqrt(self.params["forgetting"])
-        if self.rls.update(self._psi(next_state, failed, self.U), -reward) and self.rls.seen >= self.params["warmup_steps"]:
+        if (self.rls.update(self._psi(next_state, failed, self.U), -reward)
+                and self.rls.seen >= self.params["warmup_steps"]):
             self._improve()
             self.history.append(self.U.copy())
 

@@ -238,11 +238,13 @@ class Brody(OnlineLearner):
               "docstring)", kind=str, choices=EVALUATORS,
               source="harness: the thesis (section 4.1.6) does not say how the evaluator learns"),
         Param("eta_eval", 1.0, "learning rate of the evaluator", low=0.0,
-              source="harness: forward-model's eta_model (the same eq 4.7 rule on a logistic output); not tuned for brody"),
+              source="harness: forward-model's eta_model (the same eq 4.7 rule on a logistic output); not tuned "
+                     "for brody"),
         Param("eta_control", 0.2, "learning rate of the controller's gradient descent on e_c = p", low=0.0,
               source="harness: forward-model's; not tuned for brody"),
         Param("noise", 1.0, "standard deviation of the exploration noise on the control signal, N", low=0.0,
-              source="harness: small: the pre-trained world model, not noise, supplies the action's effect (section 4.1.6)"),
+              source="harness: small: the pre-trained world model, not noise, supplies the action's effect "
+                     "(section 4.1.6)"),
         Param("force", 10.0, "the continuous force is clipped to +-force, N", low=0.0, low_open=True,
               source="authors: Barto et al. 1983 (the +-10 N of the cart-pole task)"),
     )
@@ -254,7 +256,8 @@ class Brody(OnlineLearner):
             raise HarnessError(f"learner {self.name!r} pre-trains its world model on a simulated plant's step; "
                                f"plant {plant.name!r} is not simulated")
         if registry is None:
-            raise HarnessError(f"learner {self.name!r}: no registry to look up optimizer {self.params['model_optimizer']!r}")
+            raise HarnessError(f"learner {self.name!r}: no registry to look up optimizer "
+                               f"{self.params['model_optimizer']!r}")
         q = self.params
         try:
             optimizer = registry.get("optimizers", q["model_optimizer"])

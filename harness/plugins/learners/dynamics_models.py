@@ -175,7 +175,8 @@ class LinearModel:
     @property
     def kernel(self) -> tuple:
         """(the compiled step, its packed parameters): step(x, u, p) = `predict`."""
-        return linear_step, (np.ascontiguousarray(self.A), np.ascontiguousarray(self.B[:, 0]), np.ascontiguousarray(self.c))
+        return linear_step, (np.ascontiguousarray(self.A), np.ascontiguousarray(self.B[:, 0]),
+                             np.ascontiguousarray(self.c))
 
     def predict(self, x: np.ndarray, u: float) -> np.ndarray:
         step, p = self.kernel
@@ -300,7 +301,7 @@ def fit_gp(x: np.ndarray, u: np.ndarray, nxt: np.ndarray, max_condition: float, 
     z_mean, z_sd = _standardise(z)
     zs = (z - z_mean) / z_sd
     m, d = zs.shape
-    residual = nxt[keep] - np.array([mean.predict(xi, ui) for xi, ui in zip(x[keep], u[keep])])
+    residual = nxt[keep] - np.array([mean.predict(xi, ui) for xi, ui in zip(x[keep], u[keep], strict=True)])
     flops.charge(m * mean.step_flops + 2 * m * d)
     sq = (zs[:, None, :] - zs[None, :, :]).transpose(2, 0, 1) ** 2
     ell, sf2 = np.ones((n, d)), np.zeros(n)
@@ -320,7 +321,8 @@ def fit_gp(x: np.ndarray, u: np.ndarray, nxt: np.ndarray, max_condition: float, 
         if not (np.all(np.isfinite(logp)) and math.isfinite(found.fun)):
             raise NoModel(f"the GP's hyperparameter fit for state variable {i} is not finite")
         ell[i], sf2[i], sn2 = np.exp(logp[:d]), math.exp(2.0 * logp[d]), math.exp(2.0 * logp[d + 1])
-        K = sf2[i] * np.exp(-0.5 * (1.0 / ell[i] ** 2 @ sq.reshape(d, -1))).reshape(m, m) + (sn2 + JITTER * sf2[i]) * np.eye(m)
+        K = (sf2[i] * np.exp(-0.5 * (1.0 / ell[i] ** 2 @ sq.reshape(d, -1))).reshape(m, m)
+             + (sn2 + JITTER * sf2[i]) * np.eye(m))
         weights[i] = scipy.linalg.cho_solve(scipy.linalg.cho_factor(K, lower=True), y) * sd
         hyper[i] = logp
     return GPModel(mean, z_mean, z_sd, zs, ell, sf2, weights, hyper)

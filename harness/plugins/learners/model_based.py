@@ -127,7 +127,8 @@ class ModelBased(OnlineLearner):
         Param("net_hidden", 5, "model network: hidden tanh nodes", kind=int, low=0, high=MAX_HIDDEN,
               source="harness: 5 as the thesis's default network (section 3.9.2)"),
         Param("net_optimizer", "scg", "model network: the registered optimizer that trains it", kind=str,
-              source="thesis: section 3.9.5 (scaled conjugate gradient, section 3.7.2, among the candidates it recommends)"),
+              source="thesis: section 3.9.5 (scaled conjugate gradient, section 3.7.2, among the candidates it "
+                     "recommends)"),
         Param("net_iterations", 200, "model network: optimizer iterations per fit", kind=int, low=1, high=10**7,
               source="harness: warm-started from the previous fit, a few hundred iterations suffice"),
         Param("net_points", 2000, "model network: at most this many transitions (evenly spaced) in training",
@@ -256,8 +257,9 @@ class ModelBased(OnlineLearner):
         if self.search.params is None:
             raise NoModel(f"policy search in the model ({q['policy']}) proposed nothing")
         if not self.search.reached:
-            self.reasons.append(f"policy search in the model: no rollout lasted search_horizon={q['search_horizon']} "
-                                f"steps (the longest, {self.search.steps}, in {self.search.evaluations} rollouts, runs)")
+            self.reasons.append(f"policy search in the model: no rollout lasted "
+                                f"search_horizon={q['search_horizon']} steps (the longest, {self.search.steps}, "
+                                f"in {self.search.evaluations} rollouts, runs)")
         gains, bias = searcher.regulator.weights(self.search.params)
         return gains, bias
 

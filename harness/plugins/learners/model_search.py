@@ -7,11 +7,11 @@ Each evaluation is one rollout from the start state `x0` under the learner's pro
 regulator u = k.x + b (figure 6.1; the learner runs with its own defaults, whose regulator is the
 linear one), the command clipped to +-`limit` when `limit` > 0: the state advances by the
 model's compiled step (`model.kernel`, what `model.predict` computes) until it leaves the plant's
-bounds (or is not finite: `poleharness.plant.outside`) or `horizon` steps pass; the learner is told the rollout's duration in steps, so it minimises
-eq 6.2's f = 1/duration exactly as on the plant. The search stops at the first rollout that
-lasts the horizon (as a run stops at its first success), when the learner's convergence test
-fires, or after `evaluations` rollouts; the result is the longest rollout's regulator (the first
-of the longest).
+bounds (or is not finite: `poleharness.plant.outside`) or `horizon` steps pass; the learner is
+told the rollout's duration in steps, so it minimises eq 6.2's f = 1/duration exactly as on the
+plant. The search stops at the first rollout that lasts the horizon (as a run stops at its first
+success), when the learner's convergence test fires, or after `evaluations` rollouts; the result
+is the longest rollout's regulator (the first of the longest).
 
 Flops: the learner charges its own arithmetic to the counter it was built with (the run's); each
 rollout step charges the regulator's `flops_per_step`, the model's `step_flops`, the clip (2)
@@ -57,8 +57,8 @@ def compiled_rollout(step, p, gains: np.ndarray, bias: float, x0: np.ndarray, bo
     return horizon
 
 
-def search_in_model(searcher: PolicySearchLearner, model: DynamicsModel, x0: np.ndarray, bounds: np.ndarray, horizon: int,
-                    evaluations: int, limit: float, flops: FlopCounter) -> SearchResult:
+def search_in_model(searcher: PolicySearchLearner, model: DynamicsModel, x0: np.ndarray, bounds: np.ndarray,
+                    horizon: int, evaluations: int, limit: float, flops: FlopCounter) -> SearchResult:
     """Run `searcher`'s ask/tell loop on model rollouts (module docstring)."""
     regulator = searcher.regulator
     per_step = regulator.flops_per_step + model.step_flops + 2 + 2 * len(x0)

@@ -23,11 +23,12 @@ mutation scale `sigma` = 10, the scale of the random search of section 6.3.1 and
 - Randomness: nevergrad draws from its parametrization's `random_state`, and some of its
   algorithms from numpy's process-wide legacy generator (np.random.rand ...) and Python's
   `random` module (a few of its optimizers also draw constants from them when nevergrad is
-  imported: it is imported with both seeded with `IMPORT_SEED` and restored after). The learner seeds the parametrization's RandomState with an integer drawn
-  from the run's generator, and runs every call into nevergrad (construction, ask, tell) with
-  numpy's legacy global state and `random`'s state swapped for the learner's own (seeded from
-  the run's generator too, restored afterwards): a run is a pure function of its seed, and the
-  process's global generators are left as they were.
+  imported: it is imported with both seeded with `IMPORT_SEED` and restored after). The learner
+  seeds the parametrization's RandomState with an integer drawn from the run's generator, and
+  runs every call into nevergrad (construction, ask, tell) with numpy's legacy global state and
+  `random`'s state swapped for the learner's own (seeded from the run's generator too, restored
+  afterwards): a run is a pure function of its seed, and the process's global generators are
+  left as they were.
 - Flops: nevergrad's internals are not instrumented, and what they cost depends on the algorithm
   NGOpt picks. The learner charges only what it does itself, a lower bound: n per proposal (the
   clipped copy of the candidate) and 1 per tell (f = 1/steps). Flop-budgeted comparisons with
@@ -75,7 +76,8 @@ def _nevergrad():
     try:
         import nevergrad
     except ImportError:
-        raise HarnessError("learner 'nevergrad' needs the nevergrad package: pip install 'poleharness[nevergrad]'") from None
+        raise HarnessError("learner 'nevergrad' needs the nevergrad package: "
+                           "pip install 'poleharness[nevergrad]'") from None
     finally:
         np.random.set_state(legacy)
         random.setstate(python)
@@ -91,7 +93,8 @@ class Nevergrad(PolicySearchLearner):
         Param("budget", PolicySearchLearner.default_max_trials,
               "trials NGOpt plans for (its choice of algorithm depends on it); give the run's --max-trials",
               kind=int, low=1, high=MAX_BUDGET,
-              source="harness: the policy-search learners' default trial budget, 5000 (nevergrad is not in the thesis)"),
+              source="harness: the policy-search learners' default trial budget, 5000 (nevergrad is not in the "
+                     "thesis)"),
         Param("sigma", 10.0, "initial mutation scale of the parameters (10: the scale of random search, section 6.3.1)",
               low=0.0, low_open=True,
               source="harness: the scale of the thesis's random search (section 6.3.1), as cma-es's sigma0"),

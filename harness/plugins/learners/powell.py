@@ -126,10 +126,12 @@ class Powell(GeneratorSearch):
                     directions[-1] = q - p
                 p = q
 
-    def _line_minimum(self, p: np.ndarray, direction: np.ndarray, f: float) -> Generator[np.ndarray, float, tuple[np.ndarray, float]]:
+    def _line_minimum(self, p: np.ndarray, direction: np.ndarray,
+                      f: float) -> Generator[np.ndarray, float, tuple[np.ndarray, float]]:
         """The lowest point of f along p + x direction found by linmin, and its f (f at p given)."""
         result = yield from self._replayed(
-            lambda objective: linmin(objective, p, direction, f, self.params["line_tol"], self.params["line_iterations"]))
+            lambda objective: linmin(objective, p, direction, f, self.params["line_tol"],
+                                     self.params["line_iterations"]))
         return result.w, result.f
 
     def _replayed(self, search: Callable[[_Told], LinminResult]) -> Generator[np.ndarray, float, LinminResult]:

@@ -52,11 +52,12 @@ def interval_points(edges: Sequence[float], low: float, high: float, beyond: flo
 def candidate_points(decoder: Decoder, beyond: float) -> np.ndarray:
     """The candidate point of every box, an (n_boxes, 4) array in SI units, row = box index."""
     per_variable = [interval_points(edges, lo, hi, beyond, f"decoder {decoder.name!r} ({unit})")
-                    for edges, lo, hi, (unit, _) in zip(decoder.edges, decoder.low, decoder.high, TABLE_UNITS)]
+                    for edges, lo, hi, (unit, _) in zip(decoder.edges, decoder.low, decoder.high, TABLE_UNITS,
+                                                        strict=True)]
     strides = decoder.arrays[2]
     points = np.empty((decoder.n_boxes, 4))
     for index in itertools.product(*(range(len(p)) for p in per_variable)):
-        points[int(np.dot(index, strides))] = [p[i] for p, i in zip(per_variable, index)]
+        points[int(np.dot(index, strides))] = [p[i] for p, i in zip(per_variable, index, strict=True)]
     return points
 
 

@@ -192,8 +192,8 @@ class QBoxes(TwoActionBoxes):
     description = __doc__
     update = staticmethod(q_boxes_update)
     parameters = BOXES_PARAMS + (
-        Param("lambda", 0.8, "decay of the action occupancy traces (eq 2.15, table 2.2)", low=0.0, high=1.0, high_open=True,
-              source="thesis: table 2.2"),
+        Param("lambda", 0.8, "decay of the action occupancy traces (eq 2.15, table 2.2)", low=0.0, high=1.0,
+              high_open=True, source="thesis: table 2.2"),
         Param("gamma", 0.95, "discount of the next merit (eqs 2.22-2.23, table 2.2)", low=0.0, high=1.0,
               source="thesis: table 2.2"),
         Param("beta", 0.5, "merit learning rate (eqs 2.22-2.23, table 2.2)", low=0.0, low_open=True,
@@ -211,7 +211,8 @@ class QBoxes(TwoActionBoxes):
         self.merit = np.zeros((2, self.n_boxes))   # rows: left, right
         self.trace = np.zeros((2, self.n_boxes))   # rows: lbar, rbar
         self.arrays = (self.merit, self.trace, np.zeros(1))
-        self.consts = (q["lambda"], 1.0 - q["lambda"], q["gamma"], q["beta"], q["reset_traces"], q["p_prev"] == "stored")
+        self.consts = (q["lambda"], 1.0 - q["lambda"], q["gamma"], q["beta"], q["reset_traces"],
+                       q["p_prev"] == "stored")
         self.flops_per_step = q_boxes_flops(self.decoder)
 
     def first_action(self, box: int) -> int:

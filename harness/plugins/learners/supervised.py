@@ -104,7 +104,10 @@ class Supervised(OnlineLearner):
         counter = FlopCounter(remaining)
         self.teacher = self._teacher(counter)
         start = plant.start(q["teacher_start"])
-        draw = lambda: start.draw(self.rng, len(plant.state_names))
+
+        def draw():
+            return start.draw(self.rng, len(plant.state_names))
+
         self.net = Network(len(plant.state_names), q["hidden"], 1)
         self.weights = self.net.initial_weights(self.rng)
         #: Whether the run's budget paid for the teacher's trials (else no clone: the first trial

@@ -51,14 +51,14 @@ def accelerations(theta: float, theta_dot: float, x_dot: float, u: float, p: np.
     derived from them once, so the hot loop divides only once: 1/(M+m), m l, mu_p/(m l),
     l (I/(m l^2) + 1), m/(M+m), mu_c = mu_r/((M+m) g) and (M+m) g.
     """
-    g, l, mu_r = p[0], p[3], p[6]
+    g, length, mu_r = p[0], p[3], p[6]
     inv_total, ml, mup_ml, l_inertia, m_frac, mu_c, weight = p[9], p[10], p[11], p[12], p[13], p[14], p[15]
     sin, cos = math.sin(theta), math.cos(theta)
     w2 = theta_dot * theta_dot
     if p[8] == THESIS:
         push = u - mu_r * _sign(x_dot)
         theta_acc = (-mup_ml * theta_dot + g * sin + cos * inv_total * (push - ml * w2 * sin)) / (
-            l_inertia - l * m_frac * cos * cos
+            l_inertia - length * m_frac * cos * cos
         )
         x_acc = (push + ml * (theta_acc * cos - w2 * sin)) * inv_total
         return theta_acc, x_acc
@@ -66,7 +66,7 @@ def accelerations(theta: float, theta_dot: float, x_dot: float, u: float, p: np.
     for _ in range(2):
         theta_acc = (
             g * sin - mup_ml * theta_dot + cos * inv_total * (u - ml * w2 * sin + mu_c * sv * (ml * w2 * cos - weight))
-        ) / (l_inertia - l * m_frac * cos * (cos + mu_c * sv * sin))
+        ) / (l_inertia - length * m_frac * cos * (cos + mu_c * sv * sin))
         normal = weight - ml * (theta_acc * sin + w2 * cos)
         if normal >= 0.0:
             break
@@ -125,7 +125,8 @@ def _parameters(m: float, mu_p: float, mu_r: float, m_source: str) -> tuple[Para
               source="thesis: table B.3"),
         Param("dt", 0.02, "Euler integration step, s (table B.3); at most 1 s", low=0.0, low_open=True, high=1.0,
               source="thesis: table B.3"),
-        Param("friction", "thesis", "friction model: thesis (eqs B.23-B.24) or florian (Florian 2007)", kind=str, choices=tuple(_FRICTION),
+        Param("friction", "thesis", "friction model: thesis (eqs B.23-B.24) or florian (Florian 2007)", kind=str,
+              choices=tuple(_FRICTION),
               source="thesis: eqs B.23-B.24 (with mu_p for eq B.23's mu_r, see the module note)"),
     )
 
@@ -160,18 +161,18 @@ class CartPole(SimulatedPlant):
         """
         q = self.params
         florian = _FRICTION[q["friction"]] == FLORIAN
-        g, M, m, l, mu_p, mu_r = (np.float64(q[k]) for k in ("g", "M", "m", "l", "mu_p", "mu_r"))
+        g, M, m, length, mu_p, mu_r = (np.float64(q[k]) for k in ("g", "M", "m", "l", "mu_p", "mu_r"))
         with np.errstate(all="ignore"):
-            inertia = np.float64(q["I"]) if q["I"] is not None else m * l * l / 3.0
-            total, ml = M + m, m * l
+            inertia = np.float64(q["I"]) if q["I"] is not None else m * length * length / 3.0
+            total, ml = M + m, m * length
             derived = {  # constant: (value, the parameters it is made of)
                 "1/(M+m)": (1.0 / total, "M m"), "m l": (ml, "m l"), "mu_p/(m l)": (mu_p / ml, "mu_p m l"),
-                "l (I/(m l^2) + 1)": (l * (inertia / (ml * l) + 1.0), "l I m"), "m/(M+m)": (m / total, "M m"),
+                "l (I/(m l^2) + 1)": (length * (inertia / (ml * length) + 1.0), "l I m"), "m/(M+m)": (m / total, "M m"),
                 "mu_r/((M+m) g)": (mu_r / (total * g), "mu_r M m g"), "(M+m) g": (total * g, "M m g"),
             }
             l_inertia, m_frac, mu_c = (derived[k][0] for k in ("l (I/(m l^2) + 1)", "m/(M+m)", "mu_r/((M+m) g)"))
             # |cos (cos + mu_c sin)| <= 1 + mu_c / 2, and cos^2 <= 1 for the thesis's model
-            denominator = l_inertia - l * m_frac * (1.0 + mu_c / 2.0 if florian else 1.0)
+            denominator = l_inertia - length * m_frac * (1.0 + mu_c / 2.0 if florian else 1.0)
         bad = [(f"{name} non-finite", used) for name, (value, used) in derived.items() if not np.isfinite(value)]
         if not bad and not denominator > 0.0:
             bad = [("the denominator of theta_ddot zero at some angle", "M m l I" + (" mu_r g" if florian else ""))]
@@ -181,19 +182,20 @@ class CartPole(SimulatedPlant):
             raise HarnessError(f"plant {self.name!r}: {given} make {what} in eqs B.23-B.24; "
                                f"choose less extreme values")
         return np.array(
-            [g, M, m, l, inertia, mu_p, mu_r, q["dt"], _FRICTION[q["friction"]],
+            [g, M, m, length, inertia, mu_p, mu_r, q["dt"], _FRICTION[q["friction"]],
              1.0 / total, ml, mu_p / ml, l_inertia, m_frac, mu_c, total * g],
             dtype=np.float64,
         )
 
 
 class Barto(CartPole):
-    """Barto et al.'s cart-pole: table B.3 'Barto' (m = 0.1 kg, see module note), bounds |theta| < 12 deg, |x| < 2.4 m."""
+    """Barto et al.'s cart-pole: table B.3 'Barto' (m = 0.1 kg: module note), bounds |theta| < 12 deg, |x| < 2.4 m."""
 
     name = "barto"
     description = __doc__
     parameters = _parameters(m=0.1, mu_p=2e-6, mu_r=5e-4,
-                             m_source="authors: Barto et al. 1983 (table B.3 prints 1.0 kg, a slip: see the module note)")
+                             m_source="authors: Barto et al. 1983 (table B.3 prints 1.0 kg, a slip: see the module "
+                                      "note)")
 
 
 class Geva(CartPole):

@@ -312,7 +312,8 @@ def plant_class(name: str) -> type[GymPlant]:
         "name": name, "description": description, "parameters": tuple(parameters), "env_id": env_id,
         "state_names": state_map.names, "state_map": state_map, "starts": MappingProxyType({"env": start}),
         "bounds": np.array(state_map.bounds, dtype=np.float64), "__module__": __name__, **attributes,
-        "provided_by": MappingProxyType(dict(zip(("distribution", "version", "module"), _provider(spec)))),
+        "provided_by": MappingProxyType(dict(zip(("distribution", "version", "module"), _provider(spec),
+                                                 strict=True))),
     })
 
 

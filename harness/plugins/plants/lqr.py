@@ -85,7 +85,8 @@ class MatrixParam(Param):
         if value is None:
             return None
         rows = [[value]] if isinstance(value, (int, float)) and not isinstance(value, bool) else value
-        if isinstance(rows, list) and rows and all(isinstance(r, (int, float)) and not isinstance(r, bool) for r in rows):
+        if isinstance(rows, list) and rows and all(isinstance(r, (int, float)) and not isinstance(r, bool)
+                                                   for r in rows):
             rows = [[r] for r in rows]
         ok = isinstance(rows, list) and rows and all(
             isinstance(r, list) and r and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
@@ -102,8 +103,8 @@ class MatrixParam(Param):
 def barto_linearisation(dt: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of the Euler-discretised `barto` plant (friction off) about upright: module docstring."""
     p = Barto(mu_p=0.0, mu_r=0.0, dt=dt).p
-    g, l, inv_total, ml, l_inertia, m_frac = p[0], p[3], p[9], p[10], p[12], p[13]
-    denominator = l_inertia - l * m_frac
+    g, length, inv_total, ml, l_inertia, m_frac = p[0], p[3], p[9], p[10], p[12], p[13]
+    denominator = l_inertia - length * m_frac
     a, b = g / denominator, inv_total / denominator
     A = np.eye(4) + dt * np.array([[0.0, 1.0, 0.0, 0.0], [a, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0],
                                    [ml * inv_total * a, 0.0, 0.0, 0.0]])
@@ -194,7 +195,7 @@ def _positive_definite(M: np.ndarray) -> bool:
 
 
 class Lqr(SimulatedPlant):
-    """Linear plant x' = A x + B u with cost x'Ex + u'Fu (section 4.2, eqs 4.8-4.11); default: barto linearised at upright."""
+    """Linear plant x' = Ax + Bu, cost x'Ex + u'Fu (section 4.2, eqs 4.8-4.11); default: barto linearised at upright."""
 
     name = "lqr"
     description = __doc__
@@ -236,7 +237,8 @@ class Lqr(SimulatedPlant):
         if A.shape != (n, n):
             raise HarnessError(f"{where}: A must be square (n x n), got {A.shape[0]} x {A.shape[1]}")
         if B is None:
-            raise HarnessError(f"{where}: a {n} x {n} A needs its own B ({n} x 1): the default B is the 4-state barto's")
+            raise HarnessError(f"{where}: a {n} x {n} A needs its own B ({n} x 1): the default B is the 4-state "
+                               "barto's")
         if B.shape != (n, 1):
             raise HarnessError(f"{where}: B must be {n} x 1 (n x 1: one control, one force a step), got "
                                f"{B.shape[0]} x {B.shape[1]}")

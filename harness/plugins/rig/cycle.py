@@ -131,7 +131,8 @@ PHASES = ("hang", "kick", "swing", "catch", LEARNER_PHASE, "park", "pause")
 HANG, KICK, SWING, CATCH, LEARN, PARK, PAUSE = range(len(PHASES))
 #: How a prelude ends: 0 the hand-over, else the aborted trial's reason.
 ABORTS = (None, "kick: the pendulum did not rise to the catch", "catch lost: the pendulum fell or reached the bound",
-          "catch timeout: not upright, still and centred in time", "cut-out: the carriage reached the working track's end")
+          "catch timeout: not upright, still and centred in time",
+          "cut-out: the carriage reached the working track's end")
 #: How a park ends.
 PARK_ENDS = ("rest", "timeout", "cut-out")
 #: Columns of a recorded row: phase, torque, measured state (4), true state (4).
@@ -261,7 +262,8 @@ class RigCycle:
         c[C_T] = q["kick_torque"]
         c[C_BACK], c[C_PUSH], c[C_BRAKE] = (_samples(q[k], dt) for k in ("kick_back_s", "kick_push_s", "kick_brake_s"))
         c[C_CATCH], c[C_SWING_N] = math.radians(q["catch_theta"]), _samples(q["swing_timeout"], dt)
-        c[C_LOST], c[C_XB], c[C_CATCH_N] = math.radians(q["catch_lost_theta"]), q["x_bound"], _samples(q["catch_timeout"], dt)
+        c[C_LOST], c[C_XB], c[C_CATCH_N] = (math.radians(q["catch_lost_theta"]), q["x_bound"],
+                                            _samples(q["catch_timeout"], dt))
         c[C_HO:C_HO + 4] = (math.radians(q["handover_theta"]), q["handover_theta_dot"], q["handover_x"],
                             q["handover_x_dot"])
         c[C_HOLD] = q["handover_hold"]
@@ -299,4 +301,4 @@ class RigCycle:
 
     @staticmethod
     def _counts(counts: np.ndarray) -> dict[str, int]:
-        return {name: int(k) for name, k in zip(PHASES, counts) if k}
+        return {name: int(k) for name, k in zip(PHASES, counts, strict=True) if k}

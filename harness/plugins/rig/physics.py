@@ -34,7 +34,8 @@ G, L, INV_MA, INV_M, J, DT, SUBSTEPS, TORQUE_LIMIT, CUTOUT, END_STOP = range(10)
 FRICTION_ON, FRICTION_V, FRICTION_SCALE = range(10, 13)
 FRICTION_TABLE = 13                               # FRICTION_GRID levels, N, evenly over the whole track
 NOISE = FRICTION_TABLE + FRICTION_GRID            # 4 standard deviations
-DRIFT = NOISE + 4                                 # 4 x DRIFT_TERMS x (amplitude, cos, sin of omega dt, sin, cos of phase)
+# DRIFT: 4 x DRIFT_TERMS x (amplitude, cos and sin of omega dt, sin and cos of phase)
+DRIFT = NOISE + 4
 ADC_ON = DRIFT + 4 * 5 * DRIFT_TERMS
 ADC_LSB = ADC_ON + 1                              # 4 steps, then 4 ranges
 ADC_RANGE = ADC_LSB + 4
@@ -71,10 +72,10 @@ def friction(x: float, x_dot: float, p: np.ndarray) -> float:
 def accelerations(theta: float, theta_dot: float, x: float, x_dot: float, torque: float, p: np.ndarray):
     """(theta'', x'') of eqs E.1-E.2 in figure B.1's convention (theta = -theta_E), friction included."""
     s, c = math.sin(theta), math.cos(theta)
-    g, l = p[G], p[L]
-    x_acc = (torque * p[INV_MA] - friction(x, x_dot, p) * p[INV_M] + g * s * c - l * theta_dot * theta_dot * s) / (
+    g, length = p[G], p[L]
+    x_acc = (torque * p[INV_MA] - friction(x, x_dot, p) * p[INV_M] + g * s * c - length * theta_dot * theta_dot * s) / (
         p[J] - c * c)
-    return (g * s + x_acc * c) / l, x_acc
+    return (g * s + x_acc * c) / length, x_acc
 
 
 @njit(cache=True)

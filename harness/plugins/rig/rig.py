@@ -162,7 +162,7 @@ def _sensor_params(kind: str, what: str, defaults: tuple[float, ...], source: st
     """One parameter per sensor channel, `{kind}_{channel}` (0 turns it off on that channel)."""
     return tuple(Param(f"{kind}_{name}", default, f"{what} on {name}, {unit}", low=0.0, high=high,
                        source=source + f"{default:g} {unit} on {name}")
-                 for (name, unit, high), default in zip(_CHANNELS, defaults))
+                 for (name, unit, high), default in zip(_CHANNELS, defaults, strict=True))
 
 
 class Rig(SimulatedPlant):
@@ -212,7 +212,8 @@ class Rig(SimulatedPlant):
               high=100.0, source="thesis: appendix C ('ranged between 1 and 3 N')"),
         Param("friction_v", 0.01, "velocity scale of the friction's smooth sign z/sqrt(1+z^2), z = x_dot/friction_v, "
               "m/s", low=1e-4, high=10.0,
-              source="harness: a smooth Coulomb law; 0.01 m/s gives 97% of the force at 4 cm/s (appendix C's 'constant low velocity')"),
+              source="harness: a smooth Coulomb law; 0.01 m/s gives 97% of the force at 4 cm/s (appendix C's "
+                     "'constant low velocity')"),
         *_sensor_params("noise", "sensor noise, standard deviation", (0.002, 0.02, 0.0005, 0.005),
                         "harness: the thesis gives none (section 5.3: the sensors 'were not of high quality'); "),
         *_sensor_params("drift", "sensor drift, amplitude (calibrated to 0 at the start)", (0.003, 0.01, 0.002, 0.002),
@@ -281,7 +282,8 @@ class Rig(SimulatedPlant):
         profile = (profile - profile.min()) / (profile.max() - profile.min())
         p[FRICTION_ON] = 0.0 if ideal or q["friction_max"] == 0.0 else 1.0
         p[FRICTION_V], p[FRICTION_SCALE] = q["friction_v"], (FRICTION_GRID - 1) / q["track_total"]
-        p[FRICTION_TABLE:FRICTION_TABLE + FRICTION_GRID] = q["friction_min"] + (q["friction_max"] - q["friction_min"]) * profile
+        p[FRICTION_TABLE:FRICTION_TABLE + FRICTION_GRID] = (q["friction_min"]
+                                                            + (q["friction_max"] - q["friction_min"]) * profile)
         noise, drift = ([q[f"{kind}_{name}"] for name, _, _ in _CHANNELS] for kind in ("noise", "drift"))
         p[NOISE:NOISE + 4] = 0.0 if ideal else noise
         for i in range(4):
@@ -323,11 +325,11 @@ def linearised(rig: Rig, printed: bool = False) -> tuple[np.ndarray, np.ndarray]
     (theta, theta_dot, x, x_dot) and convention: eqs E.3-E.4 rearranged (eq E.5 with its slip
     corrected; `printed=True` gives eq E.5's input column as printed, for the record)."""
     q = rig.params
-    g, l, m, a, J = q["g"], q["l"], q["m"], q["a"], rig.J
+    g, length, m, a, J = q["g"], q["l"], q["m"], q["a"], rig.J
     # eq E.5's coordinates (x, x_dot, theta_E, theta_E_dot)
     A = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -g / (J - 1.0), 0.0], [0.0, 0.0, 0.0, 1.0],
-                  [0.0, 0.0, g * J / (l * (J - 1.0)), 0.0]])
-    B = np.array([0.0, 1.0 / (m * a * (J - 1.0)), 0.0, (1.0 if printed else -1.0) / (l * m * a * (J - 1.0))])
+                  [0.0, 0.0, g * J / (length * (J - 1.0)), 0.0]])
+    B = np.array([0.0, 1.0 / (m * a * (J - 1.0)), 0.0, (1.0 if printed else -1.0) / (length * m * a * (J - 1.0))])
     P = E_TO_HARNESS
     return P @ A @ P.T, P @ B
 

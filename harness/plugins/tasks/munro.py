@@ -41,7 +41,8 @@ class Joined:
 class JoinedObjective(Objective):
     """1/2 sum (network2(network1(x)) - t)^2 as a function of network 1's weights."""
 
-    def __init__(self, front: Network, model: Network, model_w: np.ndarray, x: np.ndarray, t: np.ndarray, flops: FlopCounter) -> None:
+    def __init__(self, front: Network, model: Network, model_w: np.ndarray, x: np.ndarray, t: np.ndarray,
+                 flops: FlopCounter) -> None:
         super().__init__(front, x, t, "sse", flops=flops)
         self.model, self.model_w = model, model_w
 

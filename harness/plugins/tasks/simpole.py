@@ -27,8 +27,8 @@ class SimPole(TrainingTask):
     parameters = (
         Param("patterns", 270, "number of state/force samples", kind=int, low=1, high=MAX_PATTERNS,
               source="thesis: section 3.9.1 (270 input/target pairs)"),
-        Param("theta_max_deg", 12.0, "theta drawn from U(-max, max), degrees; up to 180", low=0.0, low_open=True, high=180.0,
-              source="harness: the plant's bounds (table B.2); section 3.9.1 says only 'random positions'"),
+        Param("theta_max_deg", 12.0, "theta drawn from U(-max, max), degrees; up to 180", low=0.0, low_open=True,
+              high=180.0, source="harness: the plant's bounds (table B.2); section 3.9.1 says only 'random positions'"),
         Param("theta_dot_max", 2.0, "theta_dot from U(-max, max), rad/s; up to 100", low=0.0, low_open=True, high=100.0,
               source="harness: about the range a balancing trial visits; section 3.9.1 gives none"),
         Param("x_max", 2.4, "x from U(-max, max), m; up to 100", low=0.0, low_open=True, high=100.0,
@@ -43,7 +43,8 @@ class SimPole(TrainingTask):
     def data(self):
         q = self.params
         rng = np.random.default_rng(q["data_seed"])
-        high = np.array([math.radians(q["theta_max_deg"]), q["theta_dot_max"], q["x_max"], q["x_dot_max"], q["force_max"]])
+        high = np.array([math.radians(q["theta_max_deg"]), q["theta_dot_max"], q["x_max"], q["x_dot_max"],
+                         q["force_max"]])
         inputs = rng.uniform(-high, high, (q["patterns"], 5))
         states = inputs[:, :4]
         plant = Barto()
