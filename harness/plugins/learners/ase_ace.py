@@ -95,10 +95,11 @@ computed once); eq 2.16: 3; alpha r_hat and beta r_hat: 2; per box w_i += (alpha
 v_i += (beta r_hat) x_bar_i (2 each), the two decays (1 each) and their flush to zero below the
 smallest normal double (1 each; `TINY`: delta times the smallest subnormals rounds back to
 itself, so a trace would never reach 0 and every later step would do subnormal arithmetic,
-several times slower): 8 n. Total 8 n + 12 + sum_j (2 + E_j) (`step_flops`); the sums of eqs 2.11 and 2.13 are lookups (x is
-one-hot). A collapse step decays the traces and then zeroes them (stores, not flops), so every
-step costs the same and the kernel's steps * flops_per_step is exact. `act` charges the
-whole step, before it changes anything, so a flop budget stops both paths at the same step.
+several times slower): 8 n. Total 8 n + 12 + sum_j (2 + E_j) (`step_flops`); the sums of eqs
+2.11 and 2.13 are lookups (x is one-hot). A collapse step decays the traces and then zeroes them
+(stores, not flops), so every step costs the same and the kernel's steps * flops_per_step is
+exact. `act` charges the whole step, before it changes anything, so a flop budget stops both
+paths at the same step.
 With `update_queue` = Q > 0 the update runs over Q entries instead of n boxes: 8 Q + 12 +
 sum_j (2 + E_j) (the queue's empty slots in a run's first Q - 1 steps are charged as full ones,
 the transputer's fixed pass; entering a box and the collapse's zeroing are stores, not flops).
@@ -115,11 +116,11 @@ from poleharness import hookimpl
 from poleharness.decoder import Decoder, find_box
 from poleharness.learner import TrialKernel
 from poleharness.params import Param
-from poleharness.preset import THESIS
 from poleharness.plant import SimulatedPlant, outside
 from poleharness.plugins.learners.boxes import BOXES_PARAMS, BoxesLearner
 from poleharness.plugins.learners.prefill import prefilled_weights
 from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1
+from poleharness.preset import THESIS
 
 #: N(0, 1) exploration draws taken from the run's generator at a time.
 NOISE_BLOCK = 16384
@@ -152,11 +153,12 @@ def learning(k: np.ndarray, mem: np.ndarray) -> bool:
     return _learns(k[LEARN], k[STOP_AFTER], mem[COLLAPSES])
 
 
-# Speed (b32c47e lost 28x here): a compiled call that passes arrays costs numba an atomic
-# reference-count increment and decrement per array (NRT_incref/NRT_decref, which LLVM does not
-# remove). So the per-box helper `_updated` and `_learns` take scalars, `act_step` and
-# `learn_step` are inlined into the trial kernel, and the queue's loop is a function of its own,
-# so that the loop over every box (the default) compiles as tight as before the queue existed.
+# Speed (tests/benchmarks/test_ase_ace_speed.py measures it): a compiled call that passes arrays
+# costs numba an atomic reference-count increment and decrement per array (NRT_incref/NRT_decref,
+# which LLVM does not remove), far more than the per-box work. So the per-box helper `_updated`
+# and `_learns` take scalars, `act_step` and `learn_step` are inlined into the trial kernel, and
+# the queue's loop is a function of its own, so that the loop over every box (the default)
+# compiles as tight as a loop with no queue to handle.
 @njit(cache=True)
 def _learns(learn: float, stop_after: float, collapses: float) -> bool:
     """`learning` from the three numbers it reads."""
@@ -313,7 +315,8 @@ class AseAce(BoxesLearner):
         Param("update_queue", 0, "update only the boxes in a circular queue of this many last visits, a box "
               "visited twice entered twice (section 5.2.3: 200 on the rig); 0 updates every box", kind=int, low=0,
               high=1_000_000,
-              source="thesis: section 5.2.3 (200 on the rig, preset rig; 0, every box, as Barto et al. and section 2.3)"),
+              source="thesis: section 5.2.3 (200 on the rig, preset rig; 0, every box, as Barto et al. and "
+                     "section 2.3)"),
         Param("collapse_prediction", "zero", "p(t) at a collapse: zero (Barto et al., no box for a collapsed state) "
               "or box (the collapsed state's own box, section 5.3.2)", kind=str, choices=("zero", "box"),
               source="thesis: section 5.3.2 (box, preset rig: the rig's boxes cover the state space; zero: "

@@ -27,8 +27,9 @@ The learner, in three phases of one run:
    training starts drawn at random from the states recorded in phase 1 (a fixed set: the
    objective is deterministic), in `lessons` lessons: lesson k of L starts each rollout the
    fraction k / L of the way from the target to its recorded state (`_lessons`), so the first
-   lessons' trials are short and near the dock, the last the recorded states themselves. Each rollout runs through the frozen model only
-   (figure 4.3's chain of C and M copies), and the gradient is exact BPTT (`rollout_gradient`).
+   lessons' trials are short and near the dock, the last the recorded states themselves. Each
+   rollout runs through the frozen model only (figure 4.3's chain of C and M copies), and the
+   gradient is exact BPTT (`rollout_gradient`).
    Then every later trial runs the trained controller on the plant, unchanged (the learner does
    not learn from those trials).
 
@@ -51,14 +52,14 @@ upright (0, 0, 0, 0) with q = 1/scale^2 on Anderson's 1989 scales (12 deg, 115 d
 
 Differences from Nguyen and Widrow, documented choices: the thesis describes trials run on the
 plant with the error propagated back through the model's copies; here the controller is trained
-on rollouts through the model itself (the brief of issue 12; the gradient is then the exact
+on rollouts through the model itself (the harness's choice: the gradient is then the exact
 derivative of the error being minimised), by a registered batch optimizer rather than
 per-trial gradient descent. Their lessons of increasing difficulty are a parameter (`lessons`),
-1 lesson by default (the cart-pole's); tasks/control/lorry-bptt.toml uses 5 lessons of 40
-iterations and `controller_output_scale` = 0.1, chosen on tuning seeds (results/control/
-lorry-bptt.md): without the lessons, or with the full-sized initial output (a controller that
-jack-knifes the lorry within 110-160 model steps, where the BPTT gradient explodes), the
-controller does not learn to dock.
+1 lesson by default (the cart-pole's); tasks/control/lorry-bptt.toml runs 5 lessons (and, as a
+second variant, 10) of 40 iterations with `controller_output_scale` = 0.1, chosen on tuning
+seeds (results/control/lorry-bptt.md records the choice and the results): without the lessons,
+or with the full-sized initial output (a controller that soon jack-knifes the lorry in the
+model, where the BPTT gradient explodes), the controller does not learn to dock.
 
 Networks are poleharness.nn's one-hidden-layer tanh networks with linear outputs, weights in its
 flat layout (W1: H x (I + 1), then W2: O x (H + 1), biases last in each row). `rollout_gradient`
@@ -114,7 +115,8 @@ def _forward(net: Network, w: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np
     return h @ W2[:, :-1].T + W2[:, -1], h
 
 
-def _backward(net: Network, w: np.ndarray, v: np.ndarray, h: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _backward(net: Network, w: np.ndarray, v: np.ndarray, h: np.ndarray,
+              g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(dE/dw summed over rows, dE/dv per row) at inputs v (P x I), hidden h, given g = dE/d(outputs)."""
     W1, W2, _ = net.unpack(w)
     ones = np.ones((v.shape[0], 1))
@@ -201,7 +203,8 @@ def rollout_backward(r: Rollout, controller: Network, wc: np.ndarray, model: Net
         mask = r.running[t - 1]
         if flops is not None:
             rows = int(mask.sum())
-            flops.charge(rows * cost.backward + (r.zs[0].shape[0] * cost.cost if kind == "per_step" or t == horizon else 0))
+            flops.charge(rows * cost.backward
+                         + (r.zs[0].shape[0] * cost.cost if kind == "per_step" or t == horizon else 0))
         if kind == "per_step" or t == horizon:
             lam = lam + 2.0 * q * (r.zs[t] - target)
         z, v = r.zs[t - 1], r.vs[t - 1]
@@ -264,7 +267,8 @@ class RolloutObjective(Objective):
         """The mean rollout error, not charged (the last evaluation's when w is its point)."""
         if self._last is not None and np.array_equal(self._last.w, w):
             return self._last.f
-        r = rollout(self.net, np.asarray(w, dtype=np.float64), self.model, self.wm, self.x, self.horizon, True, self.ended)
+        r = rollout(self.net, np.asarray(w, dtype=np.float64), self.model, self.wm, self.x, self.horizon, True,
+                    self.ended)
         with np.errstate(over="ignore", invalid="ignore"):
             return float(rollout_error(r, self.q, self.target, self.kind).mean())
 
@@ -316,7 +320,8 @@ class BPTT(OnlineLearner):
         Param("objective", "auto", "the rollout error: final (whole trials, the last state's distance from the dock), "
               "per_step (a fixed horizon, every step's distance from upright), or auto (final on a goal plant, "
               "per_step otherwise)", kind=str, choices=OBJECTIVES,
-              source="thesis: section 4.1.4 (the final state's error); per_step is issue 12's for the cart-pole"),
+              source="thesis: section 4.1.4 (the final state's error); per_step is the harness's choice for the "
+                     "cart-pole"),
         Param("model_transitions", 10_000, "random-action transitions recorded before the model is fitted", kind=int,
               low=10, high=MAX_PATTERNS, source="harness: a priori; Nguyen and Widrow's emulator saw far more (tens "
               "of thousands of runs, in a 1991 reproduction's account)"),

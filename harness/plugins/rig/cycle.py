@@ -41,8 +41,9 @@ drift, quantisation and delay act throughout, and every controller sees the *mea
    at rest (|theta_dot| < `rest_theta_dot`, |x_dot| < `rest_x_dot` for `rest_hold` samples) or
    `park_timeout` s. The model has no pivot friction, so the park must damp the swing itself;
    the carriage friction makes the last of the swing slow to damp (a park takes 15-30 s at the
-   defaults), and a stricter `rest_theta_dot` than 0.1 rad/s matters: the kick is open loop, and
-   from a pendulum still swinging by 0.3 rad/s a third of the kicks failed to reach the catch.
+   defaults), and a strict `rest_theta_dot` (0.1 rad/s) matters: the kick is open loop, and a
+   kick that starts while the pendulum still swings (by 0.3 rad/s, say) often fails to reach the
+   catch.
    The friction leaves the carriage where it stops, within a few mm of the centre at the
    defaults (the next trial's "middle of the track"). A higher `park_swing` (10 and more)
    drives the carriage into a limit cycle or the cut-out.
@@ -72,8 +73,8 @@ import math
 import numpy as np
 from numba import njit
 
-from poleharness.plant import LEARNER_PHASE, Postlude, Prelude
 from poleharness.params import Param
+from poleharness.plant import LEARNER_PHASE, Postlude, Prelude
 from poleharness.plugins.rig.physics import HAS_OUTPUT, LATCH, MEASURED, TABLE_E1, TRUE, rig_step
 
 _CYCLE = "harness: the thesis gives none (section 5.3.1); "
@@ -130,7 +131,8 @@ PHASES = ("hang", "kick", "swing", "catch", LEARNER_PHASE, "park", "pause")
 HANG, KICK, SWING, CATCH, LEARN, PARK, PAUSE = range(len(PHASES))
 #: How a prelude ends: 0 the hand-over, else the aborted trial's reason.
 ABORTS = (None, "kick: the pendulum did not rise to the catch", "catch lost: the pendulum fell or reached the bound",
-          "catch timeout: not upright, still and centred in time", "cut-out: the carriage reached the working track's end")
+          "catch timeout: not upright, still and centred in time",
+          "cut-out: the carriage reached the working track's end")
 #: How a park ends.
 PARK_ENDS = ("rest", "timeout", "cut-out")
 #: Columns of a recorded row: phase, torque, measured state (4), true state (4).
@@ -260,7 +262,8 @@ class RigCycle:
         c[C_T] = q["kick_torque"]
         c[C_BACK], c[C_PUSH], c[C_BRAKE] = (_samples(q[k], dt) for k in ("kick_back_s", "kick_push_s", "kick_brake_s"))
         c[C_CATCH], c[C_SWING_N] = math.radians(q["catch_theta"]), _samples(q["swing_timeout"], dt)
-        c[C_LOST], c[C_XB], c[C_CATCH_N] = math.radians(q["catch_lost_theta"]), q["x_bound"], _samples(q["catch_timeout"], dt)
+        c[C_LOST], c[C_XB], c[C_CATCH_N] = (math.radians(q["catch_lost_theta"]), q["x_bound"],
+                                            _samples(q["catch_timeout"], dt))
         c[C_HO:C_HO + 4] = (math.radians(q["handover_theta"]), q["handover_theta_dot"], q["handover_x"],
                             q["handover_x_dot"])
         c[C_HOLD] = q["handover_hold"]
@@ -298,4 +301,4 @@ class RigCycle:
 
     @staticmethod
     def _counts(counts: np.ndarray) -> dict[str, int]:
-        return {name: int(k) for name, k in zip(PHASES, counts) if k}
+        return {name: int(k) for name, k in zip(PHASES, counts, strict=True) if k}

@@ -87,11 +87,11 @@ from `numpy.random.default_rng(rig_seed)`. Two identical histories measure ident
 deterministic simulator must; any difference in the true state changes the noise that follows.
 `true_state()` reads the rig's true state after the last step.
 
-The trial cycle (section 5.3.1; `rig_cycle`): the start `cycle`, the rig's default, runs every
+The trial cycle (section 5.3.1; `poleharness.plugins.rig.cycle`): the start `cycle`, the rig's default, runs every
 trial as hanging at rest, a kick, table E.1's catch, the learner from the hand-over, a park and a
 logging pause, on this same packed vector (so the rig runs on, continuously, through a whole
 run); its parameters are the rig's (`hang_s` ... `pause_s`). The starts `upright` and `random`
-start the learner there directly, as before.
+start the learner there directly, with no cycle.
 """
 
 from __future__ import annotations
@@ -107,15 +107,47 @@ from poleharness.params import Param
 from poleharness.plant import CycleStart, SimulatedPlant, Start
 from poleharness.plugins.rig.cycle import CYCLE_PARAMS
 from poleharness.plugins.rig.physics import (
-    ADC_LSB, ADC_ON, ADC_RANGE, ADC_RANGES, CUTOUT, DELAY_F, DELAY_N, DRIFT, DRIFT_TERMS, DT, END_STOP,
-    FRICTION_GRID, FRICTION_ON, FRICTION_SCALE, FRICTION_TABLE, FRICTION_TERMS, FRICTION_V, G, INV_M, INV_MA, J, L,
-    MAX_DELAY, NOISE, QUEUE, SEED, SEED_HIGH, SIZE, SUBSTEPS, TABLE_E1, TORQUE_LIMIT, TRUE, friction_level,
-    rig_step, rig_step_rows,
+    ADC_LSB,
+    ADC_ON,
+    ADC_RANGE,
+    ADC_RANGES,
+    CUTOUT,
+    DELAY_F,
+    DELAY_N,
+    DRIFT,
+    DRIFT_TERMS,
+    DT,
+    END_STOP,
+    FRICTION_GRID,
+    FRICTION_ON,
+    FRICTION_SCALE,
+    FRICTION_TABLE,
+    FRICTION_TERMS,
+    FRICTION_V,
+    INV_M,
+    INV_MA,
+    MAX_DELAY,
+    NOISE,
+    QUEUE,
+    SEED,
+    SEED_HIGH,
+    SIZE,
+    SUBSTEPS,
+    TABLE_E1,
+    TORQUE_LIMIT,
+    TRUE,
+    G,
+    J,
+    L,
+    friction_level,
+    rig_step,
+    rig_step_rows,
 )
 
 _STARTS = MappingProxyType({
     "cycle": CycleStart("cycle", "the trial cycle of section 5.3.1 (the default): hanging at rest mid-track, a kick, "
-                        "table E.1's catch, the learner from the hand-over, a park and a pause (rig_cycle)",
+                        "table E.1's catch, the learner from the hand-over, a park and a pause "
+                        "(poleharness.plugins.rig.cycle)",
                         (math.pi, 0.0, 0.0, 0.0)),
     "upright": Start("upright", "a caught start: upright, still and centred, as the catch hands over to the "
                      "learner (section 5.3.1)", (0.0, 0.0, 0.0, 0.0)),
@@ -130,7 +162,7 @@ def _sensor_params(kind: str, what: str, defaults: tuple[float, ...], source: st
     """One parameter per sensor channel, `{kind}_{channel}` (0 turns it off on that channel)."""
     return tuple(Param(f"{kind}_{name}", default, f"{what} on {name}, {unit}", low=0.0, high=high,
                        source=source + f"{default:g} {unit} on {name}")
-                 for (name, unit, high), default in zip(_CHANNELS, defaults))
+                 for (name, unit, high), default in zip(_CHANNELS, defaults, strict=True))
 
 
 class Rig(SimulatedPlant):
@@ -180,7 +212,8 @@ class Rig(SimulatedPlant):
               high=100.0, source="thesis: appendix C ('ranged between 1 and 3 N')"),
         Param("friction_v", 0.01, "velocity scale of the friction's smooth sign z/sqrt(1+z^2), z = x_dot/friction_v, "
               "m/s", low=1e-4, high=10.0,
-              source="harness: a smooth Coulomb law; 0.01 m/s gives 97% of the force at 4 cm/s (appendix C's 'constant low velocity')"),
+              source="harness: a smooth Coulomb law; 0.01 m/s gives 97% of the force at 4 cm/s (appendix C's "
+                     "'constant low velocity')"),
         *_sensor_params("noise", "sensor noise, standard deviation", (0.002, 0.02, 0.0005, 0.005),
                         "harness: the thesis gives none (section 5.3: the sensors 'were not of high quality'); "),
         *_sensor_params("drift", "sensor drift, amplitude (calibrated to 0 at the start)", (0.003, 0.01, 0.002, 0.002),
@@ -249,7 +282,8 @@ class Rig(SimulatedPlant):
         profile = (profile - profile.min()) / (profile.max() - profile.min())
         p[FRICTION_ON] = 0.0 if ideal or q["friction_max"] == 0.0 else 1.0
         p[FRICTION_V], p[FRICTION_SCALE] = q["friction_v"], (FRICTION_GRID - 1) / q["track_total"]
-        p[FRICTION_TABLE:FRICTION_TABLE + FRICTION_GRID] = q["friction_min"] + (q["friction_max"] - q["friction_min"]) * profile
+        p[FRICTION_TABLE:FRICTION_TABLE + FRICTION_GRID] = (q["friction_min"]
+                                                            + (q["friction_max"] - q["friction_min"]) * profile)
         noise, drift = ([q[f"{kind}_{name}"] for name, _, _ in _CHANNELS] for kind in ("noise", "drift"))
         p[NOISE:NOISE + 4] = 0.0 if ideal else noise
         for i in range(4):
@@ -271,7 +305,7 @@ class Rig(SimulatedPlant):
         return p
 
     def trial_cycle(self):
-        """The trial cycle of section 5.3.1 (`rig_cycle.RigCycle`), the `cycle` start's."""
+        """The trial cycle of section 5.3.1 (`cycle.RigCycle`), the `cycle` start's."""
         from poleharness.plugins.rig.cycle import RigCycle
 
         return RigCycle(self)
@@ -291,11 +325,11 @@ def linearised(rig: Rig, printed: bool = False) -> tuple[np.ndarray, np.ndarray]
     (theta, theta_dot, x, x_dot) and convention: eqs E.3-E.4 rearranged (eq E.5 with its slip
     corrected; `printed=True` gives eq E.5's input column as printed, for the record)."""
     q = rig.params
-    g, l, m, a, J = q["g"], q["l"], q["m"], q["a"], rig.J
+    g, length, m, a, J = q["g"], q["l"], q["m"], q["a"], rig.J
     # eq E.5's coordinates (x, x_dot, theta_E, theta_E_dot)
     A = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -g / (J - 1.0), 0.0], [0.0, 0.0, 0.0, 1.0],
-                  [0.0, 0.0, g * J / (l * (J - 1.0)), 0.0]])
-    B = np.array([0.0, 1.0 / (m * a * (J - 1.0)), 0.0, (1.0 if printed else -1.0) / (l * m * a * (J - 1.0))])
+                  [0.0, 0.0, g * J / (length * (J - 1.0)), 0.0]])
+    B = np.array([0.0, 1.0 / (m * a * (J - 1.0)), 0.0, (1.0 if printed else -1.0) / (length * m * a * (J - 1.0))])
     P = E_TO_HARNESS
     return P @ A @ P.T, P @ B
 
