@@ -54,7 +54,7 @@ def suite_cells(suite: Path) -> dict[str, tuple[int, int]]:
     files: dict[str, str] = {}
     for path in discover(suite):
         for job in load(path):
-            name = job.optimizer_label
+            name = job.entry_label
             if files.setdefault(name, job.suite) != job.suite:
                 sys.exit(f"label {name!r} names cells in {files[name]} and {job.suite}: give them labels of their own")
             cells[name] = (cells.get(name, (0, 0))[0] + 1, job.spec.budget.max_trials)
