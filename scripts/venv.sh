@@ -1,6 +1,6 @@
 # Sourced by ./poleharness and ./run-tests: create or reuse .venv and install the project into it.
 # Usage: ensure_venv EXTRAS   (EXTRAS is "" for the runtime, "dev" for tests and benchmarks);
-#        ensure_browser       (the page tests' chromium and chromedriver, tests/browser.py)
+#        ensure_browser       (the page tests' chromium and chromedriver, tests/helpers/browser.py)
 # Dependencies are installed at the versions of constraints.txt (those the shipped results used).
 set -euo pipefail
 

@@ -13,7 +13,7 @@ ratio = kernel rate / reference rate = best reference time / best kernel time.
 The stored baseline (tests/benchmarks/baseline.json) holds every case's ratio and the fingerprint of
 the machine it was recorded on; `check` compares fresh measurements with it and fails a case whose
 ratio fell by more than the tolerance. Used by tests/benchmarks/test_kernel_ratios.py,
-scripts/check-speed and tests/test_speed_floors.py: one measurement, no copies.
+scripts/check-speed and tests/project/test_speed_floors.py: one measurement, no copies.
 """
 
 from __future__ import annotations

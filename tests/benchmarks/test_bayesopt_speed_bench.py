@@ -5,7 +5,7 @@ spend their time) three ways, side by side in the same process.
 
 - `before`: the algorithm as it was at d4cbf8d: `refit_every = 1`, and L-BFGS-B through
   `scipy.optimize.minimize` (patched in for the module's `lbfgsb`; the same iterates bit for bit,
-  which tests/test_bayesopt_speed.py checks);
+  which tests/plugins/learners/test_bayesopt_speedup_equivalence.py checks);
 - `refit-1`: `refit_every = 1` with the module's own L-BFGS-B loop (the same trials as `before`:
   only the wrappers' overhead is gone);
 - `default`: the default parameters (`refit_every = 4`; other trials).

@@ -1,5 +1,5 @@
 """Speed of `predictor` and `predictor-eb`: trials per second of a fixed short run, the compiled
-search against the numpy search it replaces (the same results, tests/test_predictor_speed.py).
+search against the numpy search it replaces (the same results, tests/plugins/learners/test_predictor_compiled_equivalence.py).
 
 Not part of the default run (pyproject ignores tests/benchmarks). Run with
 

@@ -1,0 +1,169 @@
+"""`poleharness leaderboard`: boards and ranking, censored scores, IQM and its stratified bootstrap
+against rliable, performance profiles, the shipped leaderboard regenerated identically, and its
+page in a real headless browser."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from helpers.browser import headless_chromium
+from poleharness.budget import Budget
+from poleharness.analysis.leaderboard import (
+    Run, boards, gather, html_page, iqm, iqm_rows, markdown, stratified_bootstrap_ci, to_dict,
+)
+from poleharness.results import read_summary, write_run
+from poleharness.engine.run import RunSpec, execute
+from helpers.paths import ROOT
+
+SHIPPED = ROOT / "results" / "leaderboard"
+
+
+def _control(name: str, seed: int, trials: int | None, params: dict | None = None, max_trials: int = 10) -> Run:
+    board = {"plant": "barto", "plant_params": {}, "start": "barto", "max_steps": 100, "max_trials": max_trials,
+             "max_flops": None}
+    return Run("control", board, name, params or {}, None, "dist 1.0", seed, trials_to_success=trials,
+               max_trials=max_trials)
+
+
+def test_censored_scores_ranking_and_profiles():
+    runs = [_control("fast", s, t, {"alpha": 1}) for s, t in enumerate([1, 2, 3, 4])]
+    runs += [_control("slow", s, t) for s, t in enumerate([5, None, 6, None])]
+    runs += [_control("fast", s, 9, {"alpha": 2}) for s in range(2)]  # same name, other parameters
+    [board] = boards(runs, resamples=200)
+    assert [e.label for e in board.entries] == ["fast [alpha=1]", "slow", "fast [alpha=2]"]
+    fast = board.entries[0]
+    assert fast.scores == [1.0, 2.0, 3.0, 4.0] and fast.successes == 4 and fast.iqm == 2.5
+    slow = next(e for e in board.entries if e.name == "slow")
+    assert slow.scores == [5.0, 11.0, 6.0, 11.0] and slow.successes == 2  # failures censored at 10 + 1
+    assert slow.iqm == iqm(np.array([5.0, 11.0, 6.0, 11.0])) == 8.5
+    profile = dict(zip(board.profile_x, slow.profile))
+    assert profile[4.0] == 0.0 and profile[5.0] == 0.25 and profile[6.0] == 0.5 and profile[10.0] == 0.5
+    assert "trial budget plus one (11)" in board.note
+    assert board.name == "profile-01-barto-from-barto-success-100-steps-10-trials.png"
+
+
+def test_entries_of_one_name_are_told_apart_by_their_differing_parameters():
+    runs = [_control("q", s, 3, {"alpha": 0.1, "gamma": 0.9}) for s in range(3)]
+    runs += [_control("q", s, 5, {"alpha": 0.5, "gamma": 0.9}) for s in range(3)]
+    [board] = boards(runs, resamples=200)
+    assert [e.label for e in board.entries] == ["q [alpha=0.1]", "q [alpha=0.5]"]
+
+
+def _rliable_interval(matrix: np.ndarray, reps: int) -> tuple[float, tuple[float, float]]:
+    from rliable import library, metrics
+
+    with warnings.catch_warnings():  # arch's note on RandomState
+        warnings.simplefilter("ignore", FutureWarning)
+        point, interval = library.get_interval_estimates(
+            {"x": matrix}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps,
+            random_state=np.random.RandomState(0))
+    return float(point["x"][0]), (float(interval["x"][0][0]), float(interval["x"][1][0]))
+
+
+@pytest.mark.parametrize("strata", [1, 2])
+def test_iqm_and_its_interval_agree_with_rliable(strata):
+    rows = [r for r in read_summary(ROOT / "results" / "control" / "policy-search-summary.csv")
+            if r["learner"] in ("predictor-eb", "bayesopt")]
+    scores = {name: np.array([float(r["trials_to_success"] or 5001) for r in rows if r["learner"] == name])
+              for name in ("predictor-eb", "bayesopt")}
+    matrix = np.column_stack(list(scores.values())[:strata])  # runs x tasks, as rliable takes them
+    columns = [matrix[:, j] for j in range(strata)]
+    theirs_point, theirs = _rliable_interval(matrix, reps=2000)
+    assert math.isclose(iqm(matrix), theirs_point, rel_tol=1e-12)
+    ours = stratified_bootstrap_ci(columns, iqm_rows, resamples=50_000)
+    # The Monte Carlo spread of a 2000-resample bound, from our own replicates: rliable's bounds
+    # must lie within 4 of those standard deviations of ours.
+    spread = np.std([stratified_bootstrap_ci(columns, iqm_rows, resamples=2000, seed=k) for k in range(1, 31)], axis=0)
+    assert abs(theirs[0] - ours[0]) <= 4 * spread[0] and abs(theirs[1] - ours[1]) <= 4 * spread[1], (theirs, ours, spread)
+
+
+def test_the_shipped_leaderboard_is_regenerated_identically(registry, tmp_path, monkeypatch):
+    """The Markdown, JSON and HTML of results/leaderboard, made by `poleharness leaderboard
+    results/control results/training --suites tasks --out results/leaderboard --gallery
+    ../gallery/gallery.html` (the figures are left out: they may differ across plotting-library
+    versions); the gallery link leads to the shipped gallery."""
+    monkeypatch.chdir(ROOT)
+    monkeypatch.setenv("POLEHARNESS_CACHE_DIR", str(tmp_path / "cache"))
+    sources = ["results/control", "results/training"]
+    gallery = "../gallery/gallery.html"
+    assert (SHIPPED / gallery).resolve().is_file()
+    ranked = boards(gather([Path(s) for s in sources], Path("tasks"), registry))
+    assert markdown(ranked, sources, gallery) == (SHIPPED / "leaderboard.md").read_text()
+    assert json.dumps(to_dict(ranked, sources), indent=1) + "\n" == (SHIPPED / "leaderboard.json").read_text()
+    assert html_page(ranked, sources, gallery) == (SHIPPED / "leaderboard.html").read_text()
+    assert {b.name for b in ranked} == {p.name for p in (SHIPPED / "figures").iterdir()}
+    assert all(e.provider.startswith("poleharness ") for b in ranked for e in b.entries)
+
+
+def test_the_page_shows_every_table_and_figure_in_a_real_browser(tmp_path):
+    with headless_chromium() as browser:
+        browser.get((SHIPPED / "leaderboard.html").as_uri())
+        shipped = json.loads((SHIPPED / "leaderboard.json").read_text())
+        tables = browser.find_elements("css selector", "table.leaderboard")
+        images = browser.find_elements("css selector", "img.profile")
+        assert len(tables) == len(images) == len(shipped["boards"])
+        rows = [len(t.find_elements("css selector", "tbody tr")) for t in tables]
+        assert rows == [len(b["entries"]) for b in shipped["boards"]]
+        loaded = [browser.execute_script("return arguments[0].complete && arguments[0].naturalWidth > 0", i)
+                  for i in images]
+        assert all(loaded)
+        assert browser.save_screenshot(str(tmp_path / "leaderboard.png"))
+        assert (tmp_path / "leaderboard.png").stat().st_size > 10_000
+
+
+def test_result_documents_are_ranked_and_bad_files_named(cli, registry, tmp_path, monkeypatch):
+    monkeypatch.setenv("POLEHARNESS_CACHE_DIR", str(tmp_path / "cache"))
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    for learner, params in (("linear", {}), ("linear", {"k_theta": -5.0})):
+        for seed in range(3):
+            spec = RunSpec("barto", learner, Budget(max_trials=4, max_steps=300), seed=seed, start="random",
+                           learner_params=params)
+            write_run(execute(spec, registry, ["test"]), folder)
+    (folder / "bad.json").write_text('{"schema": "poleharness/run"')
+    shutil.copytree(folder, tmp_path / "copy")  # a second folder with the same runs: counted once
+    result = cli("leaderboard", str(folder), str(tmp_path / "copy"), "--out", str(tmp_path / "out"))
+    assert result.code == 0 and result.err.count("bad.json") == 2
+    data = json.loads((tmp_path / "out" / "leaderboard.json").read_text())
+    [board] = data["boards"]
+    assert [(e["label"], e["runs"], e["successes"]) for e in board["entries"]] == [
+        ("linear [k_theta=-19.0]", 3, 3), ("linear [k_theta=-5.0]", 3, 0)]
+    assert board["entries"][0]["provided_by"] == "poleharness 0.1.0"
+    assert cli("leaderboard", str(folder), "--out", str(tmp_path / "strict"), "--strict").code == 2
+    assert not (tmp_path / "strict").exists()
+    missing = cli("leaderboard", str(tmp_path / "absent"), "--out", str(tmp_path / "x"))
+    assert missing.code == 2 and "no such results folder" in missing.err and not (tmp_path / "x").exists()
+
+
+def test_untrusted_names_never_become_paths_and_oversized_files_are_refused(cli, registry, tmp_path, monkeypatch):
+    """A valid document whose names try a path escape is ranked as data (its figure's file name is
+    made of the name's letters only, inside --out); a file over the size limit is named and skipped."""
+    from poleharness import results
+    from poleharness.results import seal
+
+    monkeypatch.setenv("POLEHARNESS_CACHE_DIR", str(tmp_path / "cache"))
+    folder = tmp_path / "runs"
+    folder.mkdir()
+    spec = RunSpec("barto", "linear", Budget(max_trials=2, max_steps=100), seed=0, start="random")
+    document = execute(spec, registry, ["test"])
+    document["plant"]["name"] = "../../escape"
+    (folder / "escape.json").write_text(results.to_json(seal(document)))
+    size = (folder / "escape.json").stat().st_size
+    (folder / "big.json").write_text(" " * (size + 1) + "{}")
+    monkeypatch.setattr(results, "MAX_DOCUMENT_BYTES", size)
+    out = tmp_path / "out"
+    result = cli("leaderboard", str(folder), "--out", str(out))
+    assert result.code == 0, result.err
+    assert "big.json" in result.err and f"larger than the limit of {size:,} bytes" in result.err
+    written = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*") if p.is_file() and "cache" not in p.parts)
+    assert all(p.parts[0] in ("runs", "out") for p in written)
+    [board] = json.loads((out / "leaderboard.json").read_text())["boards"]
+    assert board["title"].startswith("../../escape from random") and "/" not in board["figure"]
+    assert (out / "figures" / board["figure"]).is_file()
