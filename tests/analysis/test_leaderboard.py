@@ -68,7 +68,7 @@ def _rliable_interval(matrix: np.ndarray, reps: int) -> tuple[float, tuple[float
 
 
 @pytest.mark.parametrize("strata", [1, 2])
-def test_iqm_and_its_interval_agree_with_rliable(strata):
+def test_iqm_and_its_interval_equal_rliables(strata):
     rows = [r for r in read_summary(ROOT / "results" / "control" / "policy-search-summary.csv")
             if r["learner"] in ("predictor-eb", "bayesopt")]
     scores = {name: np.array([float(r["trials_to_success"] or 5001) for r in rows if r["learner"] == name])

@@ -84,7 +84,7 @@ def test_the_difference_regulator_sees_no_motion_at_the_first_step(shapes):
     assert rows[2].u == 100.0 * rows[1].state[0] - 100.0 * rows[0].state[0]
 
 
-def test_compiled_trial_is_the_step_by_step_recurrence():
+def test_compiled_trial_equals_the_step_by_step_recurrence():
     plant, reg = Barto(), Regulator.for_plant("partial", 5, Barto.state_names)
     params = DIFFERENCED + np.array([3.0, -4.0, 1.0, 2.0, 0.1])
     s, previous, steps = START, START, 0
@@ -94,7 +94,7 @@ def test_compiled_trial_is_the_step_by_step_recurrence():
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_compiled_and_step_by_step_trials_agree_near_balance(shapes, seed):
+def test_compiled_trials_equal_step_by_step_near_balance(shapes, seed):
     """Regulators near a balancing one, from random starts (seeds 0 and 1 balance all 5000 steps,
     2 and 3 collapse within tens): compiled (`barto`) and step by step (`stepped-barto`, `Fixed`)
     alike, step for step and flop for flop."""
@@ -119,7 +119,7 @@ def test_flops_per_step_are_eight_a_length_4_dot_product_and_the_bias(shapes):
         assert doc["metrics"]["flops"] == doc["metrics"]["total_steps"] * 8 == 400 * 8
 
 
-def test_a_zero_partial_regulator_collapses_as_the_zero_linear_one_does(shapes):
+def test_a_zero_partial_regulators_trials_equal_the_zero_linear_ones(shapes):
     runs = [execute(RunSpec("barto", "given", Budget(2, 1000), seed=0, learner_params={"regulator": kind}), shapes, ["test"])
             for kind in ("partial", "linear")]
     assert [t["ended"] for t in runs[0]["trials"]] == ["collapse", "collapse"]

@@ -45,7 +45,7 @@ def test_default_start_is_the_first_start_unless_set():
     assert "has no default start: default_start 'a' is not one of its starts (c)" in problems
 
 
-def test_a_plain_python_step_one_steps_as_the_compiled_one_and_is_not_compiled():
+def test_a_plain_python_step_one_equals_the_compiled_one_and_is_not_compiled():
     assert Barto().compiled and not PyBarto().compiled and not hasattr(LiveBarto, "step_one")
     rng = np.random.default_rng(0)
     states, forces = rng.uniform(-0.5, 0.5, (9, 4)), rng.uniform(-10, 10, 9)
@@ -68,7 +68,7 @@ def key(doc):
     ("cma-es", {"regulator": "mlp", "hidden": 2, "sigma0": 1.0}, Budget(max_trials=6, max_steps=300)),
 ])
 @pytest.mark.parametrize("plant", ["live-barto", "py-barto"])
-def test_live_and_plain_python_plants_run_every_learner_with_the_compiled_plants_trials(reg, plant, learner, params, budget):
+def test_live_and_plain_python_plants_equal_the_compiled_plant_for_every_learner(reg, plant, learner, params, budget):
     """Same physics, same arithmetic: exactly the trials of the compiled `barto` from the same
     start (a learner's default start falls back to the live plant's own, `upright` = `barto`)."""
     shape = shape_run(reg, plant, learner, learner_params=params, budget=budget, seed=4)

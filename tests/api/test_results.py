@@ -300,7 +300,7 @@ _json_values = st.recursive(
 
 
 @given(data=st.data())
-def test_the_fast_validator_agrees_with_jsonschema(document, training, data):
+def test_the_fast_validator_equals_jsonschema(document, training, data):
     """results.validate takes jsonschema-rs's word for a valid document; mutated documents (a
     field replaced, removed or added anywhere) must get the same verdict from both validators."""
     from poleharness.results import _fast_validator, _validator

@@ -89,7 +89,7 @@ def python_run(learner, total: int):
 
 
 @pytest.mark.parametrize("cls", [AndersonAC, AndersonQ])
-def test_the_python_path_is_the_kernel(registry, cls):
+def test_the_python_path_equals_the_kernel(registry, cls):
     fast, slow = make(registry, cls), make(registry, cls)
     assert kernel_run(fast, PYTHON_STEPS) == python_run(slow, PYTHON_STEPS)
     for name in ("wc", "wa") if cls is AndersonAC else ("w",):

@@ -172,7 +172,7 @@ def kernel_run(ase: AseAce, total: int):
     return trials, ase.w, ase.v
 
 
-def test_the_reference_loop_is_the_kernel(registry):
+def test_the_reference_loop_equals_the_kernel(registry):
     """Same trials, same weights: the two sides of (a) do the same work."""
     fast = kernel_run(learner(registry), PYTHON_STEPS)
     slow = reference_run(learner(registry), PYTHON_STEPS)

@@ -76,7 +76,7 @@ def python_run(learner, total: int) -> list[int]:
 
 
 @pytest.mark.parametrize("name", ["forward-model", "brody"])
-def test_the_python_path_is_the_kernel(registry, name):
+def test_the_python_path_equals_the_kernel(registry, name):
     assert kernel_run(make(registry, name), 5000) == python_run(make(registry, name), 5000)
 
 

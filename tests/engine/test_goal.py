@@ -144,7 +144,7 @@ def test_the_return_is_the_sum_of_the_plants_rewards_and_learners_receive_them(g
 @settings(max_examples=15)
 @given(st.floats(-40, -5), st.floats(-10, 0), st.floats(-1, 3), st.floats(-1, 3), st.integers(0, 2**32),
        st.sampled_from(["goal-pole", "reward-pole"]))
-def test_online_kernel_fallback_and_step_by_step_agree(goals, kt, ktd, kx, kxd, seed, plant):
+def test_online_kernel_fallback_equals_step_by_step(goals, kt, ktd, kx, kxd, seed, plant):
     """`linear`'s kernel knows no goals, so on these plants it runs step by step like the
     kernel-less learner; both agree with the plain-Python plant."""
     params = {"k_theta": kt, "k_theta_dot": ktd, "k_x": kx, "k_x_dot": kxd}
@@ -157,7 +157,7 @@ def test_online_kernel_fallback_and_step_by_step_agree(goals, kt, ktd, kx, kxd, 
 
 @settings(max_examples=5)
 @given(st.integers(0, 2**32))
-def test_compiled_goal_trials_of_policy_search_agree_with_step_by_step(goals, seed):
+def test_compiled_goal_trials_of_policy_search_equal_step_by_step(goals, seed):
     """random-search's linear regulator runs compiled (`linear_goal_trial`) on goal-pole and
     step by step on its plain-Python twin: the same steps, outcomes, flops and returns."""
     spec = dict(learner="random-search", budget=Budget(max_trials=12, max_steps=400), seed=seed,

@@ -70,7 +70,7 @@ def test_a_regulator_whose_force_overflows_collapses_at_that_step(with_fixed, sc
     validate(doc)
 
 
-def test_mlp_regulator_matches_its_network(with_fixed):
+def test_mlp_regulator_equals_its_network(with_fixed):
     reg = Regulator("mlp", hidden=3)
     params = np.random.default_rng(0).normal(size=reg.n_params)
     state = np.array([0.01, -0.2, 0.3, 0.1])
@@ -127,7 +127,7 @@ def shapes():
 @given(st.integers(0, 2**32), st.sampled_from([("linear", 5, 10.0), ("linear", 5, 30.0), ("mlp", 1, 1.0), ("mlp", 3, 2.0),
                                                ("partial", 5, 10.0), ("partial", 5, 300.0)]),
        st.one_of(st.none(), st.integers(1, 20_000)), st.sampled_from(["perturbed-barto", "random"]))
-def test_compiled_and_step_by_step_regulator_trials_agree(shapes, seed, regulator, max_flops, start):
+def test_compiled_regulator_trials_equal_step_by_step(shapes, seed, regulator, max_flops, start):
     """`Regulator.act` through the session gives the compiled trial's steps, endings and flops
     for random regulators (the same plant, the same arithmetic, the same flop charge)."""
     kind, hidden, scale = regulator
@@ -140,7 +140,7 @@ def test_compiled_and_step_by_step_regulator_trials_agree(shapes, seed, regulato
     assert (fast["stop_reason"], fast["metrics"]["flops"]) == (slow["stop_reason"], slow["metrics"]["flops"])
 
 
-def test_act_is_one_step_of_the_compiled_trial():
+def test_act_equals_one_step_of_the_compiled_trial():
     plant, reg = Barto(), Regulator("linear")
     params = np.array([-19.0, -7.0, 1.0, 2.0, 0.5])
     state = np.array([0.01, -0.2, 0.3, 0.1])

@@ -60,7 +60,7 @@ class SteppedLinear(Linear):
     st.floats(-40, 0), st.floats(-10, 0), st.floats(-2, 4), st.floats(-2, 4), st.sampled_from([0.0, 10.0]),
     st.sampled_from(["barto", "geva"]), st.integers(0, 2**32),
 )
-def test_kernel_and_step_by_step_trials_agree(registry, kt, ktd, kx, kxd, bang, plant, seed):
+def test_kernel_trials_equal_step_by_step(registry, kt, ktd, kx, kxd, bang, plant, seed):
     """The compiled kernel and the session loop give the same trial lengths and flops."""
     params = {"k_theta": kt, "k_theta_dot": ktd, "k_x": kx, "k_x_dot": kxd, "bang": bang}
     budget = Budget(max_trials=3, max_steps=300)

@@ -88,7 +88,7 @@ def test_check_env_passes_for_every_registered_plant_environment(id_):
         assert terminated and steps < 1000  # random ±10 N forces topple the cart-poles
 
 
-def test_barto_environment_steps_identically_to_cartpole_v1_under_the_sign_mapping():
+def test_barto_environment_equals_cartpole_v1_under_the_sign_mapping():
     ours = gymnasium.make("poleharness/barto-v0", mu_p=0.0, mu_r=0.0, g=9.8)
     ours_continuous = gymnasium.make("poleharness/barto-continuous-v0", mu_p=0.0, mu_r=0.0, g=9.8)
     cartpole = gymnasium.make("CartPole-v1")

@@ -155,7 +155,7 @@ def test_entries_run_beside_builtins(ice_venv: tuple[Path, Path], plant: str, le
     _names_provider(document)
 
 
-def test_the_ice_plant_is_barto_without_friction(ice_venv: tuple[Path, Path]) -> None:
+def test_the_ice_plant_equals_barto_without_friction(ice_venv: tuple[Path, Path]) -> None:
     """The example's own compiled physics against the built-in cart-pole with friction zeroed."""
     python, work = ice_venv
     script = """

@@ -123,7 +123,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=["default", "traces-gradient", "anderson-random", "flops"])
-def test_kernel_and_step_by_step_give_identical_trials_and_weights(reg, case):
+def test_kernel_equals_step_by_step_trials_and_weights(reg, case):
     with mock.patch.object(AndersonAC, "noise_block", 37):  # cross many blocks of draws inside trials
         fast, kernel = recorded_run(reg, "anderson-ac-recorded", **case)
         slow, stepped = recorded_run(reg, "anderson-ac-stepped", **case)
@@ -162,7 +162,7 @@ def test_a_diverging_update_is_undone_and_ends_its_trial_as_a_collapse(reg, step
     assert learner.divergences >= 19
 
 
-def test_the_two_paths_agree_on_a_diverging_run(reg):
+def test_kernel_equals_step_by_step_on_a_diverging_run(reg):
     kw = dict(budget=Budget(max_trials=20, max_steps=1000), learner_params={"beta": 1e300, "beta_h": 1e300})
     fast, a = recorded_run(reg, "anderson-ac-recorded", **kw)
     slow, b = recorded_run(reg, "anderson-ac-stepped", **kw)

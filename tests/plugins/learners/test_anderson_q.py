@@ -127,7 +127,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=["default", "off-traces", "restarting-often"])
-def test_kernel_and_step_by_step_give_identical_trials_and_weights(reg, case):
+def test_kernel_equals_step_by_step_trials_and_weights(reg, case):
     case = dict(case)
     plant = case.pop("plant", "barto")
     with mock.patch.object(AndersonQ, "noise_block", 5 * 7):  # cross many blocks of draws inside trials

@@ -109,7 +109,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=["barto162", "1296-no-ace-reset", "750-random", "narrow", "flops"])
-def test_kernel_and_step_by_step_give_identical_trials_and_weights(reg, case):
+def test_kernel_equals_step_by_step_trials_and_weights(reg, case):
     case = dict(case)
     case.setdefault("budget", Budget(max_trials=8, max_steps=400))
     with mock.patch.object(ase_ace, "NOISE_BLOCK", 37):  # cross many noise blocks inside trials

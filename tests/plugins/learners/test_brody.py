@@ -114,7 +114,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=["td-predicted", "td-observed", "flops"])
-def test_kernel_and_step_by_step_give_identical_trials_and_weights(reg, case):
+def test_kernel_equals_step_by_step_trials_and_weights(reg, case):
     case = dict(case)
     case.setdefault("budget", Budget(max_trials=25, max_steps=300))
     case["learner_params"] = {**SMALL, **case.get("learner_params", {})}

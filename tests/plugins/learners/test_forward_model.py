@@ -131,7 +131,7 @@ CASES = [
 
 
 @pytest.mark.parametrize("case", CASES, ids=["default", "h3-noisy", "flops"])
-def test_kernel_and_step_by_step_give_identical_trials_and_weights(reg, case):
+def test_kernel_equals_step_by_step_trials_and_weights(reg, case):
     case = dict(case)
     case.setdefault("budget", Budget(max_trials=30, max_steps=300))
     with mock.patch.object(fm, "NOISE_BLOCK", 37):  # cross many noise blocks inside trials

@@ -40,7 +40,7 @@ def test_balances_1800_s_within_five_trials_on_tuning_seeds(registry, friction):
         assert doc["trials"][-1]["steps"] == 90_000
 
 
-def test_compiled_and_step_by_step_trials_agree(registry):
+def test_compiled_trials_equal_step_by_step(registry):
     spec = dict(budget=Budget(6, 3000), seed=10007, stop_on_success=False)
     with added(registry, ("plants", PlainBarto)):
         fast, slow = run(registry, **spec), run(registry, plant="plain-barto", **spec)

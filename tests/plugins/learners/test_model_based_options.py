@@ -67,7 +67,7 @@ def test_gp_learns_what_the_affine_mean_misses_and_its_linearisation_is_exact():
     assert flops.spent >= 4 * dm.gp_evaluation_flops(150, 5)  # at least one likelihood evaluation per output
 
 
-def test_gp_of_an_exactly_affine_plant_is_the_affine_model(barto_ab):
+def test_gp_of_an_exactly_affine_plant_equals_the_affine_model(barto_ab):
     A, B = barto_ab
     x, u, nxt = transitions(np.random.default_rng(4), lambda x, u: A @ x + B[:, 0] * u + 0.01)
     model = dm.fit_gp(x, u, nxt, 1e10, 200, 50, FlopCounter())

@@ -131,7 +131,7 @@ def test_each_search_finds_the_bottom_of_a_bowl(name):
     assert np.abs(learner.best_params - centre).max() < 0.2
 
 
-def test_annealing_with_zero_temperature_is_the_plain_simplex():
+def test_annealing_at_zero_temperature_equals_the_plain_simplex():
     steps = bowl(np.array([4.0, 1.0, -3.0, 0.0, 2.0]))
     assert np.array_equal(drive(make("simplex-sa", seed=1, t0=0.0), steps, 300), drive(make("simplex"), steps, 300))
 

@@ -75,7 +75,7 @@ PARAMS = {
 @pytest.mark.parametrize("name", CLASSES)
 @settings(max_examples=6)
 @given(data=st.data())
-def test_kernel_and_step_by_step_runs_are_identical(reg, name, data):
+def test_kernel_equals_step_by_step_runs(reg, name, data):
     """Same trials, same flops and the same final values and traces, for the same seed."""
     params = {**data.draw(PARAMS[name]), "decoder": data.draw(st.sampled_from(["barto162", "1296"]))}
     seed = data.draw(st.integers(0, 2**32))

@@ -203,7 +203,7 @@ def update_cases(draw):
 
 
 @given(case=update_cases())
-def test_updates_meet_the_secant_condition_and_match_the_textbook_forms(case):
+def test_updates_meet_the_secant_condition_and_equal_the_textbook_forms(case):
     B, s, d = case
     Bd = B @ d
     sd, dBd = float(s @ d), float(d @ Bd)

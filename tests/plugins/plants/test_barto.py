@@ -33,7 +33,7 @@ def test_mirror_symmetry(s, u, friction, zero):
 
 
 @given(st.lists(st.tuples(states, forces), min_size=1, max_size=40), frictions, frictionless)
-def test_batch_and_single_steps_agree_exactly(rows, friction, zero):
+def test_batch_steps_equal_single_steps_exactly(rows, friction, zero):
     plant = plant_for(friction, zero)
     batch = np.array([r[0] for r in rows])
     u = np.array([r[1] for r in rows])
@@ -50,7 +50,7 @@ def test_collapse_is_leaving_table_b2_bounds(s):
 
 
 @given(st.lists(states, min_size=1, max_size=30))
-def test_batch_collapse_check_agrees_with_single(rows):
+def test_batch_collapse_check_equals_single(rows):
     plant = Barto()
     batch = np.array(rows)
     assert plant.failed(batch).tolist() == [plant.failed(r) for r in batch]
@@ -120,7 +120,7 @@ def test_florian_friction_satisfies_newton_euler_with_coulomb_friction(s, u):
 
 
 @given(states, forces)
-def test_florian_and_thesis_models_agree_without_friction(s, u):
+def test_florian_model_equals_thesis_model_without_friction(s, u):
     s = np.array(s)
     assert np.allclose(plant_for("florian", True).step(s, u), plant_for("thesis", True).step(s, u), rtol=1e-13, atol=1e-13)
 

@@ -53,7 +53,7 @@ def test_cartpoles_time_limit_is_removed_so_max_steps_decides(registry):
     assert doc["metrics"]["best_duration_s"] == 40.0
 
 
-def test_the_state_mapping_makes_cartpole_the_frictionless_barto_plant():
+def test_cartpole_under_the_state_mapping_equals_the_frictionless_barto_plant():
     plant = adapter.plant_class("gym:CartPole-v1")()
     assert plant.state_names == ("theta", "theta_dot", "x", "x_dot")
     barto = Barto(mu_p=0.0, mu_r=0.0, g=9.8)

@@ -81,7 +81,7 @@ class SlowLorry(Lorry):
 
 @settings(max_examples=5)
 @given(st.integers(0, 2**32))
-def test_compiled_and_step_by_step_trials_agree(registry, seed):
+def test_compiled_trials_equal_step_by_step(registry, seed):
     spec = dict(learner="random-search", budget=Budget(max_trials=10, max_steps=2000), seed=seed, stop_on_success=False)
     with added(registry, ("plants", SlowLorry)):
         fast = execute(RunSpec(plant="lorry", **spec), registry, CMD)

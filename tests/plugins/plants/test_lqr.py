@@ -132,7 +132,7 @@ class SlowLqr(Lqr):
 
 @settings(max_examples=5)
 @given(st.integers(0, 2**32))
-def test_compiled_policy_trials_on_lqr_agree_with_step_by_step(registry, seed):
+def test_compiled_policy_trials_on_lqr_equal_step_by_step(registry, seed):
     spec = dict(learner="random-search", budget=Budget(max_trials=10, max_steps=300), seed=seed, stop_on_success=False,
                 plant_params={"goal_radius": 0.02})
     with added(registry, ("plants", SlowLqr)):

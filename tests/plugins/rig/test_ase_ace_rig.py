@@ -207,7 +207,7 @@ CASES = {
 
 
 @pytest.mark.parametrize("case", CASES.values(), ids=CASES.keys())
-def test_kernel_and_step_by_step_agree_exactly_with_every_option(reg, case):
+def test_kernel_equals_step_by_step_with_every_option(reg, case):
     case = dict(case)
     case.setdefault("budget", Budget(max_trials=8, max_steps=200))
     with mock.patch.object(ase_ace, "NOISE_BLOCK", 37):

@@ -205,7 +205,7 @@ def test_the_protocol_documents_sessions_are_what_the_simulated_rig_answers(head
 # --- the links give the simulated rig's own trials -----------------------------------------------
 
 
-def test_the_in_process_link_gives_exactly_the_simulated_rigs_trials(reg):
+def test_the_in_process_link_equals_the_simulated_rig(reg):
     """rig-link at `sim:` (lockstep) and the rig plant with the rig_seed the link drew from the
     run's seed (the third child of its SeedSequence, poleharness.engine.run): the same trials, step for
     step (the rig's compiled kernel against the link's session, ASE/ACE learning in both); the link's
@@ -228,7 +228,7 @@ def test_the_in_process_link_gives_exactly_the_simulated_rigs_trials(reg):
     assert fixed == [5, 5]  # a rig_seed given keeps one machine across runs
 
 
-def test_tcp_and_serial_links_in_lockstep_give_the_simulated_rigs_trials(reg, serve):
+def test_tcp_and_serial_links_in_lockstep_equal_the_simulated_rig(reg, serve):
     server = serve(lockstep=True)
     loose = {"deadline": 10.0, "late": 10.0}  # lockstep: the rig waits for the controller
     tcp = run(reg, "rig-link", steps=40, address=server.address, **loose)

@@ -48,7 +48,7 @@ def e_sample(state: np.ndarray, T: float, q, substeps: int = 10) -> np.ndarray:
     return E_TO_HARNESS @ e
 
 
-def test_ideal_rig_is_an_independent_transcription_of_eqs_e1_e2():
+def test_ideal_rig_equals_an_independent_transcription_of_eqs_e1_e2():
     rig = Rig(ideal=True)
     rng = np.random.default_rng(13)
     for _ in range(200):

@@ -143,7 +143,7 @@ def test_max_samples_on_a_plant_without_a_cycle_and_budget_records(reg):
         Budget(1, 1, max_samples=0)
 
 
-def test_the_compiled_and_step_by_step_paths_agree_and_a_run_is_a_function_of_its_seed(reg):
+def test_the_compiled_path_equals_step_by_step_and_a_run_is_a_function_of_its_seed(reg):
     budget = Budget(max_trials=6, max_steps=1000)
     fast, slow = run(reg, "ase-ace", budget=budget, seed=3), run(reg, "ase-ace-stepped", budget=budget, seed=3)
     key = lambda d: [(t["steps"], t["ended"], t["phases"], t["start_state"], t["flops"]) for t in d["trials"]]
