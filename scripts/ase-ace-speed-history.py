@@ -15,10 +15,10 @@ round (`--rounds`), so that the machine's load falls on all of them alike; the s
 version's best and median rate in million learning steps per second and whether every version
 gave the same trials and the same final weights as the first.
 
-The default revisions are those of issue 21 item 5: the commit before b32c47e ("ase-ace: the
-rig's options of chapter 5"), b32c47e itself, and the working tree. Exits 1 when the trials
-differ. Timing is honest only as ratios within one run: on a loaded machine the absolute rates
-move together.
+The default revisions (DEFAULT_REVS) are the commit before the one that gave `ase-ace` the rig's
+options of chapter 5 ("ase-ace: the rig's options of chapter 5"), that commit, and the working
+tree. Exits 1 when the trials differ. Timing is honest only as ratios within one run: on a loaded
+machine the absolute rates move together.
 """
 
 from __future__ import annotations
@@ -114,9 +114,9 @@ def main(argv: list[str] | None = None) -> int:
           f"({steps0:,} learning steps a round), {args.rounds} rounds, versions interleaved")
     print(f"{'revision':<14} {'best M/s':>9} {'median M/s':>11} {'vs ' + revs[0]:>16}  trials and weights")
     best0 = max(rates[0])
-    for rev, r, (steps, lengths, weights) in zip(revs, rates, results):
+    for rev, r, (_steps, lengths, weights) in zip(revs, rates, results, strict=True):
         same = lengths == lengths0 and all(np.array_equal(w, w0) and np.array_equal(v, v0)
-                                           for (w, v), (w0, v0) in zip(weights, weights0))
+                                           for (w, v), (w0, v0) in zip(weights, weights0, strict=True))
         identical &= same
         print(f"{rev:<14} {max(r) / 1e6:>9.3f} {statistics.median(r) / 1e6:>11.3f} {max(r) / best0:>15.2f}x  "
               f"{'identical' if same else 'DIFFERENT'}")

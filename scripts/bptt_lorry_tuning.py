@@ -18,8 +18,8 @@ import time
 from types import MappingProxyType
 
 import numpy as np
-
 from bptt_lorry_diagnosis import explored
+
 from poleharness.plugins.learners.bptt import BPTT
 
 STARTS, MAX_STEPS = 10, 3000

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Measure the regression gate's error rates (issue 21 item 3; the method in docs/gate-error-rates.md).
+"""Measure the regression gate's error rates (the method: docs/gate-error-rates.md).
 
     .venv/bin/python scripts/gate-error-rates.py [--pool-seeds 250] [--jobs 2] [--pool-dir out/gate-pool]
 
@@ -31,9 +31,9 @@ from pathlib import Path
 import numpy as np
 
 from poleharness.analysis.compare import Side, control_tests, fails
+from poleharness.bench.suite import discover, load
 from poleharness.results import atomic_write, csv_text, read_summary
 from poleharness.stats import median_ratio, wilson_interval
-from poleharness.bench.suite import discover, load
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -65,7 +65,8 @@ def run_pool(suite: Path, seeds: int, folder: Path, jobs: int, pool_csv: Path) -
     """Bench every cell on seeds 0..seeds-1 into `folder` and keep the outcomes in `pool_csv`."""
     subprocess.run([str(ROOT / "poleharness"), "bench", str(suite), "--seeds", str(seeds), "--out", str(folder),
                     "--jobs", str(jobs)], check=True)
-    rows = sorted(read_summary(folder / "control-summary.csv"), key=lambda r: (r["suite"], r["learner"], int(r["seed"])))
+    rows = sorted(read_summary(folder / "control-summary.csv"),
+                  key=lambda r: (r["suite"], r["learner"], int(r["seed"])))
     atomic_write(pool_csv, csv_text(("cell", "seed", "trials_to_success"), (
         (r["learner"], r["seed"], r["trials_to_success"]) for r in rows)))
 

@@ -4,7 +4,7 @@
     .venv/bin/python scripts/speed-vs-commit.py OLD_POLEHARNESS [NEW_POLEHARNESS] [--rounds 3]
 
 OLD_POLEHARNESS and NEW_POLEHARNESS are the `poleharness` console scripts of two checkouts (each
-in its own virtual environment with the same packages, e.g. `git worktree add /tmp/old 60dfb38`,
+in its own virtual environment with the same packages, e.g. `git worktree add /tmp/old REV`,
 then `python -m venv /tmp/old/.venv && /tmp/old/.venv/bin/pip install -c constraints.txt -e
 /tmp/old`); NEW defaults to this checkout's. Each workload below is a `run` or `train` that
 spends its time in one compiled kernel (a learner's trial kernel, the regulator's compiled trial,

@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from poleharness.budget import Budget
 from poleharness.analysis.compare import Side, cell_of, compare, control_tests, fails, label_of, score
-from poleharness.results import write_run
+from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute
+from poleharness.results import write_run
 from poleharness.stats import bootstrap_ratio_ci, median_ratio
 
 #: The suite's cells: (learner, start, plant parameters, trial budget, seeds, the degraded
@@ -170,7 +171,7 @@ def test_median_ratios_of_infinite_medians():
 #: `ase-ace` on `barto` from the barto start, 8 seeds (0-7), at most 200 trials of 100,000 steps:
 #: each seed's trials to success (None: none within the budget) with the defaults and with
 #: gamma = 0.5, as `poleharness run --learner ase-ace --plant barto --seed 0 --runs 8
-#: --max-trials 200 [--param gamma=0.5]` gives (issue 21: the old gate said "no significant change").
+#: --max-trials 200 [--param gamma=0.5]` gives (a paired median-ratio gate said "no significant change").
 ASE_ACE_DEFAULT = (71, 77, None, 148, None, 154, None, 79)
 ASE_ACE_GAMMA_HALF = (None,) * 8
 
@@ -199,8 +200,8 @@ def _recorded(template: dict, out: Path, outcomes: tuple[int | None, ...], max_t
 
 
 def test_gamma_half_on_ase_ace_is_worse_and_fails_the_gate(cli, template, tmp_path):
-    """Issue 21's case: 5/8 successes (median 151) against 0/8, which the paired median-ratio
-    interval [1, 2.61] called no change. Fisher's one-sided p is C(8,5) / C(16,5) = 56/4368."""
+    """A degradation the paired median-ratio interval missed: 5/8 successes (median 151) against
+    0/8, which that interval ([1, 2.61]) called no change. Fisher's one-sided p is C(8,5) / C(16,5) = 56/4368."""
     base = _recorded(template, tmp_path / "base", ASE_ACE_DEFAULT)
     new = _recorded(template, tmp_path / "new", ASE_ACE_GAMMA_HALF, gamma=0.5)
     r = cli("compare", str(base), str(new), "--ignore-params", "--fail-worse", "5", "--json")

@@ -1,6 +1,6 @@
-"""The shipped gallery (results/gallery, issue 15) in a real headless browser: every figure the
-page lists is a file of the gallery and loads, every figure file is listed, each thesis figure
-stands beside the thesis's caption, and the page runs no script."""
+"""The shipped gallery (results/gallery) in a real headless browser: every figure the page lists is
+a file of the gallery and loads, every figure file is listed, each thesis figure stands beside the
+thesis's caption, and the page runs no script."""
 
 from __future__ import annotations
 
@@ -8,8 +8,9 @@ import os
 import re
 from pathlib import Path
 
-from helpers.browser import headless_chromium
 from poleharness.analysis.gallery import thesis_captions
+
+from helpers.browser import headless_chromium
 from helpers.paths import ROOT
 
 SHIPPED = ROOT / "results" / "gallery"
@@ -31,7 +32,7 @@ def test_the_shipped_gallery_shows_every_figure_in_a_real_browser(tmp_path):
         assert {s.name for s in sources} == {p.name for p in SHIPPED.glob("*.png")}
         loaded = [browser.execute_script("return arguments[0].complete && arguments[0].naturalWidth > 0", i)
                   for i in images]
-        assert all(loaded), [s.name for s, ok in zip(sources, loaded) if not ok]
+        assert all(loaded), [s.name for s, ok in zip(sources, loaded, strict=True) if not ok]
         captions = thesis_captions()
         for section in browser.find_elements("css selector", "section.figure"):
             number = re.fullmatch(r"figure (\d+\.\d+)", section.find_element("css selector", ".number").text)

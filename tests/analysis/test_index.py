@@ -12,12 +12,12 @@ from pathlib import Path
 import pytest
 
 from poleharness.analysis import index as index_module
-from poleharness.budget import Budget
-from poleharness.errors import HarnessError
 from poleharness.analysis.index import CURVE_GRID, PER_RUN, Index, curve_grid, default_path, open_index, record
-from poleharness.results import read, restore_nonfinite, write_run
 from poleharness.analysis.resultset import load
+from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute
+from poleharness.errors import HarnessError
+from poleharness.results import read, restore_nonfinite, write_run
 
 
 @pytest.fixture
@@ -41,7 +41,7 @@ def _copy(runs: Path, target: Path) -> Path:
     return target
 
 
-def test_records_are_what_reading_the_files_gives(runs, cache, tmp_path):
+def test_records_equal_what_reading_the_files_gives(runs, cache, tmp_path):
     folder = _copy(runs, tmp_path / "a")
     with open_index(folder) as index:
         got = {path: rec for path, _id, _key, rec in index.runs()}

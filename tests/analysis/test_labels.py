@@ -1,7 +1,8 @@
 """Labels that tell entries apart (`poleharness.analysis.labels`): `distinct` names every key that varies
 within a name, `unusual` only the keys where an entry departs from what most of its name share."""
 
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 
 from poleharness.analysis.labels import distinct, unusual
 
@@ -24,10 +25,10 @@ def test_a_tie_names_every_varying_key_and_a_unique_name_none():
 def test_unusual_keys_are_varying_keys_and_tell_apart_what_distinct_tells_apart(params):
     names = ["p"] * len(params)
     full, shown = distinct(names, params), unusual(names, params)
-    for keys, some in zip(full, shown):
+    for keys, some in zip(full, shown, strict=True):
         assert set(some) <= set(keys)
     seen = {}
-    for p, some in zip(params, shown):
+    for p, some in zip(params, shown, strict=True):
         label = tuple((k, p.get(k, "<absent>")) for k in some)
         whole = tuple((k, p.get(k, "<absent>")) for k in full[0])
         assert seen.setdefault(label, whole) == whole  # one label, one setting

@@ -13,13 +13,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers.browser import headless_chromium
-from poleharness.budget import Budget
 from poleharness.analysis.leaderboard import (
-    Run, boards, gather, html_page, iqm, iqm_rows, markdown, stratified_bootstrap_ci, to_dict,
+    Run,
+    boards,
+    gather,
+    html_page,
+    iqm,
+    iqm_rows,
+    markdown,
+    stratified_bootstrap_ci,
+    to_dict,
 )
-from poleharness.results import read_summary, write_run
+from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute
+from poleharness.results import read_summary, write_run
+
+from helpers.browser import headless_chromium
 from helpers.paths import ROOT
 
 SHIPPED = ROOT / "results" / "leaderboard"
@@ -43,7 +52,7 @@ def test_censored_scores_ranking_and_profiles():
     slow = next(e for e in board.entries if e.name == "slow")
     assert slow.scores == [5.0, 11.0, 6.0, 11.0] and slow.successes == 2  # failures censored at 10 + 1
     assert slow.iqm == iqm(np.array([5.0, 11.0, 6.0, 11.0])) == 8.5
-    profile = dict(zip(board.profile_x, slow.profile))
+    profile = dict(zip(board.profile_x, slow.profile, strict=True))
     assert profile[4.0] == 0.0 and profile[5.0] == 0.25 and profile[6.0] == 0.5 and profile[10.0] == 0.5
     assert "trial budget plus one (11)" in board.note
     assert board.name == "profile-01-barto-from-barto-success-100-steps-10-trials.png"
@@ -81,7 +90,8 @@ def test_iqm_and_its_interval_equal_rliables(strata):
     # The Monte Carlo spread of a 2000-resample bound, from our own replicates: rliable's bounds
     # must lie within 4 of those standard deviations of ours.
     spread = np.std([stratified_bootstrap_ci(columns, iqm_rows, resamples=2000, seed=k) for k in range(1, 31)], axis=0)
-    assert abs(theirs[0] - ours[0]) <= 4 * spread[0] and abs(theirs[1] - ours[1]) <= 4 * spread[1], (theirs, ours, spread)
+    assert abs(theirs[0] - ours[0]) <= 4 * spread[0] and abs(theirs[1] - ours[1]) <= 4 * spread[1], (
+        theirs, ours, spread)
 
 
 def test_the_shipped_leaderboard_is_regenerated_identically(registry, tmp_path, monkeypatch):

@@ -1,4 +1,4 @@
-"""report's chapter-4 comparison table (issue 11, item 9), built from summary CSVs alone."""
+"""report's chapter-4 comparison table, built from summary CSVs alone."""
 
 from __future__ import annotations
 
@@ -35,8 +35,8 @@ def test_rows_successes_median_interval_per_run_figures_and_literature(tmp_path)
     text = chapter4_table(tmp_path, tmp_path).read_text()
     lines = text.splitlines()
     low, high = bootstrap_median_ci(np.array([7000.0, np.inf, 9000.0]), seed=0)
-    assert lines[2] == (f"| forward-model | forward-model | 3 | 2/3 | 9000 | {low:g} to {high:g} | 2000 | 200 | 2e+03 | 2 | "
-                        "5,000-30,000 collapses (Jordan and Jacobs 1990) |")
+    assert lines[2] == (f"| forward-model | forward-model | 3 | 2/3 | 9000 | {low:g} to {high:g} | 2000 | 200 | 2e+03 "
+                        "| 2 | 5,000-30,000 collapses (Jordan and Jacobs 1990) |")
     assert lines[3].startswith("| forward-model (authors) | forward-model-authors | 1 | 1/1 | 5 |")
     # every other summary is named as not run
     for name, _ in CHAPTER4_SUMMARIES[1:]:
@@ -44,7 +44,8 @@ def test_rows_successes_median_interval_per_run_figures_and_literature(tmp_path)
 
 
 def test_identical_seeds_are_one_run_and_report_writes_the_table_from_summaries_alone(tmp_path):
-    write(tmp_path / "chapter2-summary.csv", [row("s", "simplex", "simplex", seed, 10, "", 5, 6, 0.1) for seed in range(4)])
+    write(tmp_path / "chapter2-summary.csv",
+          [row("s", "simplex", "simplex", seed, 10, "", 5, 6, 0.1) for seed in range(4)])
     (tmp_path / "out").mkdir()
     written = report(tmp_path, tmp_path / "out", note=lambda m: None)
     assert [p.name for p in written] == ["chapter4-table.md"]

@@ -1,7 +1,7 @@
-"""The thesis's layout and the gallery (issue 15, items 3 and 4): the chapter-5 suites map to
-figures 5.3 and 5.5-5.8 by plant and decoder, multi-run figures draw one line per seed of eq
-5.2's trace on shared scales, figure 6.6 draws both block settings in one figure, and `report`
-writes a gallery listing every figure it drew, by chapter, beside the thesis's caption."""
+"""The thesis's layout and the gallery: the chapter-5 suites map to figures 5.3 and 5.5-5.8 by plant
+and decoder, multi-run figures draw one line per seed of eq 5.2's trace on shared scales, figure 6.6
+draws both block settings in one figure, and `report` writes a gallery listing every figure it drew,
+by chapter, beside the thesis's caption."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Figures a reader can tell apart (issue 15): the sixteen-optimizer error figure gives every entry
-its own colour and line style, and an entry keeps its style in a figure with other entries."""
+"""Figures a reader can tell apart: the sixteen-optimizer error figure gives every entry its own
+colour and line style, and an entry keeps its style in a figure with other entries."""
 
 from __future__ import annotations
 

@@ -1,7 +1,6 @@
-"""The reproduction report and the tables built from shipped summaries (issue 10, items 4-6):
-REPRODUCTION.md, medians.md and the control tables regenerate byte for byte from the shipped
-results; deterministic groups are one run; verdict rules on synthetic rows; missing evidence is
-an error naming the claim."""
+"""The reproduction report and the tables built from shipped summaries: REPRODUCTION.md, medians.md
+and the control tables regenerate byte for byte from the shipped results; deterministic groups are
+one run; verdict rules on synthetic rows; missing evidence is an error naming the claim."""
 
 from __future__ import annotations
 
@@ -15,9 +14,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from poleharness.analysis import report, summary_documents
+from poleharness.analysis.reproduction import VERDICTS, Claim, Evidence, Inputs, evaluate, load_claims, reproduction
 from poleharness.errors import HarnessError
-from poleharness.analysis.reproduction import Claim, Evidence, Inputs, VERDICTS, evaluate, load_claims, reproduction
 from poleharness.stats import CONVERGED_FLOOR, deterministic, fingerprint, wilson_interval
+
 from helpers.paths import ROOT
 
 RESULTS = ROOT / "results"
@@ -50,8 +50,8 @@ def test_every_claim_row_is_filled_for_chapters_2_3_and_6():
 
 
 def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
-    documents = summary_documents.training_documents_from_summary(RESULTS / "training" / "summary.csv", TASKS / "training",
-                                                       registry)
+    documents = summary_documents.training_documents_from_summary(RESULTS / "training" / "summary.csv",
+                                                                  TASKS / "training", registry)
     written = report.write_medians(report.training_panels(documents), tmp_path)
     assert written.read_bytes() == (RESULTS / "training" / "medians.md").read_bytes()
 
@@ -62,8 +62,8 @@ def test_medians_table_regenerates_from_the_shipped_summary(tmp_path, registry):
     ("chapter2-summary.csv", "chapter2-table.md", None),
 ])
 def test_control_tables_regenerate_from_the_shipped_summaries(tmp_path, registry, summary, table, plant):
-    documents = summary_documents.control_documents_from_summary(RESULTS / "control" / summary, TASKS / "control", registry,
-                                                      plant=plant)
+    documents = summary_documents.control_documents_from_summary(RESULTS / "control" / summary, TASKS / "control",
+                                                                 registry, plant=plant)
     written = report.control_table(report.control_groups(documents), tmp_path).read_text()
     shipped = (RESULTS / "control" / table).read_text()
     if table.endswith("-table.md"):
@@ -82,7 +82,8 @@ def test_medians_report_round_off_as_converged_and_no_ratio_between_round_off_le
 
 
 def test_write_medians_floor(tmp_path):
-    doc = lambda e: {"metrics": {"final_error": e}}
+    def doc(e):
+        return {"metrics": {"final_error": e}}
     panels = {("xor", "2-2-1 tanh layered", 1e6): {"a": [doc(1e-32)], "b": [doc(1e-15)], "c": [doc(0.5)],
                                                    "d": [doc(math.nan)]}}
     rows = report.write_medians(panels, tmp_path).read_text().splitlines()[2:]
@@ -172,8 +173,8 @@ def test_verdict_rules_on_synthetic_rows(tmp_path):
             + [{"learner": "some", "tts": 50}] + [{"learner": "some", "tts": None} for _ in range(9)])
     _control_csv(tmp_path, rows)
     inputs = Inputs.load(tmp_path)
-    verdict = lambda learner, measure, rule, params=None: evaluate(
-        [_claim({"suite": "s", "learner": learner}, measure, rule, params)], inputs)[0]
+    def verdict(learner, measure, rule, params=None):
+        return evaluate([_claim({"suite": "s", "learner": learner}, measure, rule, params)], inputs)[0]
     inside = {"rule": "inside", "value": 0.8}
     assert verdict("good", "success_rate", inside).verdict == "reproduces"  # 9/10: 0.8 in its interval
     assert verdict("some", "success_rate", inside).verdict == "partly"  # 1/10: outside, but both find some
@@ -231,7 +232,8 @@ def test_missing_rows_are_an_error_naming_the_claim(tmp_path):
     path = folder / "control" / "policy-search-summary.csv"
     kept = [line for line in path.read_text().splitlines(keepends=True) if ",powell," not in line]
     path.write_text("".join(kept))
-    with pytest.raises(HarnessError, match=r"claim 'powell-unsuccessful': no rows with suite='policy-search-comparison', "
+    with pytest.raises(HarnessError,
+                       match=r"claim 'powell-unsuccessful': no rows with suite='policy-search-comparison', "
                                            r"learner='powell'"):
         reproduction(folder, tmp_path / "R.md")
 
@@ -240,7 +242,8 @@ def test_a_missing_evidence_file_is_an_error_naming_the_claim(tmp_path):
     folder = tmp_path / "results"
     shutil.copytree(RESULTS, folder)
     (folder / "control" / "fig6.4-random-search.md").unlink()
-    with pytest.raises(HarnessError, match=r"claim 'random-regulators': its evidence file control/fig6.4-random-search.md"):
+    with pytest.raises(HarnessError,
+                       match=r"claim 'random-regulators': its evidence file control/fig6.4-random-search.md"):
         reproduction(folder, tmp_path / "R.md")
 
 

@@ -3,7 +3,8 @@ figure no two lines share colour and line style."""
 
 from __future__ import annotations
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from poleharness.analysis.styles import BUILTIN, SLOTS, figure_styles, slot, style
 

@@ -73,10 +73,12 @@ def test_jacobians_agree_with_central_differences(problem):
     net, x, eps = objective.net, objective.x, 1e-6
     floor = 1e-3 * (1 + np.abs(net.forward(w, x).o).max())  # rounding of the differences ~1e-10 of the outputs
     jac = jacobian(net, w, x, FlopCounter())
-    fd = np.stack([(net.forward(w + eps * e, x).o - net.forward(w - eps * e, x).o) / (2 * eps) for e in np.eye(net.n_weights)], axis=2)
+    fd = np.stack([(net.forward(w + eps * e, x).o - net.forward(w - eps * e, x).o) / (2 * eps)
+                   for e in np.eye(net.n_weights)], axis=2)
     assert rel(jac, fd, floor) < 1e-6
     dx = input_derivatives(net, w, x, FlopCounter())
-    fd = np.stack([(net.forward(w, x + eps * e).o - net.forward(w, x - eps * e).o) / (2 * eps) for e in np.eye(net.n_in)], axis=2)
+    fd = np.stack([(net.forward(w, x + eps * e).o - net.forward(w, x - eps * e).o) / (2 * eps)
+                   for e in np.eye(net.n_in)], axis=2)
     assert rel(dx, fd, floor) < 1e-6
 
 
@@ -132,13 +134,15 @@ def test_budget_refuses_an_evaluation_it_cannot_pay_for():
 
 
 def test_error_bars_widen_where_there_are_no_data():
-    from poleharness.plugins.tasks.errorbars import ErrorBars
     import scipy.optimize
+
+    from poleharness.plugins.tasks.errorbars import ErrorBars
 
     task = ErrorBars()
     net = task.network()
     objective = task.objective(net, FlopCounter())
-    fit = scipy.optimize.minimize(objective.f_and_grad, net.initial_weights(np.random.default_rng(0)), jac=True, method="BFGS")
+    fit = scipy.optimize.minimize(objective.f_and_grad, net.initial_weights(np.random.default_rng(0)), jac=True,
+                                  method="BFGS")
     means = task.extras(objective, fit.x)["mean_variance"]
     assert means["gap"] > 10 * means["data"] and means["outside"] > 10 * means["data"]
     bars = error_bars(objective, fit.x, np.array([[0.0], [2.0]]))
@@ -174,7 +178,8 @@ def grown_problems(draw):
     output = draw(st.sampled_from(["linear", "logistic"])) if h else "logistic"
     if h and output == "linear":
         h = 0  # a linear network: the new shape with the old output
-    net = Network(i, h, o, draw(st.sampled_from(["tanh", "logsig"])), output, draw(st.sampled_from(["layered", "full"])))
+    net = Network(i, h, o, draw(st.sampled_from(["tanh", "logsig"])), output,
+                  draw(st.sampled_from(["layered", "full"])))
     rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
     p = draw(st.integers(1, 8))
     x = rng.normal(size=(p, i))
@@ -244,7 +249,8 @@ def test_logistic_outputs_take_sse_only():
     net = Network(2, 3, 2, output="logistic")
     with pytest.raises(HarnessError, match="the logprob objective needs softmax outputs, not logistic"):
         Objective(net, np.zeros((3, 2)), np.eye(2)[[0, 1, 0]], "logprob")
-    with pytest.raises(HarnessError, match=r"the sse objective needs linear outputs, not softmax \(logistic outputs fit it too\)"):
+    with pytest.raises(HarnessError,
+                       match=r"the sse objective needs linear outputs, not softmax \(logistic outputs fit it too\)"):
         Objective(Network(2, 3, 2, output="softmax"), np.zeros((3, 2)), np.zeros((3, 2)), "sse")
     with pytest.raises(HarnessError, match="positive whole number of hidden nodes, got -1"):
         Network(2, -1, 1)

@@ -12,8 +12,16 @@ import sys
 import pytest
 
 from poleharness import numerics
-from poleharness.numerics import (HASWELL_FLAGS, NUMPY_VARIABLE, OPENBLAS_VARIABLE, OPT_OUT, X86_V3_FLAGS, cpu_flags,
-                                  judge, plan)
+from poleharness.numerics import (
+    HASWELL_FLAGS,
+    NUMPY_VARIABLE,
+    OPENBLAS_VARIABLE,
+    OPT_OUT,
+    X86_V3_FLAGS,
+    cpu_flags,
+    judge,
+    plan,
+)
 
 V3 = X86_V3_FLAGS | {"fpu", "sse", "sse2"}
 AVX512 = V3 | {"avx512f", "avx512bw", "avx512vl", "avx512dq", "avx512cd"}

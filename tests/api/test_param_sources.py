@@ -1,6 +1,6 @@
-"""Where each default comes from (issue 10, item 1): every parameter of every built-in entry names
-its source (thesis, authors, tuned or harness, with the reference), `show` prints it, a malformed
-source is refused, and a third-party parameter without one is noted."""
+"""Where each default comes from: every parameter of every built-in entry names its source (thesis,
+authors, tuned or harness, with the reference), `show` prints it, a malformed source is refused, and
+a third-party parameter without one is noted."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import pytest
 
 from poleharness.params import SOURCES, UNSPECIFIED, Param, source_problem
 from poleharness.registry.manager import Registry
+
 from helpers.plugin_factory import install_fake_plugin
 from helpers.registries import builtin_parameters
 

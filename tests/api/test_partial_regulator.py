@@ -4,22 +4,22 @@ current and previous theta and x, no velocities; and the task file that compares
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from poleharness.bench.suite import load
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute, trajectory
 from poleharness.errors import HarnessError
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
+from poleharness.plugins.plants.barto import Barto
 from poleharness.regulator import Fixed, Regulator, positions
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute, trajectory
-from poleharness.bench.suite import load
-from poleharness.plugins.plants.barto import Barto
-from helpers.plant_shapes import add, shapes_registry
+
 from helpers.paths import ROOT
+from helpers.plant_shapes import add, shapes_registry
 
 START = np.array([math.radians(1.0), 0.0, 0.0, 0.0])  # perturbed-barto
 #: The table B.4 gains with each velocity replaced by its backward difference over dt = 0.02 s:
@@ -108,19 +108,22 @@ def test_compiled_trials_equal_step_by_step_near_balance(shapes, seed):
 
 def test_velocities_by_differences_balance_for_half_an_hour():
     """The partial regulator can do the task: table B.4's gains with differenced velocities."""
-    assert Regulator.for_plant("partial", 5, Barto.state_names).trial(Barto(), DIFFERENCED, START, 90_000) == (90_000, False)
+    partial = Regulator.for_plant("partial", 5, Barto.state_names)
+    assert partial.trial(Barto(), DIFFERENCED, START, 90_000) == (90_000, False)
 
 
 def test_flops_per_step_are_eight_a_length_4_dot_product_and_the_bias(shapes):
     reg = Regulator.for_plant("partial", 5, Barto.state_names)
     assert reg.flops_per_step == (2 * 4 - 1) + 1 == 8
     for plant in ("barto", "stepped-barto"):  # compiled and step by step
-        doc = execute(RunSpec(plant, "given", Budget(3, 400), seed=1, learner_params=given(DIFFERENCED)), shapes, ["test"])
+        doc = execute(RunSpec(plant, "given", Budget(3, 400), seed=1, learner_params=given(DIFFERENCED)), shapes,
+                      ["test"])
         assert doc["metrics"]["flops"] == doc["metrics"]["total_steps"] * 8 == 400 * 8
 
 
 def test_a_zero_partial_regulators_trials_equal_the_zero_linear_ones(shapes):
-    runs = [execute(RunSpec("barto", "given", Budget(2, 1000), seed=0, learner_params={"regulator": kind}), shapes, ["test"])
+    runs = [execute(RunSpec("barto", "given", Budget(2, 1000), seed=0, learner_params={"regulator": kind}), shapes,
+                    ["test"])
             for kind in ("partial", "linear")]
     assert [t["ended"] for t in runs[0]["trials"]] == ["collapse", "collapse"]
     assert [t["steps"] for t in runs[0]["trials"]] == [t["steps"] for t in runs[1]["trials"]]

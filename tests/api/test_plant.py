@@ -9,12 +9,13 @@ import math
 import numpy as np
 import pytest
 
+from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
+from poleharness.plant import Plant, Start
 from poleharness.plugins.plants.barto import Barto
 from poleharness.registry.registration import check
-from poleharness.budget import Budget
-from poleharness.plant import Plant, Start
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
+
 from helpers.plant_shapes import LiveBarto, PyBarto, py_step, shapes_registry
 
 
@@ -39,7 +40,8 @@ def test_default_start_is_the_first_start_unless_set():
         """Inherits a default start it no longer has: an error at registration, never replaced silently."""
         name, description, starts = "other", "a plant whose starts replace its parent's", {"c": Start("c", "three")}
 
-    assert (Barto.default_start, Two.default_start, Chosen.default_start, Other.default_start) == ("barto", "b", "a", "a")
+    defaults = (Barto.default_start, Two.default_start, Chosen.default_start, Other.default_start)
+    assert defaults == ("barto", "b", "a", "a")
     assert LiveBarto.default_start == "upright"
     problems = check("plants", "plant", Other).problems
     assert "has no default start: default_start 'a' is not one of its starts (c)" in problems
@@ -119,8 +121,9 @@ def test_the_cli_runs_a_plain_python_plant_with_one_note(cli, tmp_path, monkeypa
 def test_an_aborted_trial_is_recorded_not_learned_from_and_the_run_goes_on(reg):
     """The live session raises TrialAborted at step 5 of trial 2: that trial is `aborted` with the
     session's reason, its failed step is not learned from, and the following trials run."""
-    from helpers.plant_shapes import add
     from poleharness.plugins.learners.ase_ace import AseAce
+
+    from helpers.plant_shapes import add
 
     class Counting(AseAce):
         name = "ase-ace-counting"
@@ -135,7 +138,8 @@ def test_an_aborted_trial_is_recorded_not_learned_from_and_the_run_goes_on(reg):
     doc = shape_run(reg, "live-barto", "ase-ace-counting", plant_params={"abort_trial": 2, "abort_step": 5})
     validate(doc)
     assert [t["ended"] for t in doc["trials"]] == ["collapse", "aborted", "collapse", "collapse"]
-    assert doc["trials"][1]["steps"] == 4 and doc["trials"][1]["aborted_reason"] == "link: reply missed its 20 ms deadline"
+    assert doc["trials"][1]["steps"] == 4
+    assert doc["trials"][1]["aborted_reason"] == "link: reply missed its 20 ms deadline"
     assert "aborted_reason" not in doc["trials"][0]
     assert Counting.learned == doc["metrics"]["total_steps"]  # one learn per completed step
     assert LiveBarto.closed == closed + 1  # one session per run, closed at its end

@@ -1,18 +1,19 @@
-"""`--preset thesis` (issue 10, item 3): the thesis's own settings where the defaults differ, on
-`run`, `train`, `trajectory` and in task files; recorded in results; bad names one line, exit 2."""
+"""`--preset thesis`: the thesis's own settings where the defaults differ, on `run`, `train`,
+`trajectory` and in task files; recorded in results; bad names one line, exit 2."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from poleharness.bench.suite import load
 from poleharness.budget import FlopCounter
 from poleharness.preset import THESIS, apply, declared
 from poleharness.registry.manager import Registry
-from poleharness.bench.suite import load
+
 from helpers.plugin_factory import install_fake_plugin
 
-#: The entries whose thesis preset changes a default, and what it sets (the issue's examples).
+#: Entries whose thesis preset changes a default, and what it sets.
 CHANGES = {
     ("learners", "predictor"): {"weight_decay": 0.0},
     ("learners", "ase-ace"): {"reset_ace_traces": False},
@@ -44,7 +45,8 @@ def test_predictor_eb_keeps_a_positive_weight_decay(cli, tmp_path):
     result = cli("run", "--learner", "predictor-eb", "--plant", "barto", "--param", "weight_decay=0",
                  "--out", str(tmp_path))
     assert result.code == 2
-    assert result.err.strip() == "error: bad value 0.0 for parameter 'weight_decay' of learner 'predictor-eb': must be > 0.0"
+    assert result.err.strip() == ("error: bad value 0.0 for parameter 'weight_decay' of learner 'predictor-eb': "
+                                  "must be > 0.0")
 
 
 def test_the_users_values_override_the_presets(registry):
@@ -98,7 +100,8 @@ def test_a_preset_that_does_not_exist_is_one_line_and_exit_2(cli, tmp_path, args
 def test_task_files_take_a_preset_at_the_top_or_per_variant(tmp_path, cli):
     control = tmp_path / "c.toml"
     control.write_text('kind = "control"\nplant = "barto"\nlearner = "simplex-sa"\nmax_trials = 20\nseeds = 1\n'
-                       '[[variant]]\n[[variant]]\npreset = "thesis"\n[[variant]]\nlearner = "ase-ace"\npreset = "thesis"\n'
+                       '[[variant]]\n[[variant]]\npreset = "thesis"\n'
+                       '[[variant]]\nlearner = "ase-ace"\npreset = "thesis"\n'
                        'label = "ASE/ACE as the thesis"\n')
     jobs = load(control)
     assert [(j.optimizer_label, j.spec.preset) for j in jobs] == [

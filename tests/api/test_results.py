@@ -8,22 +8,31 @@ import csv
 import json
 import math
 import shutil
-from pathlib import Path
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.errors import HarnessError
-from poleharness.results import (
-    SCHEMA_FILES, atomic_write, digest, pointer_tokens, read, restore_nonfinite, schema, seal, validate,
-    without_nonfinite, write_document, write_run,
-)
 from poleharness.engine.run import RunSpec, execute
 from poleharness.engine.train import TrainSpec, train
-from helpers.paths import DATA
+from poleharness.errors import HarnessError
+from poleharness.results import (
+    SCHEMA_FILES,
+    atomic_write,
+    digest,
+    pointer_tokens,
+    read,
+    restore_nonfinite,
+    schema,
+    seal,
+    validate,
+    without_nonfinite,
+    write_document,
+    write_run,
+)
 
+from helpers.paths import DATA
 
 
 @pytest.fixture(scope="module")
@@ -71,7 +80,8 @@ def test_producers_write_version_2(document, training):
 def test_invalid_documents_are_refused_on_write_and_on_read(document, tmp_path, mutate, where):
     bad = copy.deepcopy(document)
     mutate(bad)
-    with pytest.raises(HarnessError, match=f"invalid poleharness/run document at {where.replace('(', '[(]').replace(')', '[)]')}"):
+    with pytest.raises(HarnessError,
+                       match=f"invalid poleharness/run document at {where.replace('(', '[(]').replace(')', '[)]')}"):
         write_run(bad, tmp_path)
     assert not list(tmp_path.iterdir())
     path = tmp_path / "bad.json"
@@ -83,7 +93,8 @@ def test_invalid_documents_are_refused_on_write_and_on_read(document, tmp_path, 
 def test_version_2_optional_fields_validate(document, training):
     entry = {"kind": "plants", "name": "barto", "plugin": "barto", "distribution": "poleharness", "version": "0.1.0"}
     run = copy.deepcopy(document)
-    run.update(stop_reason="error", resume_key="k", provenance={"plant": entry, "learner": {**entry, "kind": "learners"},
+    run.update(stop_reason="error", resume_key="k",
+               provenance={"plant": entry, "learner": {**entry, "kind": "learners"},
                                                                  "uses": [{**entry, "kind": "decoders"}]},
                error={"kind": "learner", "entry": "linear", "plugin": "linear", "distribution": "poleharness",
                       "version": "0.1.0", "type": "ZeroDivisionError", "message": "division by zero"})
@@ -91,7 +102,8 @@ def test_version_2_optional_fields_validate(document, training):
     run["trials"][1].update(ended="goal")
     validate(run)
     tr = copy.deepcopy(training)
-    tr.update(stop_reason="wall", provenance={"task": {**entry, "kind": "tasks"}, "optimizer": {**entry, "kind": "optimizers"}})
+    tr.update(stop_reason="wall",
+              provenance={"task": {**entry, "kind": "tasks"}, "optimizer": {**entry, "kind": "optimizers"}})
     tr["budget"].update(max_wall_s=1.5, max_iterations=10)
     validate(tr)
     tr["budget"]["max_iterations"] = 1.5
@@ -188,7 +200,8 @@ def test_json_pointers_follow_rfc_6901():
 _leaves = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6), st.text(max_size=5),
                     st.floats(allow_nan=True, allow_infinity=True))
 _values = st.recursive(_leaves, lambda inner: st.one_of(
-    st.lists(inner, max_size=4), st.dictionaries(st.text(alphabet="ab/~0", max_size=4), inner, max_size=4)), max_leaves=20)
+    st.lists(inner, max_size=4), st.dictionaries(st.text(alphabet="ab/~0", max_size=4), inner, max_size=4)),
+    max_leaves=20)
 
 
 @given(extras=st.dictionaries(st.text(alphabet="xy/~", max_size=3), _values, max_size=4),
@@ -220,7 +233,7 @@ def _same(a, b) -> bool:
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
     if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     return type(a) is type(b) and a == b
 
 
@@ -290,12 +303,14 @@ def test_seal_keeps_marks_of_a_document_read_back(document, tmp_path):
     bad["metrics"]["best_duration_s"] = math.inf
     json_path, _ = write_run(bad, tmp_path)
     again = seal(read(json_path))
-    assert again["nonfinite"] == {"/metrics/best_duration_s": "inf"} and again["digest"] == json.loads(json_path.read_text())["digest"]
+    assert again["nonfinite"] == {"/metrics/best_duration_s": "inf"}
+    assert again["digest"] == json.loads(json_path.read_text())["digest"]
 
 
 _json_values = st.recursive(
     st.none() | st.booleans() | st.integers(-3, 3) | st.floats(-2, 2) | st.sampled_from(["", "x", "error", "flops"]),
-    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.sampled_from(["name", "kind", "x"]), inner, max_size=3),
+    lambda inner: (st.lists(inner, max_size=3)
+                   | st.dictionaries(st.sampled_from(["name", "kind", "x"]), inner, max_size=3)),
     max_leaves=6)
 
 

@@ -1,7 +1,7 @@
-"""The tuning protocol (issue 10, item 2; tasks/tuning/README.md): every tuned default names the
-sweep that chose it (a task file under tasks/tuning/) and its shipped results (under
-results/tuning/); the sweep ran on seeds disjoint from every seed a reported task file uses; and
-the documented selection rule, applied to the shipped per-run CSV, gives the default."""
+"""The tuning protocol (tasks/tuning/README.md): every tuned default names the sweep that chose it
+(a task file under tasks/tuning/) and its shipped results (under results/tuning/); the sweep ran on
+seeds disjoint from every seed a reported task file uses; and the documented selection rule, applied
+to the shipped per-run CSV, gives the default."""
 
 from __future__ import annotations
 
@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from poleharness.bench.suite import load
-from helpers.registries import builtin_parameters
+
 from helpers.paths import ROOT
+from helpers.registries import builtin_parameters
 
 TUNING = ROOT / "tasks" / "tuning"
 RESULTS = ROOT / "results" / "tuning"
@@ -115,14 +116,16 @@ def test_the_rule_applied_to_the_shipped_runs_gives_the_default(where, learner, 
         rows = list(csv.DictReader(f))
     jobs = load(task)
     # the shipped CSV holds exactly the sweep's runs: every variant on every seed, once
-    assert sorted((r["learner"], int(r["seed"])) for r in rows) == sorted((j.optimizer_label, j.spec.seed) for j in jobs)
+    assert sorted((r["learner"], int(r["seed"])) for r in rows) == sorted(
+        (j.optimizer_label, j.spec.seed) for j in jobs)
     assert {r["suite"] for r in rows} == {task.stem}
     assert select(rows, values, THESIS.get(param.name)) == param.default
 
 
 def test_the_rule_prefers_successes_then_speed_then_the_thesis_then_the_smaller():
     values = {"a": 0.0, "b": 1e-3, "c": 1e-2}
-    row = lambda label, t: {"learner": label, "trials_to_success": "" if t is None else str(t)}
+    def row(label, t):
+        return {"learner": label, "trials_to_success": "" if t is None else str(t)}
     more = [row("a", None), row("a", 5), row("b", 9), row("b", 9), row("c", 1), row("c", None)]
     assert select(more, values, 0.0) == 1e-3
     faster = [row("a", 50), row("b", 7), row("c", 9)]

@@ -1,6 +1,6 @@
-"""Results read as untrusted data (issue 9 item 3): every rejection names the file, NaN and
-Infinity are refused, sizes are bounded, digests are checked, `report` skips what is not a result
-and never writes outside --out, whatever the names inside a document say."""
+"""Results read as untrusted data: every rejection names the file, NaN and Infinity are refused,
+sizes are bounded, digests are checked, `report` skips what is not a result and never writes outside
+--out, whatever the names inside a document say."""
 
 from __future__ import annotations
 
@@ -11,13 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.budget import Budget
-from poleharness.errors import HarnessError
 from poleharness.analysis.report import NONFINITE_MARK, report
-from poleharness.results import read, restore_nonfinite, slug, write_run
+from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute
 from poleharness.engine.train import TrainSpec, train
-
+from poleharness.errors import HarnessError
+from poleharness.results import read, restore_nonfinite, slug, write_run
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +27,8 @@ def trained(registry):
 
 @pytest.fixture(scope="module")
 def controlled(registry):
-    return [execute(RunSpec("barto", "linear", Budget(3, 100), seed=seed, start="random"), registry, ["poleharness", "run"])
+    return [execute(RunSpec("barto", "linear", Budget(3, 100), seed=seed, start="random"), registry,
+                    ["poleharness", "run"])
             for seed in (0, 1)]
 
 
@@ -70,7 +70,8 @@ def test_report_skips_other_json_and_names_rejected_files(trained, tmp_path, cap
     err = capsys.readouterr().err.splitlines()
     assert f"poleharness report: skipped {results / 'package.json'}: not a poleharness result document" in err
     assert f"poleharness report: skipped {results / 'list.json'}: not a poleharness result document" in err
-    assert any(line.startswith(f"poleharness report: rejected: cannot read result '{results / 'broken.json'}'") for line in err)
+    rejected = f"poleharness report: rejected: cannot read result '{results / 'broken.json'}'"
+    assert any(line.startswith(rejected) for line in err)
     assert any(line.startswith(f"poleharness report: rejected: {paths[0]}: invalid") for line in err)
     assert len(err) == 4 and written
 
@@ -112,9 +113,11 @@ def test_nonfinite_marks_must_point_at_nulls(trained, tmp_path):
     path = _write_all(trained[:1], tmp_path)[0]
     document = json.loads(path.read_text())
     del document["digest"]
-    for marks, message in (({"/metrics/final_error": "nan"}, "is not null"), ({"/metrics/nope": "inf"}, "names no value")):
+    for marks, message in (({"/metrics/final_error": "nan"}, "is not null"),
+                           ({"/metrics/nope": "inf"}, "names no value")):
         path.write_text(json.dumps({**document, "nonfinite": marks}))
-        with pytest.raises(HarnessError, match=f"^{path}: invalid poleharness/train document at nonfinite: .*{message}"):
+        with pytest.raises(HarnessError,
+                           match=f"^{path}: invalid poleharness/train document at nonfinite: .*{message}"):
             read(path)
 
 
@@ -140,7 +143,8 @@ def test_the_size_limit_is_checked_before_parsing(trained, tmp_path, monkeypatch
     path = _write_all(trained[:1], tmp_path)[0]
     size = path.stat().st_size
     read(path, max_bytes=size)
-    with pytest.raises(HarnessError, match=f"^cannot read result '{path}': larger than the limit of {size - 1:,} bytes"):
+    with pytest.raises(HarnessError,
+                       match=f"^cannot read result '{path}': larger than the limit of {size - 1:,} bytes"):
         read(path, max_bytes=size - 1)
     monkeypatch.setattr("poleharness.results.MAX_DOCUMENT_BYTES", 1000)  # the default every reader uses
     with pytest.raises(HarnessError, match="larger than the limit of 1,000 bytes"):

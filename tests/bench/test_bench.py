@@ -16,15 +16,16 @@ from pathlib import Path
 
 import pytest
 
-from helpers.bench_plugins import OPTIMIZERS, until
-from helpers.plugin_factory import install_fake_plugin
-from poleharness.bench.runner import Planned, bench, plan, stored_key
-from poleharness.bench.code_hash import code_hash
+from poleharness.bench import workers
 from poleharness.bench.claims import HOST, Claims, Owner
+from poleharness.bench.code_hash import code_hash
+from poleharness.bench.runner import Planned, bench, plan, stored_key
+from poleharness.bench.suite import load
 from poleharness.registry.manager import Registry
 from poleharness.results import read
-from poleharness.bench.suite import load
-from poleharness.bench import workers
+
+from helpers.bench_plugins import OPTIMIZERS, until
+from helpers.plugin_factory import install_fake_plugin
 
 FIXED = """
 from poleharness import hookimpl
@@ -80,14 +81,16 @@ def test_a_failing_job_first_is_contained_recorded_and_retried(cli, site, tmp_pa
     r = cli("bench", str(suite), "--out", str(out), "--jobs", "1")
     assert r.code == 1
     failed = [line for line in r.err.splitlines() if line.startswith("failed: ")]
-    assert len(failed) == 2 and all("suite: sin boom seed" in f and "RuntimeError: boom from the plugin" in f for f in failed)
+    assert len(failed) == 2
+    assert all("suite: sin boom seed" in f and "RuntimeError: boom from the plugin" in f for f in failed)
     assert "2 run now, 0 found done, 2 FAILED" in r.out
     assert [p.name.split("-seed")[0] for p in sorted((out / "runs").glob("*.json"))] == ["sin-gd", "sin-gd"]
     records = sorted((out / "runs").glob("*.failed"))
     assert [p.name.split("-seed")[0] for p in records] == ["sin-boom", "sin-boom"]
     record = json.loads(records[0].read_text())
-    assert record["error"] == {"kind": "optimizer", "entry": "boom", "plugin": "ph-test", "distribution": "ph-test-dist",
-                               "version": "1.0", "type": "RuntimeError", "message": "boom from the plugin"}
+    assert record["error"] == {"kind": "optimizer", "entry": "boom", "plugin": "ph-test",
+                               "distribution": "ph-test-dist", "version": "1.0", "type": "RuntimeError",
+                               "message": "boom from the plugin"}
     assert "boom from the plugin" in record["traceback"] and record["pid"] == os.getpid()
     assert [(f["label"], f["seed"]) for f in rows(out / "failures.csv")] == [
         ("boom", "0"), ("boom", "1")]
@@ -114,7 +117,8 @@ def test_a_plugin_raising_while_its_job_is_set_up_fails_that_job_only(cli, site,
     assert r.code == 1 and [f["error"] for f in r.json()["failures"]] == [{
         "kind": "optimizer", "entry": "fragile", "plugin": "ph-test", "distribution": "ph-test-dist", "version": "1.0",
         "type": "ValueError", "message": "bad init"}]
-    assert r.json()["ran"] == 1 and "failed: suite: sin fragile seed 0: ValueError: bad init (runs/sin-fragile-seed0-" in r.err
+    assert r.json()["ran"] == 1
+    assert "failed: suite: sin fragile seed 0: ValueError: bad init (runs/sin-fragile-seed0-" in r.err
     again = cli("bench", str(suite), "--out", str(out), "--jobs", "1", "--json").json()
     assert (again["ran"], again["reused"], again["retried"], again["failed"]) == (0, 1, 1, 1)
 
@@ -138,7 +142,9 @@ def test_a_document_ending_in_error_is_a_failure_not_a_result(registry, tmp_path
         document, trace = real(job, registry, command)
         if job.spec.optimizer == "rprop":
             return {**document, "metrics": {}}, trace  # not a valid document
-        return ({**document, "stop_reason": "error", "error": error} if job.spec.optimizer == "scg" else document), trace
+        if job.spec.optimizer == "scg":
+            return {**document, "stop_reason": "error", "error": error}, trace
+        return document, trace
 
     jobs = load(write_suite(tmp_path, ["gd", "scg", "rprop"], 1))
     monkeypatch.setattr(workers, "run_job", run)
@@ -146,7 +152,8 @@ def test_a_document_ending_in_error_is_a_failure_not_a_result(registry, tmp_path
     assert result.ran == 1 and [f.error for f in result.failures][0] == error
     assert result.failures[1].error["type"] == "InvalidResult" and "metrics" in result.failures[1].error["message"]
     row = rows(tmp_path / "out" / "failures.csv")[0]
-    assert (row["error"], row["message"], row["provider"]) == ("ZeroDivisionError", "division by zero", "scg poleharness 0.1.0")
+    assert (row["error"], row["message"], row["provider"]) == ("ZeroDivisionError", "division by zero",
+                                                               "scg poleharness 0.1.0")
     assert [p.name.split("-seed")[0] for p in (tmp_path / "out" / "runs").glob("*.json")] == ["sin-gd"]
 
 
@@ -159,7 +166,8 @@ def test_a_plugin_version_bump_reruns_exactly_its_jobs(cli, site, tmp_path):
 
     install(site, "1.1")
     r = cli("bench", str(suite), "--out", str(out), "--jobs", "1")
-    assert r.code == 0 and "2 run now, 2 found done, 2 rerun because their plugins' versions or the harness changed" in r.out
+    assert r.code == 0
+    assert "2 run now, 2 found done, 2 rerun because their plugins' versions or the harness changed" in r.out
     rerun = {p.name for p in (out / "runs").glob("*.json") if read(p)["resume_key"] != keys[p.name]}
     assert sorted(n.split("-seed")[0] for n in rerun) == ["sin-bumpy", "sin-bumpy"] and set(keys) >= rerun
 
@@ -188,14 +196,14 @@ def test_the_stored_key_follows_the_documents_provenance(registry, tmp_path):
     computed from the providers it names, at their current versions."""
     (p,) = plan(load(write_suite(tmp_path, ["gd"], 1)), registry, tmp_path)
     assert stored_key(p, {}, registry) == p.resume_key  # no provenance: the job's direct entries
-    entry = lambda kind, name, version: {"kind": kind, "name": name, "plugin": name, "distribution": "poleharness",
-                                         "version": version}
+    def entry(kind, name, version):
+        return {"kind": kind, "name": name, "plugin": name, "distribution": "poleharness", "version": version}
     current = registry.entry("optimizers", "gd").plugin.version
     provenance = {"task": entry("tasks", "sin", current), "optimizer": entry("optimizers", "gd", current),
                   "uses": [entry("optimizers", "scg", current)]}
     key = stored_key(p, {"provenance": provenance}, registry)
     assert key != p.resume_key  # the inner optimizer counts
-    from poleharness.bench.runner import resume_key, _recorded
+    from poleharness.bench.runner import _recorded, resume_key
 
     provenance["uses"][0] = entry("optimizers", "scg", "0.0.1")  # written by an older version
     assert resume_key(p.run_id, _recorded({"provenance": provenance})) != key
@@ -250,7 +258,8 @@ def _bench_process(suite: Path, out: Path, jobs: int, log: Path, **env: str) -> 
     `log`.err: not pipes, which a surviving worker would hold open)."""
     with open(f"{log}.out", "w") as stdout, open(f"{log}.err", "w") as stderr:
         return subprocess.Popen(
-            [sys.executable, "-m", "poleharness", "bench", str(suite), "--out", str(out), "--jobs", str(jobs), "--json"],
+            [sys.executable, "-m", "poleharness", "bench", str(suite), "--out", str(out), "--jobs", str(jobs),
+             "--json"],
             env={**os.environ, **env}, stdout=stdout, stderr=stderr)
 
 
@@ -282,7 +291,8 @@ def test_kill_9_of_bench_leaves_no_worker_and_no_partial_file_and_resumes(cli, s
 
 
 def test_two_bench_processes_on_one_out_compute_each_job_once(site, tmp_path):
-    suite, out, counter, barrier = write_suite(tmp_path, ["slow"], 6), tmp_path / "out", tmp_path / "count", tmp_path / "go"
+    suite = write_suite(tmp_path, ["slow"], 6)
+    out, counter, barrier = tmp_path / "out", tmp_path / "count", tmp_path / "go"
     env = {"PH_BARRIER": str(barrier), "PH_COUNTER": str(counter), "PH_SLEEP": "0.2"}
     processes = [_bench_process(suite, out, 1, tmp_path / f"bench{i}", **env) for i in range(2)]
     try:  # both have claimed a job (so they overlap) before any job may finish
@@ -308,7 +318,8 @@ def test_summaries_are_kept_per_suite(cli, tmp_path):
     assert cli("bench", str(a), "--out", str(out), "--jobs", "1").code == 0
     assert cli("bench", str(b), "--out", str(out), "--jobs", "1").code == 0
     assert sorted(p.name for p in (out / "summaries").iterdir()) == ["a.csv", "b-x.csv"]
-    assert [(r["suite"], r["optimizer"]) for r in rows(out / "summary.csv")] == [("a", "gd"), ("a", "gd"), ("b.x", "rprop")]
+    assert [(r["suite"], r["optimizer"]) for r in rows(out / "summary.csv")] == [("a", "gd"), ("a", "gd"),
+                                                                                 ("b.x", "rprop")]
     assert cli("bench", str(a), "--out", str(out), "--jobs", "1", "--seeds", "1").code == 0  # replaces a's rows only
     assert [(r["suite"], r["seed"]) for r in rows(out / "summary.csv")] == [("a", "0"), ("b.x", "0")]
 
@@ -337,7 +348,8 @@ def test_claims_are_exclusive_and_stale_ones_are_taken_over(tmp_path):
     _claim(tmp_path, "b" * 16, _dead_pid())
     claims = Claims(tmp_path)
     assert claims.take("a" * 16) == Owner(os.getppid(), HOST) and claims.owner("a" * 16) == Owner(os.getppid(), HOST)
-    assert claims.take("b" * 16) is None and json.loads((tmp_path / "claims" / ("b" * 16 + ".claim")).read_text())["pid"] == os.getpid()
+    assert claims.take("b" * 16) is None
+    assert json.loads((tmp_path / "claims" / ("b" * 16 + ".claim")).read_text())["pid"] == os.getpid()
     assert claims.take("c" * 16) is None and claims.held == {"b" * 16, "c" * 16}
     assert Owner(1, "elsewhere").alive()  # another host's claim cannot be checked: it counts as live
     assert not Owner(os.getppid(), HOST, "1").alive()  # that pid now belongs to a process started later
@@ -363,7 +375,8 @@ def test_planned_jobs_name_their_files_and_keys(registry, tmp_path):
     planned = plan(load(write_suite(tmp_path, ["gd", "scg"], 1)), registry, tmp_path)
     assert all(isinstance(p, Planned) for p in planned) and len({p.resume_key for p in planned}) == 2
     assert [p.failure_path.name.split("-seed")[0] for p in planned] == ["sin-gd", "sin-scg"]
-    assert planned[0].providers == ({"kind": "tasks", "name": "sin", "plugin": "functions", "distribution": "poleharness",
+    assert planned[0].providers == ({"kind": "tasks", "name": "sin", "plugin": "functions",
+                                     "distribution": "poleharness",
                                      "version": registry.entry("tasks", "sin").plugin.version},
                                     {"kind": "optimizers", "name": "gd", "plugin": "gd", "distribution": "poleharness",
                                      "version": registry.entry("optimizers", "gd").plugin.version})
@@ -439,14 +452,16 @@ def test_a_worker_death_found_at_the_next_submit_is_contained(site, tmp_path, mo
             self._notice()
 
     monkeypatch.setattr(bench_module._Runner, "_executor", lambda self: Pool())
-    result = bench(load(write_suite(tmp_path, ["die", "boom", "gd"], 1)), registry, tmp_path / "out", ["test"], workers=2)
+    result = bench(load(write_suite(tmp_path, ["die", "boom", "gd"], 1)), registry, tmp_path / "out", ["test"],
+                   workers=2)
     assert result.ran == 1 and {f.planned.job.spec.optimizer: f.error["type"] for f in result.failures} == {
         "die": "WorkerDied", "boom": "RuntimeError"}
 
 
 def test_a_failed_control_job_is_listed_beside_the_control_summary(registry, tmp_path, monkeypatch):
     suite = tmp_path / "control.toml"
-    suite.write_text("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nseeds = 2\nmax_trials = 1\nmax_steps = 10\n")
+    suite.write_text("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nseeds = 2\n"
+                     "max_trials = 1\nmax_steps = 10\n")
     real = workers.run_job
 
     def run(job, registry, command):

@@ -24,9 +24,10 @@ import pytest
 from distributed import LocalCluster
 from distributed.utils import get_mp_context
 
-from helpers.plugin_factory import install_fake_plugin
-from helpers.bench_plugins import OPTIMIZERS, until
 from poleharness.results import read
+
+from helpers.bench_plugins import OPTIMIZERS, until
+from helpers.plugin_factory import install_fake_plugin
 
 # A fake third-party optimizer, `hold` (beside test_bench's, `die` among them): gradient descent
 # that first logs "start PID W0" to $PH_DASK_LOG, then waits while the file $PH_DASK_HOLD exists
@@ -84,7 +85,8 @@ def cluster(tmp_path_factory):
     root = tmp_path_factory.mktemp("dask")
     site = root / "site"
     install_fake_plugin(site, "ph-dask-test", "1.0", {"ph-dask-test": "ph_dask_test"}, {"ph_dask_test": HOLD})
-    install_fake_plugin(site, "ph-test-dist", "1.0", {"ph-test": "ph_test_optimizers"}, {"ph_test_optimizers": OPTIMIZERS})
+    install_fake_plugin(site, "ph-test-dist", "1.0", {"ph-test": "ph_test_optimizers"},
+                        {"ph_test_optimizers": OPTIMIZERS})
     patch = pytest.MonkeyPatch()
     patch.syspath_prepend(str(site))  # the client's registry, and (through PYTHONPATH) the workers'
     patch.setenv("PYTHONPATH", os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]))
@@ -98,7 +100,8 @@ def cluster(tmp_path_factory):
         preload = {entry.module for entry in importlib.metadata.entry_points(group="poleharness")}
         get_mp_context().set_forkserver_preload(["distributed", "poleharness.bench.dask_executor", *sorted(preload)])
         local = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                             dashboard_address=None, local_directory=str(root / "scratch"), silence_logs=int(os.environ.get("PH_DASK_LOGS", logging.CRITICAL)))
+                             dashboard_address=None, local_directory=str(root / "scratch"),
+                             silence_logs=int(os.environ.get("PH_DASK_LOGS", logging.CRITICAL)))
     try:
         yield Cluster(local, root / "log", root / "hold")
     finally:
@@ -126,7 +129,7 @@ def rows(path: Path) -> list[dict[str, str]]:
     return [{k: v for k, v in r.items() if k not in TIMINGS} for r in csv.DictReader(path.open())]
 
 
-def test_a_suite_on_dask_gives_the_results_of_local_processes_run_for_run_and_resumes(cli, cluster, tmp_path):
+def test_a_suite_on_dask_equals_local_processes_run_for_run_and_resumes(cli, cluster, tmp_path):
     folder = suites(tmp_path / "suites", ["gd", "rprop"], 2)
     local, remote = tmp_path / "local", tmp_path / "remote"
     # one job at a time: the processes executor runs it in this process, whose plugins are loaded
@@ -168,7 +171,8 @@ def test_a_worker_killed_mid_suite_costs_only_its_job_which_is_rerun(cli, cluste
 
     def kill_a_worker_inside_its_job() -> None:
         try:
-            started = until(lambda: [pid for word, pid, _w in _lines(cluster.log) if word == "start"], 60, "a job to start")
+            started = until(lambda: [pid for word, pid, _w in _lines(cluster.log) if word == "start"], 60,
+                            "a job to start")
             time.sleep(0.5)  # the other worker is idle: it would start a second job, were one submitted
             in_flight.append(len(_lines(cluster.log)))
             os.kill(started[0], signal.SIGKILL)  # the worker process (its nanny starts another)
@@ -184,7 +188,8 @@ def test_a_worker_killed_mid_suite_costs_only_its_job_which_is_rerun(cli, cluste
     assert r.code == 0 and (r.json()["ran"], r.json()["failed"]) == (4, 0), r.err
     assert in_flight == [1]  # --jobs 1: one job on the cluster at a time
     log = _lines(cluster.log)
-    starts, done = [(pid, w0) for word, pid, w0 in log if word == "start"], [(p, w) for word, p, w in log if word == "done"]
+    starts = [(pid, w0) for word, pid, w0 in log if word == "start"]
+    done = [(p, w) for word, p, w in log if word == "done"]
     assert len(killed) == 1 and len(starts) == 5 and len(done) == 4  # the killed job ran once more, elsewhere
     assert len({w0 for _p, w0 in done}) == 4 and killed[0] not in {pid for pid, _w in done}
     (lost,) = [w0 for pid, w0 in starts if pid == killed[0]]
@@ -192,7 +197,8 @@ def test_a_worker_killed_mid_suite_costs_only_its_job_which_is_rerun(cli, cluste
     assert len(list((out / "runs").glob("*.json"))) == 4 and len(list((out / "runs").glob("*.csv"))) == 4
     summary = list(csv.DictReader((out / "summary.csv").open()))
     assert sorted(r["seed"] for r in summary) == ["0", "1", "2", "3"] and len({r["run_id"] for r in summary}) == 4
-    assert not list((out / "claims").glob("*.claim")) and not list(out.rglob(".*.tmp")) and not list(out.rglob("*.failed"))
+    assert not list((out / "claims").glob("*.claim"))
+    assert not list(out.rglob(".*.tmp")) and not list(out.rglob("*.failed"))
 
 
 def _closed_port() -> int:
@@ -218,7 +224,8 @@ def _bench_in(cli, tmp_path: Path, *options: str):
 def test_an_unreachable_scheduler_is_one_line_exit_2_and_nothing_written(cli, tmp_path):
     port = _closed_port()
     r, left, out = _bench_in(cli, tmp_path, "--executor", "dask", "--address", f"tcp://127.0.0.1:{port}")
-    assert r.code == 2 and r.err == f"error: cannot reach the Dask scheduler at tcp://127.0.0.1:{port}: Connection refused\n"
+    assert r.code == 2
+    assert r.err == f"error: cannot reach the Dask scheduler at tcp://127.0.0.1:{port}: Connection refused\n"
     assert left == [] and not out.exists() and r.out == ""
 
 
@@ -232,7 +239,8 @@ def test_a_malformed_address_is_one_line_exit_2_and_nothing_written(cli, tmp_pat
 
 
 @pytest.mark.parametrize("options, message", [
-    (["--executor", "dask"], "--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see docs/dask.md)"),
+    (["--executor", "dask"],
+     "--executor dask needs --address tcp://HOST:PORT, a running Dask scheduler (see docs/dask.md)"),
     (["--address", "tcp://127.0.0.1:8786"], "--address names a Dask scheduler: it goes with --executor dask"),
     (["--executor", "dsak"], "unknown executor 'dsak' (did you mean 'dask'?); known: dask, processes"),
 ])
@@ -250,8 +258,9 @@ def test_a_worker_running_other_harness_code_fails_its_jobs(cli, cluster, tmp_pa
             "--json")
     (failure,) = r.json()["failures"]
     assert r.code == 1 and r.json()["ran"] == 0 and failure["error"]["type"] == "HarnessMismatch"
-    assert failure["error"]["message"].startswith("the worker (") and "runs other poleharness code than this client" in (
-        failure["error"]["message"]) and not list((tmp_path / "out" / "runs").glob("*.json"))
+    assert failure["error"]["message"].startswith("the worker (")
+    assert "runs other poleharness code than this client" in failure["error"]["message"]
+    assert not list((tmp_path / "out" / "runs").glob("*.json"))
 
 
 def test_a_job_that_takes_every_worker_down_fails_after_the_schedulers_bound(cli, cluster, tmp_path, monkeypatch):
@@ -269,6 +278,9 @@ def test_a_job_that_takes_every_worker_down_fails_after_the_schedulers_bound(cli
     assert [r["optimizer"] for r in csv.DictReader((tmp_path / "out" / "summary.csv").open())] == ["gd"]
 
 
+LOST = "lost the Dask scheduler at tcp://127.0.0.1:1: its jobs were cancelled"
+
+
 def test_a_lost_scheduler_ends_the_bench_with_what_was_done_written(cli, tmp_path, monkeypatch):
     """The executor losing its scheduler (here a stand-in: the second job's future says so) is no
     job's failure: bench writes what it has, summaries included, releases its claims, says one
@@ -276,8 +288,8 @@ def test_a_lost_scheduler_ends_the_bench_with_what_was_done_written(cli, tmp_pat
     from concurrent.futures import Future
 
     import poleharness.bench.runner as bench_module
-    from poleharness.registry.manager import Registry
     from poleharness.bench.workers import ExecutorLost, run_job
+    from poleharness.registry.manager import Registry
 
     registry = Registry.load(strict=True)
 
@@ -291,7 +303,7 @@ def test_a_lost_scheduler_ends_the_bench_with_what_was_done_written(cli, tmp_pat
             if self.submitted == 1:
                 future.set_result(run_job(job, registry, command))
             else:
-                future.set_exception(ExecutorLost("lost the Dask scheduler at tcp://127.0.0.1:1: its jobs were cancelled"))
+                future.set_exception(ExecutorLost(LOST))
             return future
 
         def shutdown(self) -> None:
@@ -301,7 +313,7 @@ def test_a_lost_scheduler_ends_the_bench_with_what_was_done_written(cli, tmp_pat
     with monkeypatch.context() as patch:
         patch.setattr(bench_module._Runner, "_executor", lambda self: Losing())
         r = cli("bench", str(folder), "--out", str(out), "--jobs", "1")
-    assert r.code == 2 and r.err.splitlines()[-1] == "error: lost the Dask scheduler at tcp://127.0.0.1:1: its jobs were cancelled"
+    assert r.code == 2 and r.err.splitlines()[-1] == f"error: {LOST}"
     assert len(list((out / "runs").glob("*.json"))) == 1 and len(rows(out / "summary.csv")) == 1
     assert not list((out / "claims").glob("*.claim")) and not list((out / "runs").glob("*.failed"))
     resumed = cli("bench", str(folder), "--out", str(out), "--jobs", "1", "--json").json()

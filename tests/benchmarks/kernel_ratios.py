@@ -1,6 +1,6 @@
-"""Speed that cannot silently fall (issue 21, item 5): each compiled kernel family's speed as a ratio
-to a hand-written reference loop of the same arithmetic (tests/benchmarks/references.py), both run
-in this process, interleaved round by round, so that the machine's load cancels out.
+"""Speed that cannot silently fall: each compiled kernel family's speed as a ratio to a hand-written
+reference loop of the same arithmetic (tests/benchmarks/references.py), both run in this process,
+interleaved round by round, so that the machine's load cancels out.
 
 A case builds a `Pair`: the kernel's side (the harness's compiled path, called as the harness calls
 it: an online learner's `trial_kernel(plant)`, `start_trial`, `run` trial after trial), the
@@ -27,7 +27,7 @@ import tempfile
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from functools import cache
 from pathlib import Path
 from typing import Any, TextIO
@@ -57,10 +57,12 @@ from poleharness.plugins.plants.lorry import Lorry
 from poleharness.registry.manager import Registry
 from poleharness.regulator import Regulator
 
-import numpy as np  # noqa: E402  (after poleharness, as above)
-from numba import njit  # noqa: E402
+# isort: split
+# numpy and what imports it after poleharness (as above)
+import numpy as np
+from numba import njit
 
-from benchmarks import references  # noqa: E402
+from benchmarks import references
 
 SEED = 2024
 #: Timed rounds of each side (the best of each is kept).
@@ -222,7 +224,7 @@ def _online(cls: type, steps: int, reference: Callable, data: Callable[[Any], np
     def agree(k, r):
         _equal("collapses", k[0], r[0])
         assert k[0] > 5, f"only {k[0]} collapses: the kernel's trial loop is hardly exercised"
-        for i, (a, b) in enumerate(zip((*k[1], *k[2]), (*r[1], *r[2]))):
+        for i, (a, b) in enumerate(zip((*k[1], *k[2]), (*r[1], *r[2]), strict=True)):
             _equal(f"{cls.name} state {i}", a, b)
 
     return Pair(kernel, ref, agree, steps)
@@ -496,7 +498,7 @@ def write_baseline(measurements: Iterable[Measurement], path: Path = BASELINE) -
     for m in measurements:
         cases[m.case] = {"ratio": round(m.ratio, 4), "kernel_rate": round(m.kernel_rate), "reference_rate":
                          round(m.reference_rate), "unit": m.unit, "rounds": m.rounds}
-    doc = {"recorded": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
+    doc = {"recorded": datetime.now(UTC).isoformat(timespec="seconds"), "machine": machine(),
            "harness": code_hash(), "cases": {name: cases[name] for name in sorted(cases, key=_order)}}
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:

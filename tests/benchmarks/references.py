@@ -30,14 +30,14 @@ SCALES = (0.20943951023931956, 2.007128639793479, 2.4, 1.5)
 def cartpole(theta: float, theta_dot: float, x: float, x_dot: float, u: float, p: np.ndarray):
     """One Euler step of the cart-pole of eqs B.23-B.24 (the thesis's friction), `p` packed as
     (g, M, m, l, I, mu_p, mu_r, dt, friction, 1/(M+m), m l, mu_p/(m l), l (I/(m l^2) + 1), m/(M+m))."""
-    g, l, mu_r, dt = p[0], p[3], p[6], p[7]
+    g, length, mu_r, dt = p[0], p[3], p[6], p[7]
     inv_total, ml, mup_ml, l_inertia, m_frac = p[9], p[10], p[11], p[12], p[13]
     sin, cos = math.sin(theta), math.cos(theta)
     w2 = theta_dot * theta_dot
     sign = 1.0 if x_dot > 0.0 else (-1.0 if x_dot < 0.0 else 0.0)
     push = u - mu_r * sign
     theta_acc = (-mup_ml * theta_dot + g * sin + cos * inv_total * (push - ml * w2 * sin)) / (
-        l_inertia - l * m_frac * cos * cos)
+        l_inertia - length * m_frac * cos * cos)
     x_acc = (push + ml * (theta_acc * cos - w2 * sin)) * inv_total
     return theta + dt * theta_dot, theta_dot + dt * theta_acc, x + dt * x_dot, x_dot + dt * x_acc
 

@@ -15,7 +15,7 @@ learnt to balance (trained once per session, seed 5 of the authors'-setting task
 100,000-step trial), each round one 100,000-step trial from `barto`'s start, still learning at
 every step: the kernel's own rate. A test checks that the two paths give the same trials and
 weights. Rates and the ratio poleharness / python are in extra_info and the terminal summary.
-The issue's target, reported and never asserted: 200,000 learning steps per second on one core.
+The target, reported and never asserted: 200,000 learning steps per second on one core.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ import numpy as np
 import pytest
 
 from poleharness.budget import FlopCounter
-from poleharness.registry.manager import Registry
 from poleharness.plugins.learners.anderson_ac import AndersonAC, BartoAnderson
 from poleharness.plugins.learners.anderson_q import AndersonQ
+from poleharness.registry.manager import Registry
 
 SEED = 2024
 KERNEL_STEPS = 200_000
@@ -100,7 +100,8 @@ def test_the_python_path_equals_the_kernel(registry, cls):
 def balancing(registry):
     """An `anderson-ac` learner that has just balanced for 100,000 steps (seed 5, authors' setting)."""
     learner = AndersonAC(BartoAnderson(**FRICTIONLESS), np.random.default_rng(5), FlopCounter(), registry)
-    run, start, rng = learner.trial_kernel(learner.plant).run, learner.plant.start("anderson-random"), np.random.default_rng(6)
+    run, start = learner.trial_kernel(learner.plant).run, learner.plant.start("anderson-random")
+    rng = np.random.default_rng(6)
     for _ in range(40_000):
         state = start.draw(rng, 4)
         if learner.plant.failed(state):
@@ -119,7 +120,8 @@ def balancing_copy(learner):
 
 
 def test_anderson_ac_balancing_kernel_steps_per_second(benchmark, balancing, record_rate):
-    run = lambda twin: twin.trial_kernel(twin.plant).run(np.zeros(4), 100_000)
+    def run(twin):
+        return twin.trial_kernel(twin.plant).run(np.zeros(4), 100_000)
     steps, _ = benchmark.pedantic(run, setup=lambda: ((balancing_copy(balancing),), {}), rounds=5, iterations=1)
     benchmark.extra_info["target_steps_per_second"] = 200_000
     record_rate(benchmark, "anderson-ac-balancing", "poleharness", steps, reference="python")

@@ -10,7 +10,7 @@ Not part of the default run (pyproject ignores tests/benchmarks). Run with
     same order with the same arithmetic, in plain Python and `math` (lists, no NumPy per step;
     the N(0, 1) draws come from the same generator in the same blocks). A separate test checks
     that the two give the same trials and weights. Both rates and the ratio poleharness / python
-    are in extra_info and the terminal summary. The issue's target, reported and never asserted:
+    are in extra_info and the terminal summary. The target, reported and never asserted:
     500,000 learning steps per second on one core.
 (b) the per-sample update time with the 1296-box decoder (a real-time view: the thesis's
     transputer updated about 350 boxes within its 20 ms sample), p50 and p99 in microseconds over
@@ -32,10 +32,10 @@ import pytest
 from poleharness.budget import FlopCounter
 from poleharness.decoder import find_box
 from poleharness.plant import outside
-from poleharness.registry.manager import Registry
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import TINY, AseAce, act_step, learn_step
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
 
 SEED = 2024
 KERNEL_STEPS = 200_000  # learning steps per timed call, compiled
@@ -59,14 +59,14 @@ def learner(registry, decoder="barto162") -> AseAce:
 def py_step(s, u, p):
     """`cartpole_step` with the thesis's friction (eqs B.23-B.24), the same operations in order."""
     theta, theta_dot, x, x_dot = s
-    g, l, mu_r = p[0], p[3], p[6]
+    g, length, mu_r = p[0], p[3], p[6]
     inv_total, ml, mup_ml, l_inertia, m_frac = p[9], p[10], p[11], p[12], p[13]
     sin, cos = math.sin(theta), math.cos(theta)
     w2 = theta_dot * theta_dot
     sign = 1.0 if x_dot > 0.0 else (-1.0 if x_dot < 0.0 else 0.0)
     push = u - mu_r * sign
     theta_acc = (-mup_ml * theta_dot + g * sin + cos * inv_total * (push - ml * w2 * sin)) / (
-        l_inertia - l * m_frac * cos * cos
+        l_inertia - length * m_frac * cos * cos
     )
     x_acc = (push + ml * (theta_acc * cos - w2 * sin)) * inv_total
     dt = p[7]

@@ -3,7 +3,7 @@ comparison's spec: barto, perturbed-barto start, 90,000-step trials; the GP reac
 100 points, at trial 101, so the last 30 trials are at the cost's plateau, where the long runs
 spend their time) three ways, side by side in the same process.
 
-- `before`: the algorithm as it was at d4cbf8d: `refit_every = 1`, and L-BFGS-B through
+- `before`: the algorithm before the cheaper arithmetic: `refit_every = 1`, and L-BFGS-B through
   `scipy.optimize.minimize` (patched in for the module's `lbfgsb`; the same iterates bit for bit,
   which tests/plugins/learners/test_bayesopt_speedup_equivalence.py checks);
 - `refit-1`: `refit_every = 1` with the module's own L-BFGS-B loop (the same trials as `before`:
@@ -24,9 +24,9 @@ import pytest
 from scipy.optimize import minimize
 
 from poleharness.budget import Budget
-from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import bayesopt
+from poleharness.registry.manager import Registry
 
 SEED, TRIALS = 11, 130
 SIDES = {"before": {"refit_every": 1}, "refit-1": {"refit_every": 1}, "default": {}}
@@ -39,7 +39,8 @@ def registry() -> Registry:
 
 def scipy_lbfgsb(fun, x0, low, high, max_evals):
     """L-BFGS-B as the module called it before: `scipy.optimize.minimize` with its wrappers."""
-    result = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(low, high)), options={"maxfun": max_evals})
+    result = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=list(zip(low, high, strict=True)),
+                      options={"maxfun": max_evals})
     return result.x, result.fun
 
 

@@ -9,8 +9,8 @@ import csv
 from pathlib import Path
 
 from poleharness.bench.runner import bench
-from poleharness.registry.manager import Registry
 from poleharness.bench.suite import discover, load
+from poleharness.registry.manager import Registry
 
 SUITES = Path(__file__).parent.parent.parent / "tasks" / "training"
 

@@ -1,5 +1,5 @@
 """Speed of the chapter-4 online learners' compiled trial kernels against their own step-by-step
-Python paths (issue 11, item 8): learning steps per second, side by side in one run.
+Python paths: learning steps per second, side by side in one run.
 
 Not part of the default run (pyproject ignores tests/benchmarks). Run with
 
@@ -20,10 +20,10 @@ import numpy as np
 import pytest
 
 from poleharness.budget import FlopCounter
-from poleharness.registry.manager import Registry
 from poleharness.plugins.learners.brody import Brody
 from poleharness.plugins.learners.forward_model import ForwardModel
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
 
 SEED = 2024
 KERNEL_STEPS = 200_000
@@ -58,7 +58,7 @@ def kernel_run(learner, total: int) -> list[int]:
 
 
 def python_run(learner, total: int) -> list[int]:
-    session, plant = learner.plant.session(), learner.plant
+    session = learner.plant.session()
     trials, done, s = [], 0, starts(total)
     while done < total:
         state = session.reset(s[len(trials)])

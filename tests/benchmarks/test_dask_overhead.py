@@ -24,10 +24,10 @@ import pytest
 from distributed import LocalCluster
 from distributed.utils import get_mp_context
 
-from poleharness.bench.runner import bench
 from poleharness.bench.dask_executor import DaskExecutors
-from poleharness.registry.manager import Registry
+from poleharness.bench.runner import bench
 from poleharness.bench.suite import load
+from poleharness.registry.manager import Registry
 
 N = 40
 ROUNDS = 3
@@ -57,7 +57,8 @@ def _bench(side: str, jobs: int, address: str, tmp_path_factory) -> tuple[float,
     suite = load(folder / "s.toml")
     out = tmp_path_factory.mktemp(side)
     done: list[float] = []
-    on_done = lambda _p, _status: done.append(time.perf_counter())
+    def on_done(_p, _status):
+        done.append(time.perf_counter())
     t0 = time.perf_counter()
     if side.startswith("dask"):  # "dask-4": four jobs in flight on the two workers (the default, twice its threads)
         with DaskExecutors.connect(address, registry) as executors:

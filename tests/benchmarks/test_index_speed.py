@@ -1,7 +1,7 @@
-"""The results index over many documents (issue 14 item 4): building it, and a leaderboard query
-once it is built, against reading every document (the reference: what a query costs without an
-index). POLEHARNESS_BENCH_DOCUMENTS sets the count (100,000 by default; writing them takes a few
-minutes the first time, and they are kept in the pytest cache folder between runs)."""
+"""The results index over many documents: building it, and a leaderboard query once it is built,
+against reading every document (the reference: what a query costs without an index).
+POLEHARNESS_BENCH_DOCUMENTS sets the count (100,000 by default; writing them takes a few minutes the
+first time, and they are kept in the pytest cache folder between runs)."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.budget import Budget
 from poleharness.analysis.index import Index
 from poleharness.analysis.leaderboard import boards, gather
-from poleharness.results import read, seal, to_json
+from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute
+from poleharness.results import read, seal, to_json
 
 COUNT = int(os.environ.get("POLEHARNESS_BENCH_DOCUMENTS", "100000"))
 LEARNERS = 20  # entries; seeds = COUNT / LEARNERS, on one board

@@ -1,4 +1,4 @@
-"""Every compiled kernel family's speed as a ratio to its reference loop (issue 21, item 5).
+"""Every compiled kernel family's speed as a ratio to its reference loop.
 
 Not part of the default run (pyproject ignores tests/benchmarks). Run with
 

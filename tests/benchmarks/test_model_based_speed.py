@@ -1,5 +1,4 @@
-"""Steps per second of the `lqr` and `lorry` plants' compiled trials beside the `barto` plant's
-(issue 12).
+"""Steps per second of the `lqr` and `lorry` plants' compiled trials beside the `barto` plant's.
 
 Not part of the default run. Run with
 
@@ -22,11 +21,11 @@ import math
 
 import numpy as np
 
+from poleharness.engine.run import linear_goal_trial
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lorry import Lorry
 from poleharness.plugins.plants.lqr import Lqr
 from poleharness.regulator import linear_trial
-from poleharness.engine.run import linear_goal_trial
 
 GAINS = np.array([-19.0, -7.0, 1.0, 2.0])
 START = (math.radians(1.0), 0.0, 0.0, 0.0)

@@ -37,8 +37,8 @@ import numpy as np
 import pytest
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
-from poleharness.regulator import linear_trial, linear_trials
 from poleharness.plugins.plants.barto import Barto
+from poleharness.regulator import linear_trial, linear_trials
 
 SEED = 12345
 FORCE = 10.0
@@ -208,7 +208,8 @@ def test_batch_trials_poleharness(benchmark, record_rate):
     rng = np.random.default_rng(SEED)
     gains = np.tile(GAINS, (BATCH, 1))
     starts = rng.uniform(-SPREAD, SPREAD, (BATCH, 4))
-    run = lambda: linear_trials(type(plant).step_one, plant.p, plant.bounds, gains, 0.0, FORCE, starts, BATCH_STEPS)
+    def run():
+        return linear_trials(type(plant).step_one, plant.p, plant.bounds, gains, 0.0, FORCE, starts, BATCH_STEPS)
     run()  # compile outside the timing
     steps, collapsed = benchmark.pedantic(run, rounds=30, iterations=1, warmup_rounds=1)
     assert int(steps.sum()) == BATCH * BATCH_STEPS and not collapsed.any()

@@ -1,5 +1,6 @@
 """Speed of `predictor` and `predictor-eb`: trials per second of a fixed short run, the compiled
-search against the numpy search it replaces (the same results, tests/plugins/learners/test_predictor_compiled_equivalence.py).
+search against the numpy search it replaces (the same results:
+tests/plugins/learners/test_predictor_compiled_equivalence.py).
 
 Not part of the default run (pyproject ignores tests/benchmarks). Run with
 
@@ -12,8 +13,10 @@ small):
 - `pred-eb`: `predictor-eb` with its defaults, seed 0, 40 trials.
 Sides: `compiled` (the default: `Predictor.search` and `Predictor.train` each in one compiled call)
 and `numpy` (the search and the retraining through the `qp` and `bfgslnsrch` optimizer objects on
-the numpy objectives, as before; forced by patching `compiled_search` and `compiled_training`). The ratio compiled / numpy is in extra_info and the terminal summary (whose
-rates, labelled steps/s there, are trials per second here); nothing asserts a wall time. The numba kernels are compiled (or loaded from the cache) before timing.
+the numpy objectives, as before; forced by patching `compiled_search` and `compiled_training`). The
+ratio compiled / numpy is in extra_info and the terminal summary (whose rates, labelled steps/s
+there, are trials per second here); nothing asserts a wall time. The numba kernels are compiled
+(or loaded from the cache) before timing.
 """
 
 from __future__ import annotations
@@ -24,12 +27,12 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.nn.network import Network
 from poleharness.plugins.learners.predictor import Predictor, kernels_ready
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
 
 CASES = {
     "pred-wd0": ("predictor", {"weight_decay": 0.0}, 80),

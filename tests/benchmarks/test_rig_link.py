@@ -26,9 +26,9 @@ import sys
 import pytest
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
 
 SECONDS = float(os.environ.get("POLEHARNESS_LINK_SECONDS", "60"))
 RATE = 50  # samples per second on the rig (section 5.2.1)
@@ -63,8 +63,8 @@ def test_loopback_session_latency_with_ase_ace_learning(benchmark, registry, rig
     ended = {kind: sum(t["ended"] == kind for t in tried) for kind in ("collapse", "aborted", "max_steps")}
     lat = link["latency_ms"]
     faults = {k: link[k] for k in FAULTS}
-    benchmark.extra_info.update({"seconds": SECONDS, "samples": link["samples"], "learner_steps": metrics["total_steps"],
-                                 "trials": metrics["trials"], **ended,
+    benchmark.extra_info.update({"seconds": SECONDS, "samples": link["samples"],
+                                 "learner_steps": metrics["total_steps"], "trials": metrics["trials"], **ended,
                                  **faults, **{f"latency_{k}_ms": v for k, v in lat.items()}})
     print(f"\n{SECONDS:g} s loopback session at {RATE} Hz, ase-ace (864 boxes, +-0.08 N m) learning: "
           f"{metrics['total_steps']} learner steps in {metrics['trials']} trials {ended}, best "

@@ -10,7 +10,7 @@ Not part of the default run (pyproject ignores tests/benchmarks). Run with
     table B.4's gains; the ratio rig / barto.
 (b) case `rig-learn`: learning steps per second of `ase-ace` (its compiled trial kernel, the
     bang-bang torque 0.08 N m of section 5.2.1, the 162-box decoder) on `rig`, and that rate over
-    real time (50 samples/s): the issue's target is at least 1000x faster than real time.
+    real time (50 samples/s): the target is at least 1000x faster than real time.
 """
 
 from __future__ import annotations
@@ -62,7 +62,8 @@ def learn(ase: AseAce, total: int) -> int:
 
 
 def test_rig_learning_steps_against_real_time(benchmark, registry, record_rate):
-    make = lambda: AseAce(Rig(), np.random.default_rng(0), FlopCounter(), registry, force=0.08)
+    def make():
+        return AseAce(Rig(), np.random.default_rng(0), FlopCounter(), registry, force=0.08)
     learn(make(), 1000)
     benchmark.pedantic(learn, setup=lambda: ((make(), LEARN_STEPS), {}), rounds=5, iterations=1)
     rate = record_rate(benchmark, "rig-learn", "poleharness", LEARN_STEPS, reference="poleharness")

@@ -7,11 +7,20 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.checks.conformance import (STATUS_FAILED, STATUS_OK, PlantSubject, check_entries, first_difference, select,
-                                     stable, with_entry)
+from poleharness.checks.conformance import (
+    STATUS_FAILED,
+    STATUS_OK,
+    PlantSubject,
+    check_entries,
+    first_difference,
+    select,
+    stable,
+    with_entry,
+)
 from poleharness.learner import OnlineLearner
 from poleharness.params import Param
 from poleharness.registry.manager import KINDS, Registry
+
 from helpers.paths import TESTS
 
 BROKEN = TESTS / "broken_plugin"
@@ -73,7 +82,8 @@ def test_unknown_name_is_one_line_and_exit_2(cli, target: str, match: str) -> No
 
 
 def test_select_by_distribution_plugin_entry_and_kind(registry: Registry) -> None:
-    names = lambda target: sorted((e.kind, e.name) for e in select(registry, target))
+    def names(target):
+        return sorted((e.kind, e.name) for e in select(registry, target))
     assert len(select(registry, "poleharness")) == len(BUILTINS)
     assert names("scipy_reference") == [("optimizers", n) for n in ("scipy-bfgs", "scipy-cg", "scipy-lbfgsb")]
     assert names("barto") == [("plants", "barto")]  # an entry's name before its plugin's
@@ -119,7 +129,8 @@ def test_each_broken_entry_fails_naming_its_check(cli, broken, entry: str, fails
 
 def test_overspending_is_caught_by_the_ledger_and_the_budget(cli, broken) -> None:
     checks = {c["check"]: c for c in cli("check", "plugin", "overspender", "--json").json()["checks"]}
-    assert checks["flop-ledger"]["detail"].startswith("the counter reads 27,545 flops but charge() was asked for 11,545")
+    assert checks["flop-ledger"]["detail"].startswith(
+        "the counter reads 27,545 flops but charge() was asked for 11,545")
     assert checks["budget"]["detail"] == ("a run with 13,772 flops ended in an error: BudgetViolation: the flop total "
                                           "16527 exceeds the budget of 13772: it was changed other than by charging")
 
@@ -173,7 +184,8 @@ def test_a_plant_without_dt_fails_interface(registry: Registry) -> None:
         name = "no-dt"
         parameters = tuple(p for p in registry.get("plants", "barto").parameters if p.name != "dt")
 
-    assert _outcomes(registry, "plants", NoDt)["interface"] == (STATUS_FAILED, "has no 'dt' parameter (the time step, s)")
+    assert _outcomes(registry, "plants", NoDt)["interface"] == (STATUS_FAILED,
+                                                                "has no 'dt' parameter (the time step, s)")
 
 
 def test_a_plain_python_step_one_is_noted(registry: Registry) -> None:

@@ -14,8 +14,8 @@ import sys
 
 import pytest
 
-from poleharness.numerics import NUMPY_VARIABLE, OPT_OUT
 from poleharness.checks.reference import SHIPPED, differences, load, outcome
+from poleharness.numerics import NUMPY_VARIABLE, OPT_OUT
 
 
 def _clean() -> dict[str, str]:
@@ -59,7 +59,7 @@ def test_the_opt_out_says_not_pinned(reports):
     assert reports["opt-out"]["numerics"]["pinned"] is False
 
 
-def test_the_file_names_the_runs_the_issue_asks_for():
+def test_the_file_holds_the_main_job_the_newer_learners_and_both_activations():
     runs = load(SHIPPED)["runs"]
     learners = {e["spec"].get("learner") for e in runs}
     assert {"predictor", "predictor-eb", "bayesopt", "cma-es", "model-based"} <= learners

@@ -58,7 +58,8 @@ def test_median_is_not_reported_when_half_or_more_fail(cli, tmp_path):
 
 
 def test_table_output_shows_the_summary(cli, tmp_path):
-    r = cli("run", "--learner", "linear", "--plant", "geva", "--runs", "2", "--max-steps", "500", "--out", str(tmp_path))
+    r = cli("run", "--learner", "linear", "--plant", "geva", "--runs", "2", "--max-steps", "500", "--out",
+            str(tmp_path))
     assert r.code == 0
     assert "2 of 2 seeds succeeded; median trials to success 1" in r.out
     assert "linear on geva" in r.out
@@ -96,28 +97,45 @@ BAD = [
     (["run", "--learner", "linaer", "--plant", "barto"], "error: unknown learner 'linaer' (did you mean 'linear'"),
     (["run", "--learner", "linear", "--plant", "bart"], "error: unknown plant 'bart' (did you mean 'barto'?)"),
     (["list", "plantz"], "error: unknown kind 'plantz' (did you mean 'plants'?)"),
-    (["run", "--learner", "linear", "--plant", "barto", "--param", "k_theta"], "error: malformed --param 'k_theta': expected NAME=VALUE"),
-    (["run", "--learner", "linear", "--plant", "barto", "--param", "k_theta=abc"], "error: bad value 'abc' for parameter 'k_theta' of learner 'linear': expected a number"),
-    (["run", "--learner", "linear", "--plant", "barto", "--param", "gain=1"], "error: unknown parameter of learner 'linear' 'gain'"),
-    (["run", "--learner", "linear", "--plant", "barto", "--plant-param", "mu_r=-1"], "error: bad value -1.0 for parameter 'mu_r' of plant 'barto': must be >= 0"),
-    (["run", "--learner", "linear", "--plant", "barto", "--plant-param", "mass=2"], "error: unknown parameter of plant 'barto' 'mass'"),
-    (["run", "--learner", "linear", "--plant", "barto", "--max-trials", "0"], "error: --max-trials must be positive, got 0"),
-    (["run", "--learner", "linear", "--plant", "barto", "--max-steps", "-5"], "error: bad value -5 for --max-steps: must be >= 1"),
-    (["run", "--learner", "linear", "--plant", "barto", "--max-flops", "0"], "error: --max-flops must be positive, got 0"),
+    (["run", "--learner", "linear", "--plant", "barto", "--param", "k_theta"],
+     "error: malformed --param 'k_theta': expected NAME=VALUE"),
+    (["run", "--learner", "linear", "--plant", "barto", "--param", "k_theta=abc"],
+     "error: bad value 'abc' for parameter 'k_theta' of learner 'linear': expected a number"),
+    (["run", "--learner", "linear", "--plant", "barto", "--param", "gain=1"],
+     "error: unknown parameter of learner 'linear' 'gain'"),
+    (["run", "--learner", "linear", "--plant", "barto", "--plant-param", "mu_r=-1"],
+     "error: bad value -1.0 for parameter 'mu_r' of plant 'barto': must be >= 0"),
+    (["run", "--learner", "linear", "--plant", "barto", "--plant-param", "mass=2"],
+     "error: unknown parameter of plant 'barto' 'mass'"),
+    (["run", "--learner", "linear", "--plant", "barto", "--max-trials", "0"],
+     "error: --max-trials must be positive, got 0"),
+    (["run", "--learner", "linear", "--plant", "barto", "--max-steps", "-5"],
+     "error: bad value -5 for --max-steps: must be >= 1"),
+    (["run", "--learner", "linear", "--plant", "barto", "--max-flops", "0"],
+     "error: --max-flops must be positive, got 0"),
     (["run", "--learner", "linear", "--plant", "barto", "--max-wall-s", "-1"], "error: --max-wall-s must be positive"),
     (["run", "--learner", "linear", "--plant", "barto", "--runs", "0"], "error: bad value 0 for --runs: must be >= 1"),
-    (["run", "--learner", "linear", "--plant", "barto", "--seed", "-1"], "error: --seed must be a non-negative integer"),
-    (["run", "--learner", "linear", "--plant", "barto", "--start", "upright"], "error: unknown start state of plant 'barto' 'upright'"),
+    (["run", "--learner", "linear", "--plant", "barto", "--seed", "-1"],
+     "error: --seed must be a non-negative integer"),
+    (["run", "--learner", "linear", "--plant", "barto", "--start", "upright"],
+     "error: unknown start state of plant 'barto' 'upright'"),
     (["run", "--learner", "linear", "--plant", "barto", "--max-steps", "many"], "error: "),
     (["run", "--learner", "linear"], "error: Missing option '--plant'"),
     (["run", "--learner", "linear", "--plant", "barto", "--bogus"], "error: No such option: --bogus"),
-    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "0", "--out", "x.csv"], "error: bad value 0 for --steps: must be >= 1"),
-    (["run", "--learner", "ase-ace", "--plant", "barto", "--param", "decoder=barto163"], "error: unknown decoder 'barto163' (did you mean 'barto162'"),
-    (["run", "--learner", "ase-ace", "--plant", "barto", "--param", "delta=1.5"], "error: bad value 1.5 for parameter 'delta' of learner 'ase-ace'"),
-    (["run", "--learner", "q-boxes", "--plant", "barto", "--param", "beta=fast"], "error: bad value 'fast' for parameter 'beta' of learner 'q-boxes': expected a number"),
-    (["run", "--learner", "watkins-q", "--plant", "barto", "--param", "epsilon=2"], "error: bad value 2.0 for parameter 'epsilon' of learner 'watkins-q'"),
-    (["run", "--learner", "predictor", "--plant", "barto", "--param", "train_optimizer=bfgs"], "error: parameter 'train_optimizer' of learner 'predictor': unknown optimizer 'bfgs'"),
-    (["run", "--learner", "predictor", "--plant", "barto", "--param", "search_optimizer=qpp"], "error: parameter 'search_optimizer' of learner 'predictor': unknown optimizer 'qpp' (did you mean 'qp'"),
+    (["trajectory", "--plant", "barto", "--learner", "linear", "--steps", "0", "--out", "x.csv"],
+     "error: bad value 0 for --steps: must be >= 1"),
+    (["run", "--learner", "ase-ace", "--plant", "barto", "--param", "decoder=barto163"],
+     "error: unknown decoder 'barto163' (did you mean 'barto162'"),
+    (["run", "--learner", "ase-ace", "--plant", "barto", "--param", "delta=1.5"],
+     "error: bad value 1.5 for parameter 'delta' of learner 'ase-ace'"),
+    (["run", "--learner", "q-boxes", "--plant", "barto", "--param", "beta=fast"],
+     "error: bad value 'fast' for parameter 'beta' of learner 'q-boxes': expected a number"),
+    (["run", "--learner", "watkins-q", "--plant", "barto", "--param", "epsilon=2"],
+     "error: bad value 2.0 for parameter 'epsilon' of learner 'watkins-q'"),
+    (["run", "--learner", "predictor", "--plant", "barto", "--param", "train_optimizer=bfgs"],
+     "error: parameter 'train_optimizer' of learner 'predictor': unknown optimizer 'bfgs'"),
+    (["run", "--learner", "predictor", "--plant", "barto", "--param", "search_optimizer=qpp"],
+     "error: parameter 'search_optimizer' of learner 'predictor': unknown optimizer 'qpp' (did you mean 'qp'"),
 ]
 
 
@@ -134,7 +152,8 @@ def test_unwritable_out_is_rejected(cli, tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("")
     r = cli("run", "--learner", "linear", "--plant", "barto", "--out", str(blocker / "sub"))
-    assert r.code == 2 and r.err.startswith(f"error: cannot write to --out '{blocker / 'sub'}'") and r.err.count("\n") == 1
+    assert r.code == 2 and r.err.count("\n") == 1
+    assert r.err.startswith(f"error: cannot write to --out '{blocker / 'sub'}'")
     if os.geteuid() != 0:  # root can write anywhere, so a read-only folder only stops others
         ro = tmp_path / "ro"
         ro.mkdir(mode=0o500)
@@ -146,7 +165,8 @@ def test_python_m_harness_and_no_traceback_in_a_real_process(tmp_path):
     assert ok.returncode == 0 and ok.stdout.startswith("poleharness ")
     bad = subprocess.run([sys.executable, "-m", "poleharness", "run", "--learner", "nope", "--plant", "barto",
                           "--out", str(tmp_path)], capture_output=True, text=True)
-    assert bad.returncode == 2 and bad.stderr.startswith("error: unknown learner 'nope'") and "Traceback" not in bad.stderr
+    assert bad.returncode == 2
+    assert bad.stderr.startswith("error: unknown learner 'nope'") and "Traceback" not in bad.stderr
 
 
 def test_help_explains_commands(cli):
@@ -167,8 +187,8 @@ def test_show_describes_parameters(cli):
     assert r.code == 2 and r.err.startswith("error: unknown plant 'bartoo' (did you mean 'barto'")
 
 
-# Issue 9, item 1 and its list: every input checked against its declared type and range before
-# any work or file; one line naming the problem (and the bound), exit 2.
+# Every input checked against its declared type and range before any work or file; one line
+# naming the problem (and the bound), exit 2.
 SIN = ["train", "--task", "sin", "--optimizer", "scg"]
 BARTO = ["run", "--learner", "linear", "--plant", "barto"]
 EDGES = [
@@ -178,7 +198,8 @@ EDGES = [
     (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=1000001"],
      "error: bad value 1000001 for parameter 'patterns' of task 'simpole': must be <= 1000000"),
     (["train", "--task", "simpole", "--optimizer", "scg", "--hidden", "1000", "--task-param", "patterns=100000"],
-     "error: task 'simpole': 100,000 patterns on a 5-1000-4 network hold 100,900,000 node values a pass, more than the limit of 10,000,000"),
+     "error: task 'simpole': 100,000 patterns on a 5-1000-4 network hold 100,900,000 node values a pass, "
+     "more than the limit of 10,000,000"),
     (["train", "--task", "classify", "--optimizer", "scg", "--task-param", "per_class=400000"],
      "error: bad value 400000 for parameter 'per_class' of task 'classify': must be <= 333333"),
     (["train", "--task", "errorbars", "--optimizer", "scg", "--task-param", "noise=1e-300"],
@@ -190,18 +211,21 @@ EDGES = [
     (BARTO + ["--runs", "100000"], "error: bad value 100000 for --runs: must be <= 10000"),
     (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=1" + "0" * 400],
      "error: bad value 1" + "0" * 400 + " for parameter 'patterns' of task 'simpole': must be <= 1000000"),
-    (BARTO + ["--max-steps", str(10**20)], "error: bad value 100000000000000000000 for --max-steps: must be <= 1000000000000000"),
+    (BARTO + ["--max-steps", str(10**20)],
+     "error: bad value 100000000000000000000 for --max-steps: must be <= 1000000000000000"),
     (BARTO + ["--plant-param", "l=1e-300"],
      "error: plant 'barto': l=1e-300, I=m l^2/3, m=0.1 make l (I/(m l^2) + 1) non-finite in eqs B.23-B.24"),
     (BARTO + ["--plant-param", "m=1e308", "--plant-param", "l=1e308"],
      "error: bad value 1e+308 for parameter 'm' of plant 'barto': must be <= 1000.0"),
-    (BARTO + ["--plant-param", "dt=1e9"], "error: bad value 1000000000.0 for parameter 'dt' of plant 'barto': must be <= 1.0"),
+    (BARTO + ["--plant-param", "dt=1e9"],
+     "error: bad value 1000000000.0 for parameter 'dt' of plant 'barto': must be <= 1.0"),
     (BARTO + ["--plant-param", "g=1e-320"],
      "error: plant 'barto': mu_r=0.0005, M=1, m=0.1, g=9.99989e-321 make mu_r/((M+m) g) non-finite"),
     (BARTO + ["--plant-param", "M=1e-300", "--plant-param", "m=1000", "--plant-param", "I=0"],
      "error: plant 'barto': M=1e-300, m=1000, l=0.5, I=0 make the denominator of theta_ddot zero at some angle"),
     (BARTO + ["--plant-param", "friction=florian", "--plant-param", "mu_r=1e4", "--plant-param", "M=0.001",
-              "--plant-param", "m=0.001"], "error: plant 'barto': M=0.001, m=0.001, l=0.5, I=m l^2/3, mu_r=10000, g=9.81 "
+              "--plant-param", "m=0.001"],
+     "error: plant 'barto': M=0.001, m=0.001, l=0.5, I=m l^2/3, mu_r=10000, g=9.81 "
      "make the denominator of theta_ddot zero at some angle"),
     (["check", "derivatives", "--hidden", "1000000"], "error: bad value 1000000 for --hidden: must be <= 1000"),
     (["check", "derivatives", "--task", "simpole", "--hidden", "1000"],
@@ -226,7 +250,9 @@ def test_trajectory_out_must_be_a_file(cli, tmp_path, monkeypatch, target):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "dir").mkdir()
     r = cli("trajectory", "--plant", "barto", "--learner", "linear", "--steps", "5", "--out", target)
-    assert r.code == 2 and r.err == f"error: --out '{target}' is a folder: trajectory writes one CSV file, e.g. --out '{target}/trajectory.csv'\n".replace("./", "")
+    assert r.code == 2
+    assert r.err == (f"error: --out '{target}' is a folder: trajectory writes one CSV file, "
+                     f"e.g. --out '{target}/trajectory.csv'\n").replace("./", "")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir"] and not any((tmp_path / "dir").iterdir())
 
 
@@ -270,35 +296,46 @@ def test_a_wider_third_party_range_is_still_refused_where_the_equations_divide_b
 TRAINING = 'kind = "training"\ntasks = ["sin"]\noptimizers = ["scg"]\nseeds = 1\nmax_flops = 3e4\n'
 CONTROL = 'kind = "control"\nplant = "barto"\nlearner = "linear"\nseeds = 1\nmax_trials = 1\nmax_steps = 10\n'
 TASK_FILES = [
-    (TRAINING.replace("max_flops = 3e4", 'max_flops = "lots"'), "bad value 'lots' for key 'max_flops': expected a number"),
+    (TRAINING.replace("max_flops = 3e4", 'max_flops = "lots"'),
+     "bad value 'lots' for key 'max_flops': expected a number"),
     (TRAINING.replace("max_flops = 3e4", "max_flops = inf"), "bad value inf for key 'max_flops': must be finite"),
     (TRAINING + '[[network]]\nhidden = "five"\n', "bad value 'five' for key 'network[0].hidden': expected an integer"),
     (TRAINING + "[[network]]\nhidden = 2.7\n", "bad value 2.7 for key 'network[0].hidden': expected an integer"),
     (TRAINING + "[[network]]\nhidden = 5000\n", "bad value 5000 for key 'network[0].hidden': must be <= 1000"),
-    (TRAINING + "task_params = 5\n", "bad value 5 for key 'task_params': expected a table of tables of task parameters"),
-    (TRAINING + "task_params = {sin = 5}\n", "bad value 5 for key 'task_params.sin': expected a table of parameter values"),
-    (TRAINING + "max_flops_by_task = [1]\n", "bad value [1] for key 'max_flops_by_task': expected a table of flop budgets"),
+    (TRAINING + "task_params = 5\n",
+     "bad value 5 for key 'task_params': expected a table of tables of task parameters"),
+    (TRAINING + "task_params = {sin = 5}\n",
+     "bad value 5 for key 'task_params.sin': expected a table of parameter values"),
+    (TRAINING + "max_flops_by_task = [1]\n",
+     "bad value [1] for key 'max_flops_by_task': expected a table of flop budgets"),
     (TRAINING + "max_flops_by_task = {sin = -1}\n", "bad value -1.0 for key 'max_flops_by_task.sin': must be > 0.0"),
     (TRAINING + "network = []\n", "key 'network' must be a non-empty list of network tables"),
-    (TRAINING.replace('optimizers = ["scg"]', "optimizers = []"), "key 'optimizers' must be a non-empty list of optimizers"),
+    (TRAINING.replace('optimizers = ["scg"]', "optimizers = []"),
+     "key 'optimizers' must be a non-empty list of optimizers"),
     (TRAINING.replace('tasks = ["sin"]', "tasks = []"), "key 'tasks' must be a non-empty list of names"),
     (TRAINING.replace('tasks = ["sin"]', "tasks = [5]"), "bad value 5 for key 'tasks[0]': expected a string"),
-    (TRAINING.replace('["scg"]', "[5]"), "bad value 5 for key 'optimizers[0]': expected a name or a table with name, label, params"),
-    (TRAINING.replace('["scg"]', '[{name = "scg", params = 5}]'), "bad value 5 for key 'optimizers[0].params': expected a table"),
+    (TRAINING.replace('["scg"]', "[5]"),
+     "bad value 5 for key 'optimizers[0]': expected a name or a table with name, label, params"),
+    (TRAINING.replace('["scg"]', '[{name = "scg", params = 5}]'),
+     "bad value 5 for key 'optimizers[0].params': expected a table"),
     (TRAINING.replace('["scg"]', '[{label = "x"}]'), "missing key 'optimizers[0].name'"),
     (TRAINING.replace("seeds = 1", "seeds = 10001"), "bad value 10001 for key 'seeds': must be <= 10000"),
     (TRAINING.replace("seeds = 1", "seeds = true"), "bad value True for key 'seeds': expected an integer"),
-    (TRAINING.replace('tasks = ["sin"]', 'tasks = ["sin", "abs", "xor"]').replace('optimizers = ["scg"]', 'optimizers = ["scg", "qp", "gd", "rprop"]').replace("seeds = 1", "seeds = 10000"),
+    (TRAINING.replace('tasks = ["sin"]', 'tasks = ["sin", "abs", "xor"]')
+     .replace('optimizers = ["scg"]', 'optimizers = ["scg", "qp", "gd", "rprop"]')
+     .replace("seeds = 1", "seeds = 10000"),
      "120,000 runs (networks x tasks x optimizers x seeds) exceed the limit of 100,000 runs per suite file"),
     (TRAINING.replace("tasks", "task"), "unknown key(s) task; allowed:"),
     ('kind = ["training"]\n', "kind must be \"training\" or \"control\", got ['training']"),
     ("# " + "x" * 1_000_000 + "\n", "larger than the limit of 1,000,000 bytes for a task file"),
-    (TRAINING + "[[network]]\nwidth = 3\n", "unknown key(s) width in key 'network[0]'; allowed: activation, connectivity, hidden, label"),
+    (TRAINING + "[[network]]\nwidth = 3\n",
+     "unknown key(s) width in key 'network[0]'; allowed: activation, connectivity, hidden, label"),
     (TRAINING.replace('tasks = ["sin"]\n', ""), "missing key 'tasks'"),
     (CONTROL + 'stop_on_success = "no"\n', "bad value 'no' for key 'stop_on_success': expected true or false"),
     (CONTROL + "params = 5\n", "bad value 5 for key 'params': expected a table of parameter values"),
     (CONTROL + "start = 5\n", "bad value 5 for key 'start': expected a string"),
-    (CONTROL + "[params]\nk_theta = [1]\n", "bad value [1] for key 'params.k_theta': expected a string, number or boolean"),
+    (CONTROL + "[params]\nk_theta = [1]\n",
+     "bad value [1] for key 'params.k_theta': expected a string, number or boolean"),
     (CONTROL + "[plant_params]\ndt = nan\n", "bad value nan for key 'plant_params.dt': must be finite"),
     (CONTROL.replace("max_steps = 10", "max_steps = 2.5"), "bad value 2.5 for key 'max_steps': expected an integer"),
     (CONTROL.replace("max_trials = 1", "max_trials = 0"), "bad value 0 for key 'max_trials': must be >= 1"),
@@ -324,8 +361,10 @@ def test_task_file_errors_name_the_file_and_the_key(cli, tmp_path, text, message
 @pytest.mark.parametrize("learner, table, name, value, message", [
     ("ase-ace", "params", "reset_ace_traces", '"no"',
      "bad value 'no' for parameter 'reset_ace_traces' of learner 'ase-ace': expected true or false"),
-    ("linear", "params", "bang", '"0.5"', "bad value '0.5' for parameter 'bang' of learner 'linear': expected a number"),
-    ("linear", "plant_params", "dt", '"0.01"', "bad value '0.01' for parameter 'dt' of plant 'barto': expected a number"),
+    ("linear", "params", "bang", '"0.5"',
+     "bad value '0.5' for parameter 'bang' of learner 'linear': expected a number"),
+    ("linear", "plant_params", "dt", '"0.01"',
+     "bad value '0.01' for parameter 'dt' of plant 'barto': expected a number"),
 ])
 def test_task_file_strings_are_not_parsed_as_command_line_text(cli, tmp_path, learner, table, name, value, message):
     suite = tmp_path / "s.toml"
@@ -338,7 +377,8 @@ def test_task_file_values_of_the_right_type_run(tmp_path):
     from poleharness.bench.suite import load
 
     suite = tmp_path / "s.toml"
-    suite.write_text(CONTROL + "stop_on_success = false\n[params]\nbang = true\nk_theta = -19\n[plant_params]\nfriction = \"florian\"\n")
+    suite.write_text(CONTROL + "stop_on_success = false\n[params]\nbang = true\nk_theta = -19\n"
+                     "[plant_params]\nfriction = \"florian\"\n")
     (job,) = load(suite)
     assert job.spec.stop_on_success is False and job.spec.learner_params == {"bang": True, "k_theta": -19}
     assert job.spec.plant_params == {"friction": "florian"}
@@ -347,9 +387,9 @@ def test_task_file_values_of_the_right_type_run(tmp_path):
 def test_training_suites_accept_wall_and_iteration_budgets(tmp_path):
     from dataclasses import fields
 
-    from poleharness.errors import HarnessError
     from poleharness.bench.suite import load
     from poleharness.engine.train import TrainSpec
+    from poleharness.errors import HarnessError
 
     suite = tmp_path / "s.toml"
     suite.write_text(TRAINING + "max_wall_s = 60\nmax_iterations = 100\n")

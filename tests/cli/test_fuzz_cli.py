@@ -1,4 +1,4 @@
-"""Fuzzing the command line (issue 9, item 6): every subcommand, and generated task files.
+"""Fuzzing the command line: every subcommand, and generated task files.
 
 Each case runs `poleharness.cli.app.main` in process, in a fresh working directory under a temporary
 HOME, with tiny budgets forced (every valid run is short), under a time limit. For every case:
@@ -122,7 +122,8 @@ CLI_CASES = {
                    st.tuples(options(("--seed", pick(SEEDS)), ("--runs", number(["1", "2"], INTS_BAD + ["10001"])),
                                      ("--start", pick(STARTS))),
                              assignments("--param", LEARNER_PARAMS), assignments("--plant-param", PLANT_PARAMS),
-                             st.sampled_from([[], ["--keep-going"], ["--json"]])).map(lambda t: [a for p in t for a in p])),
+                             st.sampled_from([[], ["--keep-going"], ["--json"]])
+                             ).map(lambda t: [a for p in t for a in p])),
     "trajectory": command(["trajectory"], [flag("--plant", pick(PLANTS)), flag("--learner", pick(LEARNERS)),
                                            flag("--steps", number(["1", "50", "500"], INTS_BAD + ["1000001"])),
                                            flag("--out", pick(FILE_OUTS))],
@@ -138,7 +139,8 @@ CLI_CASES = {
                                assignments("--param", OPT_PARAMS), assignments("--task-param", TASK_PARAMS),
                                st.sampled_from([[], ["--json"]])).map(lambda t: [a for p in t for a in p])),
     "check": command(["check", "derivatives"], [],
-                     st.tuples(options(("--task", pick(TASKS)), ("--hidden", number(["1", "3"], INTS_BAD + ["1000001"])),
+                     st.tuples(options(("--task", pick(TASKS)),
+                                       ("--hidden", number(["1", "3"], INTS_BAD + ["1000001"])),
                                        ("--activation", pick(ACTIVATIONS)), ("--connectivity", pick(CONNECTIVITIES)),
                                        ("--seed", pick(SEEDS))),
                                assignments("--task-param", ["patterns", "per_class", "points", "noise", "nope"]),

@@ -1,22 +1,21 @@
-"""Goal-reaching trials and per-step rewards (issue 12, item 1): outcomes goal / collapse /
-timeout, returns, and the compiled and step-by-step paths agreeing on them."""
+"""Goal-reaching trials and per-step rewards: outcomes goal / collapse / timeout, returns, and the
+compiled and step-by-step paths agreeing on them."""
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba import njit
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plant import never_goal, survival_reward
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.plants.barto import Barto, cartpole_step
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
 
 from helpers.registries import added
 
@@ -71,7 +70,11 @@ def goals(registry):
         yield r
 
 
-def run(registry, plant, learner="linear", budget=Budget(max_trials=3, max_steps=500), **kw):
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(max_trials=3, max_steps=500)
+
+
+def run(registry, plant, learner="linear", budget=RUN_BUDGET, **kw):
     doc = execute(RunSpec(plant=plant, learner=learner, budget=budget, **kw), registry, CMD)
     validate(doc)
     return doc

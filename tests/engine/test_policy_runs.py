@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
+from poleharness.plugins.plants.barto import Barto
 from poleharness.registry.manager import Entry
 from poleharness.regulator import Regulator
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
-from poleharness.plugins.plants.barto import Barto
 
 
 class Fixed(PolicySearchLearner):
@@ -74,7 +74,8 @@ def test_mlp_regulator_equals_its_network(with_fixed):
     reg = Regulator("mlp", hidden=3)
     params = np.random.default_rng(0).normal(size=reg.n_params)
     state = np.array([0.01, -0.2, 0.3, 0.1])
-    assert reg.act(params, state) == pytest.approx(float(reg.network.forward(params, state[None, :]).o[0, 0]), rel=1e-12)
+    assert reg.act(params, state) == pytest.approx(float(reg.network.forward(params, state[None, :]).o[0, 0]),
+                                                   rel=1e-12)
     plant = Barto()
     steps, collapsed = reg.trial(plant, params, np.array([math.radians(1), 0, 0, 0]), 500)
     s, expected = np.array([math.radians(1), 0, 0, 0]), 0
@@ -85,7 +86,8 @@ def test_mlp_regulator_equals_its_network(with_fixed):
             break
     assert (steps, collapsed) == (expected, plant.failed(s))
     doc = run(with_fixed, learner_params={"regulator": "mlp", "hidden": 3, "scale": 0.1}, budget=Budget(1, 300))
-    assert len(doc["trials"][0]["policy"]) == reg.n_params and doc["metrics"]["flops"] == doc["metrics"]["total_steps"] * reg.flops_per_step
+    assert len(doc["trials"][0]["policy"]) == reg.n_params
+    assert doc["metrics"]["flops"] == doc["metrics"]["total_steps"] * reg.flops_per_step
 
 
 def test_flop_budget_caps_policy_trials(with_fixed):
@@ -94,12 +96,13 @@ def test_flop_budget_caps_policy_trials(with_fixed):
     assert doc["trials"][0]["steps"] == 500
 
 
-# --- The regulator step by step (issue 8 item 4; thesis section 8.2) and trajectory ---
+# --- The regulator step by step (thesis section 8.2) and trajectory ---
 
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from poleharness.engine.run import trajectory  # noqa: E402
+
 from helpers.plant_shapes import add  # noqa: E402
 
 
@@ -124,7 +127,8 @@ def shapes():
     return add(shapes_registry(), "learners", Drawn, Fixed)
 
 
-@given(st.integers(0, 2**32), st.sampled_from([("linear", 5, 10.0), ("linear", 5, 30.0), ("mlp", 1, 1.0), ("mlp", 3, 2.0),
+@given(st.integers(0, 2**32),
+       st.sampled_from([("linear", 5, 10.0), ("linear", 5, 30.0), ("mlp", 1, 1.0), ("mlp", 3, 2.0),
                                                ("partial", 5, 10.0), ("partial", 5, 300.0)]),
        st.one_of(st.none(), st.integers(1, 20_000)), st.sampled_from(["perturbed-barto", "random"]))
 def test_compiled_regulator_trials_equal_step_by_step(shapes, seed, regulator, max_flops, start):

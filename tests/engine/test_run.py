@@ -10,19 +10,20 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.registry.manager import Entry
 from poleharness.engine.run import RunSpec, execute, setup, stepwise, trajectory
-from poleharness.results import validate
-from poleharness.regulator import linear_trial, linear_trials
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Entry
+from poleharness.regulator import linear_trial, linear_trials
+from poleharness.results import validate
 
 CMD = ["poleharness", "test"]
 
 
 def run(registry, **kw):
     budget = kw.pop("budget", Budget(max_trials=5, max_steps=1000))
-    return execute(RunSpec(plant=kw.pop("plant", "barto"), learner=kw.pop("learner", "linear"), budget=budget, **kw), registry, CMD)
+    return execute(RunSpec(plant=kw.pop("plant", "barto"), learner=kw.pop("learner", "linear"), budget=budget, **kw),
+                   registry, CMD)
 
 
 def test_linear_regulator_balances_2000_seconds_from_perturbed_barto(registry):
@@ -79,7 +80,8 @@ def test_kernel_trials_equal_step_by_step(registry, kt, ktd, kx, kxd, bang, plan
 
 @given(st.integers(1, 2_000), st.sampled_from([0.0, 10.0]))
 def test_flop_budget_is_never_exceeded(registry, max_flops, bang):
-    doc = run(registry, learner_params={"bang": bang}, budget=Budget(max_trials=50, max_steps=100_000, max_flops=max_flops))
+    doc = run(registry, learner_params={"bang": bang},
+              budget=Budget(max_trials=50, max_steps=100_000, max_flops=max_flops))
     per_step = 9 if bang else 8
     assert doc["metrics"]["flops"] <= max_flops
     assert doc["metrics"]["flops"] == per_step * doc["metrics"]["total_steps"]
@@ -100,14 +102,16 @@ def test_same_seed_same_document_apart_from_timing(registry):
 
 
 def test_random_start_draws_from_u_minus_005_to_005(registry):
-    doc = run(registry, seed=3, start="random", learner_params={"k_theta": "40"}, budget=Budget(max_trials=50, max_steps=1000))
+    doc = run(registry, seed=3, start="random", learner_params={"k_theta": "40"},
+              budget=Budget(max_trials=50, max_steps=1000))
     starts = np.array([t["start_state"] for t in doc["trials"]])
     assert starts.shape == (50, 4)
     assert np.all(np.abs(starts) < 0.05) and np.ptp(starts, axis=0).min() > 0.05
 
 
 def test_wall_budget_stops_the_run(registry):
-    doc = run(registry, learner_params={"k_theta": "40"}, budget=Budget(max_trials=10**6, max_steps=1000, max_wall_s=0.05))
+    doc = run(registry, learner_params={"k_theta": "40"},
+              budget=Budget(max_trials=10**6, max_steps=1000, max_wall_s=0.05))
     assert doc["stop_reason"] == "wall"
     assert 0 < doc["metrics"]["trials"] < 10**6
 
@@ -168,12 +172,13 @@ def test_batch_of_linear_trials_equals_one_trial_at_a_time(seed, bang):
         assert (steps[i], collapsed[i]) == one[:2]
 
 
-# --- Failures stay contained (issue 8 item 5, control side) ---
+# --- Failures stay contained (the control side) ---
 
 import json  # noqa: E402
 
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner  # noqa: E402
 from poleharness.registry.failure import PluginFailure  # noqa: E402
+
 from helpers.plant_shapes import LiveBarto, add, shapes_registry  # noqa: E402
 from helpers.plugin_factory import install_fake_plugin  # noqa: E402
 
@@ -299,7 +304,8 @@ def test_a_flop_counter_past_its_limit_is_an_error_of_the_learner(failing):
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
 def test_nan_from_a_wild_policy_is_still_a_collapse_on_every_path(failing):
     for plant in ("barto", "py-barto", "live-barto"):
-        doc = execute(RunSpec(plant, "linear", Budget(2, 100), learner_params={"b": 1e308, "k_theta": 1e308}), failing, CMD)
+        doc = execute(RunSpec(plant, "linear", Budget(2, 100), learner_params={"b": 1e308, "k_theta": 1e308}), failing,
+                      CMD)
         assert doc["stop_reason"] == "max_trials" and [t["ended"] for t in doc["trials"]] == ["collapse", "collapse"]
 
 

@@ -11,8 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from poleharness.results import read, validate
 from poleharness.engine.train import TrainSpec, prepare, train
+from poleharness.results import read, validate
+
 from helpers.paths import ROOT
 
 TASKS = ["sin", "abs", "xor", "10encoder", "simpole", "classify", "munro", "errorbars", "direct-inverse"]
@@ -33,7 +34,8 @@ def test_every_optimizer_on_every_task_stays_within_its_flop_budget(registry):
 
 def test_second_order_methods_beat_momentum_on_sin(registry):
     """The thesis's main finding (section 3.9.5), at 1e6 flops on the default network."""
-    errors = {o: train(TrainSpec("sin", o), registry, ["test"])["metrics"]["final_error"] for o in ("gdmom", "scg", "bfgslnsrch")}
+    errors = {o: train(TrainSpec("sin", o), registry, ["test"])["metrics"]["final_error"]
+              for o in ("gdmom", "scg", "bfgslnsrch")}
     assert errors["scg"] < errors["gdmom"] / 10 and errors["bfgslnsrch"] < errors["gdmom"] / 10
 
 
@@ -90,9 +92,12 @@ BAD = [
     (["train", "--task", "classify", "--optimizer", "scg", "--output", "linear"],
      "error: task 'classify' is a classification task: it needs softmax outputs, not linear"),
     (["train", "--task", "sin", "--optimizer", "scg", "--activation", "relu"], "error: unknown activation 'relu'"),
-    (["train", "--task", "sin", "--optimizer", "scg", "--hidden", "0"], "error: bad value 0 for --hidden: must be >= 1"),
-    (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=-3"], "error: bad value -3 for parameter 'patterns' of task 'simpole'"),
-    (["train", "--task", "sin", "--optimizer", "gdmom", "--param", "alpha=1.5"], "error: bad value 1.5 for parameter 'alpha' of optimizer 'gdmom': must be < 1.0"),
+    (["train", "--task", "sin", "--optimizer", "scg", "--hidden", "0"],
+     "error: bad value 0 for --hidden: must be >= 1"),
+    (["train", "--task", "simpole", "--optimizer", "scg", "--task-param", "patterns=-3"],
+     "error: bad value -3 for parameter 'patterns' of task 'simpole'"),
+    (["train", "--task", "sin", "--optimizer", "gdmom", "--param", "alpha=1.5"],
+     "error: bad value 1.5 for parameter 'alpha' of optimizer 'gdmom': must be < 1.0"),
     (["train", "--task", "sin", "--optimizer", "scg", "--max-flops", "-1"], "error: --max-flops must be positive"),
     (["bench", "nowhere"], "error: no such task file or folder: nowhere"),
 ]
@@ -109,7 +114,8 @@ def test_check_derivatives(cli):
     r = cli("check", "derivatives", "--task", "simpole", "--activation", "logsig", "--connectivity", "full", "--json")
     info = r.json()
     assert info["network"] == "5-5-4 logsig full"
-    assert info["gradient_relative_error"] < 1e-5 and info["hvp_relative_error"] < 1e-5 and info["hessian_asymmetry"] < 1e-12
+    assert info["gradient_relative_error"] < 1e-5 and info["hvp_relative_error"] < 1e-5
+    assert info["hessian_asymmetry"] < 1e-12
     assert "gradient" in cli("check", "derivatives").out
 
 
@@ -133,21 +139,23 @@ def test_bench_is_resumable_and_summarises(cli, tmp_path):
     first = cli("bench", str(suite), "--out", str(out), "--jobs", "1", "--json").json()
     assert (first["jobs"], first["ran"], first["reused"]) == (8, 8, 0)
     rows = list(csv.DictReader((out / "summary.csv").open()))
-    assert len(rows) == 8 and {r["optimizer"] for r in rows} == {"scg", "gdmom0.5"} and {r["variant"] for r in rows} == {"small"}
+    assert len(rows) == 8 and {r["optimizer"] for r in rows} == {"scg", "gdmom0.5"}
+    assert {r["variant"] for r in rows} == {"small"}
     assert all(float(r["flops"]) <= 3e4 for r in rows)
     again = cli("bench", str(suite), "--out", str(out), "--seeds", "3", "--json").json()
     assert (again["jobs"], again["ran"], again["reused"]) == (12, 4, 8)
     rows = list(csv.DictReader((out / "summary.csv").open()))
     figures = cli("report", str(out), "--out", str(tmp_path / "fig"), "--json").json()
     names = sorted(p.split("/")[-1] for p in figures)
-    assert names == ["error-sin-1-2-1_tanh_layered-3e+04.png", "error-xor-2-2-1_tanh_layered-3e+04.png", "flops-cpu.png",
-                     "gallery.html", "gallery.md", "medians.md"]
+    assert names == ["error-sin-1-2-1_tanh_layered-3e+04.png", "error-xor-2-2-1_tanh_layered-3e+04.png",
+                     "flops-cpu.png", "gallery.html", "gallery.md", "medians.md"]
     assert all((tmp_path / "fig" / n).stat().st_size > 10_000 for n in names if n.endswith(".png"))
     table = (tmp_path / "fig" / "medians.md").read_text().splitlines()
     assert len(table) == 2 + 4 and all(line.endswith("|") for line in table)
     sin_scg = [r for r in rows if r["task"] == "sin" and r["optimizer"] == "scg"]
     expected = float(np.median([float(r["final_error"]) for r in sin_scg]))
-    assert any(line.startswith("| sin | 1-2-1 tanh layered | 3e+04 | scg | 3 |") and f"{expected:.3g}" in line for line in table)
+    assert any(line.startswith("| sin | 1-2-1 tanh layered | 3e+04 | scg | 3 |") and f"{expected:.3g}" in line
+               for line in table)
 
 
 @pytest.mark.parametrize(
@@ -157,8 +165,10 @@ def test_bench_is_resumable_and_summarises(cli, tmp_path):
         ("kind = 'training'\ntasks = ['sin']\noptimizers = ['scg']\ncolour = 1", "unknown key(s) colour"),
         ("kind = 'other'\ntasks = ['sin']", "kind must be \"training\" or \"control\""),
         ("kind = 'control'\ntasks = ['sin']", "unknown key(s) tasks"),
-        ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nmax_steps = 0", "bad value 0 for key 'max_steps': must be >= 1"),
-        ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\n[params]\nk_x = 'a'", "bad value 'a' for parameter 'k_x'"),
+        ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\nmax_steps = 0",
+         "bad value 0 for key 'max_steps': must be >= 1"),
+        ("kind = 'control'\nplant = 'barto'\nlearner = 'linear'\n[params]\nk_x = 'a'",
+         "bad value 'a' for parameter 'k_x'"),
         ("kind = = 'training'", "not valid TOML"),
         ("kind = 'training'\ntasks = ['sin']\noptimizers = ['nope']", "unknown optimizer 'nope'"),
     ],
@@ -214,7 +224,7 @@ def test_shipped_control_task_files_expand(registry):
     assert len(fig68) == 10  # the default and the thesis preset are different runs
 
 
-# --- budgets the harness enforces, and failures that stay inside the plugin (issue 8, items 5-6) ---
+# --- budgets the harness enforces, and failures that stay inside the plugin ---
 
 MISBEHAVING = """
 import numpy as np
@@ -304,8 +314,9 @@ def test_self_charging_optimizer_cannot_overspend(cli, misbehaving):
                             "distribution": "misbehaving-optimizers", "version": "0.1", "type": "AttributeError",
                             "message": doc["error"]["message"]}
     assert "spent" in doc["error"]["message"]
-    assert r.err.startswith("error: seed 0: optimizer 'self-charging' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
-                            "raised AttributeError:") and r.err.count("\n") == 1
+    assert r.err.startswith("error: seed 0: optimizer 'self-charging' "
+                            "(plugin 'misbehaving', misbehaving-optimizers 0.1) raised AttributeError:")
+    assert r.err.count("\n") == 1
     (path,) = misbehaving.glob("xor-self-charging-seed0-*.json")
     assert read(path) == doc
 
@@ -344,13 +355,15 @@ def test_raising_optimizer_fails_alone_and_the_other_seeds_run(cli, misbehaving)
     assert r.err == ("error: seed 3: optimizer 'raising' (plugin 'misbehaving', misbehaving-optimizers 0.1) "
                      "raised ValueError: boom at iteration 3 (--debug shows the traceback)\n")
     summary = r.json()
-    assert summary["errors"] == 1 and [run["stop_reason"] for run in summary["runs"]] == ["converged", "error", "converged"]
+    assert summary["errors"] == 1 and [run["stop_reason"] for run in summary["runs"]] == ["converged", "error",
+                                                                                          "converged"]
     fine = sorted(run["final_error"] for run in summary["runs"] if run["stop_reason"] != "error")
     assert summary["median_final_error"] == float(np.median(fine))
     docs = {d["seed"]: d for d in map(read, misbehaving.glob("xor-raising-seed*.json"))}
     assert sorted(docs) == [2, 3, 4]
     failed = docs[3]
-    assert failed["error"]["message"] == "boom\nat iteration 3" and failed["iterations"] == 2 and len(failed["curve"]) == 3
+    assert failed["error"]["message"] == "boom\nat iteration 3"
+    assert failed["iterations"] == 2 and len(failed["curve"]) == 3
     assert failed["metrics"]["flops"] == failed["curve"][-1]["flops"] > 0
     assert failed["metrics"]["final_error"] == failed["curve"][-1]["training_error"]
     assert all("error" not in docs[s] and docs[s]["iterations"] == 3 for s in (2, 4))
@@ -374,7 +387,8 @@ def test_budgets_not_given_leave_the_run_id_unchanged(registry):
     base = TrainSpec("xor", "scg", max_flops=2e4)
     doc = train(base, registry, ["test"])
     limited = train(TrainSpec("xor", "scg", max_flops=2e4, max_iterations=10**6, max_wall_s=1e6), registry, ["test"])
-    assert doc["budget"] == {"max_flops": 2e4} and limited["budget"] == {"max_flops": 2e4, "max_iterations": 10**6, "max_wall_s": 1e6}
+    assert doc["budget"] == {"max_flops": 2e4} and limited["budget"] == {"max_flops": 2e4, "max_iterations": 10**6,
+                                                                         "max_wall_s": 1e6}
     assert limited["run_id"] != doc["run_id"] and limited["metrics"]["final_error"] == doc["metrics"]["final_error"]
     assert doc["run_id"] == train(base, registry, ["again"])["run_id"]
 
@@ -384,7 +398,6 @@ def test_reference_results_are_reproduced(registry):
     included: to the last bit in the floating-point environment they were computed in, to 1e-9
     elsewhere (numpy's tanh differs in the last bits between AVX2 and AVX-512; these two runs are
     not chaotic, so the difference stays there)."""
-    from pathlib import Path
 
     from helpers.pinning import shipped_numerics
 
@@ -444,8 +457,10 @@ def test_an_optimizer_writing_the_private_total_ends_in_an_error_and_cannot_rais
     _add(own_registry, "optimizers", slot_writer)
     doc = train(TrainSpec("xor", "slot-writer", max_flops=1e5), own_registry, ["test"])
     assert doc["stop_reason"] == "error" and doc["error"]["type"] == "BudgetViolation"
-    assert doc["error"]["message"].startswith("the flop total 10000") and "exceeds the budget of 100000" in doc["error"]["message"]
-    assert (doc["error"]["plugin"], doc["error"]["distribution"], doc["error"]["version"]) == ("test-plugin", "test-dist", "9.9")
+    assert doc["error"]["message"].startswith("the flop total 10000")
+    assert "exceeds the budget of 100000" in doc["error"]["message"]
+    assert (doc["error"]["plugin"], doc["error"]["distribution"], doc["error"]["version"]) == ("test-plugin",
+                                                                                               "test-dist", "9.9")
     assert doc["metrics"]["flops"] == doc["curve"][0]["flops"] < 1e5
     validate(doc)
 
@@ -485,7 +500,8 @@ def test_budgets_hold_for_any_budget_and_optimizer(own_registry, data):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(poleharness.optimizer, "CURVE_POINTS", points)
         mp.setattr(poleharness.optimizer, "STALL_ITERATIONS", 500)
-        doc = train(TrainSpec("xor", optimizer, max_flops=float(max_flops), max_iterations=max_iterations), own_registry, ["test"])
+        doc = train(TrainSpec("xor", optimizer, max_flops=float(max_flops), max_iterations=max_iterations),
+                    own_registry, ["test"])
     validate(doc)
     assert doc["metrics"]["flops"] <= doc["budget"]["max_flops"] == max_flops
     assert len(doc["curve"]) <= points
@@ -494,7 +510,8 @@ def test_budgets_hold_for_any_budget_and_optimizer(own_registry, data):
     flops = [c["flops"] for c in doc["curve"]]
     assert flops == sorted(flops) and all(f <= doc["metrics"]["flops"] for f in flops)
     assert [c["iteration"] for c in doc["curve"][-1:]] == ([doc["iterations"]] if flops else [])
-    assert (doc["stop_reason"] == "error") == (optimizer == "slot-writer" or (optimizer == "idle" and max_iterations is None))
+    unbounded = optimizer == "slot-writer" or (optimizer == "idle" and max_iterations is None)
+    assert (doc["stop_reason"] == "error") == unbounded
 
 
 def test_debug_shows_the_traceback_of_a_training_runs_failure(cli, misbehaving):

@@ -1,4 +1,4 @@
-"""Every simulated plant as a Gymnasium environment (poleharness.gym.env, issue 14 item 7).
+"""Every simulated plant as a Gymnasium environment (poleharness.gym.env).
 
 The registered ids follow the registry: both variants of every SimulatedPlant, so a plant added
 by a plugin (the `rig`, `lqr` ...) appears without a change here. check_env runs with Gymnasium's

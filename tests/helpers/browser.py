@@ -15,7 +15,7 @@ CHROMEDRIVER = os.environ.get("POLEHARNESS_CHROMEDRIVER") or shutil.which("chrom
 
 
 @contextmanager
-def headless_chromium(width: int = 1280, height: int = 2000) -> Iterator["object"]:
+def headless_chromium(width: int = 1280, height: int = 2000) -> Iterator[object]:
     """A Selenium WebDriver on headless Chromium; fails (never skips) when the browser is missing."""
     for path, package in ((CHROMIUM, "chromium"), (CHROMEDRIVER, "chromium-driver")):
         assert os.access(path, os.X_OK), f"{path} is missing: apt-get install {package} (.ci/run does)"

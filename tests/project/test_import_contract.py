@@ -9,8 +9,8 @@ import subprocess
 import sys
 import tomllib
 from pathlib import Path
-from helpers.paths import ROOT
 
+from helpers.paths import ROOT
 
 HARNESS = ROOT / "harness"
 CONTRACTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["importlinter"]["contracts"]

@@ -1,4 +1,4 @@
-"""The installed package: what the wheel holds, and what running it writes (issue 8 item 9, issue 9 item 5).
+"""The installed package: what the wheel holds, and what running it writes.
 
 The wheel is built offline from a copy of the repository and installed, not editable, into a
 fresh virtual environment that finds its dependencies in the project's own environment (through
@@ -30,6 +30,7 @@ from pathlib import Path
 import pytest
 
 from poleharness import cache
+
 from helpers.paths import ROOT
 
 REPO = ROOT
@@ -207,7 +208,8 @@ def test_wheel_installs_only_under_the_distributions_name(installed: Installed) 
     names = zipfile.ZipFile(installed.wheel).namelist()
     version = installed.wheel.name.split("-")[1]
     assert {n.split("/")[0] for n in names} == {"poleharness", f"poleharness-{version}.dist-info"}
-    assert {"poleharness/cli/app.py", "poleharness/plugins/plants/barto.py", "poleharness/plugins/learners/predictor.py"} <= set(names)
+    assert {"poleharness/cli/app.py", "poleharness/plugins/plants/barto.py",
+            "poleharness/plugins/learners/predictor.py"} <= set(names)
     assert [n for n in names if n.startswith("poleharness/schemas/") and n.endswith(".json")]
     assert not [n for n in names if "__pycache__" in n or n.endswith((".pyc", ".nbi", ".nbc"))]
 
@@ -244,7 +246,8 @@ def test_installation_is_unchanged(installed: Installed) -> None:
     assert installed.after == installed.before
     site = installed.site.relative_to(installed.venv)
     version = installed.wheel.name.split("-")[1]
-    assert {f"{site}/poleharness/__init__.py", f"{site}/poleharness-{version}.dist-info/RECORD"} <= set(installed.before)
+    assert {f"{site}/poleharness/__init__.py",
+            f"{site}/poleharness-{version}.dist-info/RECORD"} <= set(installed.before)
     assert not [k for k in installed.after if k.endswith((".nbi", ".nbc"))]
 
 
@@ -282,6 +285,7 @@ def test_unusable_cache_folder_falls_back_to_a_temporary_one(tmp_path: Path) -> 
     done = _run([sys.executable, "-c", code], env=env, cwd=tmp_path)
     fallback = Path(done.stdout.strip())
     lines = done.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith(f"poleharness: cannot use the cache folder {tmp_path / 'file' / 'cache'} (")
+    assert len(lines) == 1
+    assert lines[0].startswith(f"poleharness: cannot use the cache folder {tmp_path / 'file' / 'cache'} (")
     assert fallback.name == "numba" and str(fallback.parent) in lines[0]
     assert not fallback.parent.exists()  # removed at exit

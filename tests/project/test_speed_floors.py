@@ -1,8 +1,8 @@
-"""Speed floors in the default run (issue 21, item 5): for each compiled kernel family, one cheap
-case of tests/benchmarks/kernel_ratios.py (the kernel's rate over its reference loop's, measured
-in this process) must keep at least half its stored baseline ratio (tests/benchmarks/baseline.json),
-the best of 5 rounds, measured once more before it fails. Generous on purpose: a kernel that
-loses several times its speed fails here at once; scripts/check-speed judges every case closely."""
+"""Speed floors in the default run: for each compiled kernel family, one cheap case of
+tests/benchmarks/kernel_ratios.py (the kernel's rate over its reference loop's, measured in this
+process) must keep at least half its stored baseline ratio (tests/benchmarks/baseline.json), the
+best of 5 rounds, measured once more before it fails. Generous on purpose: a kernel that loses
+several times its speed fails here at once; scripts/check-speed judges every case closely."""
 
 from __future__ import annotations
 

@@ -20,6 +20,7 @@ import sysconfig
 from pathlib import Path
 
 import pytest
+
 from helpers.paths import TESTS
 
 EXAMPLE = TESTS / "example_plugin"
@@ -89,7 +90,8 @@ def ice_venv(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     venv = root / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", venv], root)
     python = venv / "bin" / "python"
-    purelib = Path(_run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], root).stdout.strip())
+    where = _run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], root)
+    purelib = Path(where.stdout.strip())
 
     # The project's environment, .pth files included (the editable poleharness is a .pth finder).
     ours = dict.fromkeys(site.getsitepackages() + [sysconfig.get_paths()[k] for k in ("purelib", "platlib")])
@@ -126,7 +128,8 @@ def test_every_entry_is_listed_with_its_distribution(ice_venv: tuple[Path, Path]
     ours = {(e["kind"], e["name"]): e for e in listed if e["distribution"] == DIST}
     assert set(ours) == ENTRIES
     assert {(e["plugin"], e["version"]) for e in ours.values()} == {("ice", VERSION)}
-    assert ours[("plants", "ice")]["description"] == "Cart-pole on ice: the frictionless cart-pole (eqs B.23-B.24 without friction)"
+    ice = ours[("plants", "ice")]
+    assert ice["description"] == "Cart-pole on ice: the frictionless cart-pole (eqs B.23-B.24 without friction)"
     assert any(e["name"] == "barto" and e["distribution"] == "poleharness" for e in listed)
 
 

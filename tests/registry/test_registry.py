@@ -11,11 +11,12 @@ import sys
 import pytest
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.train import TrainSpec, train
 from poleharness.errors import HarnessError
 from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
-from poleharness.engine.train import TrainSpec, train
+
 from helpers.plugin_factory import install_fake_plugin
 
 TOY = """
@@ -78,7 +79,8 @@ def test_builtins_register_through_entry_points(registry):
 
 
 def test_core_imports_no_plugin_module():
-    code = "import sys, poleharness.cli.app, poleharness.engine.run; print([m for m in sys.modules if m.startswith('poleharness.plugins')])"
+    code = ("import sys, poleharness.cli.app, poleharness.engine.run; "
+            "print([m for m in sys.modules if m.startswith('poleharness.plugins')])")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -242,12 +244,15 @@ MALFORMED_ENTRIES = [
      "is a simulated plant without a 'dt' parameter (its time step, s)"),
     ("plants", _plant_source("starts = {}"), "has no start states ('starts': names -> poleharness.plant.Start)"),
     ("plants", _plant_source("default_start = 'upside-down'"),
-     "has no default start: default_start 'upside-down' is not one of its starts (barto, perturbed-barto, geva, random)"),
+     "has no default start: default_start 'upside-down' is not one of its starts "
+     "(barto, perturbed-barto, geva, random)"),
     ("plants", _plant_source("state_names = ()"), "has no 'state_names' tuple of distinct names (got ())"),
-    ("plants", _plant_source("state_names = ('theta', 'theta')"), "has no 'state_names' tuple of distinct names (got ('theta', 'theta'))"),
+    ("plants", _plant_source("state_names = ('theta', 'theta')"),
+     "has no 'state_names' tuple of distinct names (got ('theta', 'theta'))"),
     ("plants", _plant_source("state_names = ('theta', 'x')"),
      "has starts of another length than its 2 state_names: 'barto', 'perturbed-barto', 'geva'"),
-    ("plants", _plant_source("bounds = np.zeros((3, 2))"), "has bounds of shape (3, 2), not (4, 2) for its state_names"),
+    ("plants", _plant_source("bounds = np.zeros((3, 2))"),
+     "has bounds of shape (3, 2), not (4, 2) for its state_names"),
     ("plants", _plant_source("starts = {'here': Start('there', 'misnamed', (0.0,) * 4)}"),
      "has starts that are not a poleharness.plant.Start of their own name: 'here'"),
     ("plants", _plant_source("parameters = Barto.parameters + ('gain',)"),
@@ -277,7 +282,8 @@ def test_an_entry_the_guide_rejects_is_skipped_with_one_line_naming_plugin_and_e
     registry = Registry.load(strict=False, warn=warnings.append)
     assert warnings == [f"plugin 'odd' (odd-dist 0.3) registered a malformed {kind[:-1]} 'odd': {reason} — skipped"]
     assert "odd" not in registry.names(kind)
-    with pytest.raises(HarnessError, match=f"^plugin 'odd' \\(odd-dist 0.3\\) registered a malformed {kind[:-1]} 'odd': "):
+    with pytest.raises(HarnessError,
+                       match=f"^plugin 'odd' \\(odd-dist 0.3\\) registered a malformed {kind[:-1]} 'odd': "):
         Registry.load(strict=True)
     shown = cli("plugins", "--json")
     assert shown.code == 0
@@ -350,7 +356,8 @@ def test_a_conflict_stops_only_what_uses_the_name(impostor, cli, tmp_path):
     warnings: list[str] = []
     registry = Registry.load(strict=False, warn=warnings.append)
     assert warnings == ["plant 'barto' is registered by 2 plugins: 'barto' (poleharness " + _version()
-                        + "), 'impostor' (impostor-dist 1.0); using it is an error until one is disabled (--disable-plugin NAME)"]
+                        + "), 'impostor' (impostor-dist 1.0); using it is an error until one is disabled "
+                        "(--disable-plugin NAME)"]
     assert [e.plugin.name for e in registry.providers("plants", "barto")] == ["barto", "impostor"]
     with pytest.raises(HarnessError, match="plant 'barto' is registered by 2 plugins: "):
         Registry.load(strict=True)
@@ -418,8 +425,10 @@ def test_bench_workers_load_without_the_disabled_plugins(impostor, cli, tmp_path
     """Spawned workers load their own registry: without the parent's disabled names the impostor's
     `barto` would conflict there and every job would fail."""
     suite = tmp_path / "suite.toml"
-    suite.write_text('kind = "control"\nplant = "barto"\nlearner = "linear"\nseeds = 2\nmax_trials = 1\nmax_steps = 5\n')
-    r = cli("--disable-plugin", "impostor", "bench", str(suite), "--out", str(tmp_path / "out"), "--jobs", "2", "--json")
+    suite.write_text('kind = "control"\nplant = "barto"\nlearner = "linear"\nseeds = 2\n'
+                     'max_trials = 1\nmax_steps = 5\n')
+    r = cli("--disable-plugin", "impostor", "bench", str(suite), "--out", str(tmp_path / "out"), "--jobs", "2",
+            "--json")
     assert r.code == 0, r.err
     assert r.json()["ran"] == 2
 
@@ -467,7 +476,8 @@ def test_a_plugin_entry_names_its_own_distribution_and_the_run_id_ignores_versio
         documents.append(execute(RunSpec("toy", "linear", Budget(1, 20)), Registry.load(strict=True), []))
         monkeypatch.undo()
     assert [d["provenance"]["plant"] for d in documents] == [
-        {"kind": "plants", "name": "toy", "plugin": "toy", "distribution": "toy-dist", "version": v} for v in ("3.1", "3.2")]
+        {"kind": "plants", "name": "toy", "plugin": "toy", "distribution": "toy-dist", "version": v}
+        for v in ("3.1", "3.2")]
     assert documents[0]["run_id"] == documents[1]["run_id"]
 
 
@@ -491,7 +501,8 @@ def test_a_resolve_entry_hook_that_raises_is_one_line_naming_its_plugin():
         raise ValueError("no such thing")
 
     registry.resolvers.insert(0, (broken, info))
-    with pytest.raises(HarnessError, match=r"plugin 'oops' \(oops-dist .*\) failed to resolve plant 'gym:X': ValueError: no such thing"):
+    with pytest.raises(HarnessError, match=r"plugin 'oops' \(oops-dist .*\) failed to resolve plant 'gym:X': "
+                                           r"ValueError: no such thing"):
         registry.entry("plants", "gym:X")
     registry.resolvers[0] = (lambda kind, name: None, info)
     with pytest.raises(HarnessError, match="unknown plant 'nothing-here'"):

@@ -1,8 +1,8 @@
 """The CI recipe run locally: scripts/ci-gate (what .github/workflows/leaderboard.yml runs) on the
 CI suite tasks/ci. The main branch's results are benched once; the unchanged code passes, and each
-of three degraded pull requests (issue 21 item 4: ase-ace's alpha 0.01 or gamma 0.5, linear's
-k_theta -5, each given as the learner's parameter, which `compare --ignore-params` judges as a
-changed default) fails, naming its cell and only its cell."""
+of three degraded pull requests (ase-ace's alpha 0.01 or gamma 0.5, linear's k_theta -5, each given
+as the learner's parameter, which `compare --ignore-params` judges as a changed default) fails,
+naming its cell and only its cell."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.results import read_summary
 from poleharness.bench.suite import discover, load
+from poleharness.results import read_summary
+
 from helpers.paths import ROOT
 
 SUITE = ROOT / "tasks" / "ci"

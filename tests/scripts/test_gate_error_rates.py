@@ -7,7 +7,7 @@ import json
 import shutil
 import subprocess
 import sys
-from pathlib import Path
+
 from helpers.paths import ROOT
 
 SHIPPED = ROOT / "results" / "gate"
@@ -20,7 +20,7 @@ def test_the_shipped_error_rates_are_regenerated_from_the_shipped_pool(tmp_path)
     assert (tmp_path / "error-rates.json").read_text() == (SHIPPED / "error-rates.json").read_text()
     assert (tmp_path / "doc.md").read_text() == (ROOT / "docs" / "gate-error-rates.md").read_text()
     rates = json.loads((SHIPPED / "error-rates.json").read_text())
-    assert rates["results"]["none"]["suite_failing"]["rate"] <= 0.05  # the target false-alarm rate
+    assert rates["results"]["none"]["suite_failing"]["rate"] <= 0.05  # the gate's target false-alarm rate: 5%
     assert {c: v["seeds"] for c, v in rates["cells"].items()} == {"ase-ace": 16, "linear": 16}  # as tasks/ci runs
 
 
@@ -29,4 +29,5 @@ def test_the_readme_quotes_the_shipped_rates():
     rates = json.loads((SHIPPED / "error-rates.json").read_text())["results"]
     for key, cell in [("none", "ase-ace"), ("doubled", "ase-ace")]:
         interval = rates[key]["cells"][cell]["failing"]
-        assert f"{100 * interval['rate']:.1f}% [{100 * interval['wilson95'][0]:.1f}, {100 * interval['wilson95'][1]:.1f}]" in readme
+        low, high = interval["wilson95"]
+        assert f"{100 * interval['rate']:.1f}% [{100 * low:.1f}, {100 * high:.1f}]" in readme

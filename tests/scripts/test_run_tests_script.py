@@ -6,8 +6,8 @@ from __future__ import annotations
 import shutil
 import subprocess
 from pathlib import Path
-from helpers.paths import ROOT
 
+from helpers.paths import ROOT
 
 
 def _ensure_browser(tmp_path: Path, uid: int) -> subprocess.CompletedProcess:

@@ -1,6 +1,6 @@
-"""scripts/check-speed (issue 21, item 5): it fails on a kernel that got slower and names it, passes
-on the baseline's own ratios, and exits 2 on bad usage or a missing baseline. Measurements are
-faked except where a real one is the point (a deliberately slowed plant step, really measured)."""
+"""scripts/check-speed: it fails on a kernel that got slower and names it, passes on the baseline's
+own ratios, and exits 2 on bad usage or a missing baseline. Measurements are faked except where a
+real one is the point (a deliberately slowed plant step, really measured)."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import io
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 from numba import njit
 
-from benchmarks import kernel_ratios
 from poleharness.plugins.plants.barto import Barto, cartpole_step
+
+from benchmarks import kernel_ratios
 from helpers.paths import ROOT
 
 SCRIPT = ROOT / "scripts" / "check-speed"

@@ -51,10 +51,11 @@ def test_boxes_enumerate_all_regions():
     """Each region centre of every decoder maps to a distinct box."""
     for decoder in (RIG750, BARTO162):
         centres = []
-        for edges, lo, hi in zip(decoder.edges, decoder.low, decoder.high):
+        for edges, lo, hi in zip(decoder.edges, decoder.low, decoder.high, strict=True):
             bounds = [max(lo, edges[0] - 1.0)] + list(edges) + [min(hi, edges[-1] + 1.0)]
-            centres.append([(a + b) / 2 for a, b in zip(bounds, bounds[1:])])
-        boxes = {decoder.box((a, b, c, d)) for a in centres[0] for b in centres[1] for c in centres[2] for d in centres[3]}
+            centres.append([(a + b) / 2 for a, b in zip(bounds, bounds[1:], strict=False)])
+        boxes = {decoder.box((a, b, c, d))
+                 for a in centres[0] for b in centres[1] for c in centres[2] for d in centres[3]}
         assert boxes == set(range(decoder.n_boxes))
 
 
@@ -71,7 +72,8 @@ def test_table_units_are_degrees_and_metres():
 @pytest.mark.parametrize(
     "table, message",
     [
-        ({"theta_deg": [1, 0], "theta_dot_deg": [0], "x_m": [0], "x_dot_m": [0]}, "theta_deg edges must be finite and strictly increasing"),
+        ({"theta_deg": [1, 0], "theta_dot_deg": [0], "x_m": [0], "x_dot_m": [0]},
+         "theta_deg edges must be finite and strictly increasing"),
         ({"theta_deg": [0, 0], "theta_dot_deg": [0], "x_m": [0], "x_dot_m": [0]}, "strictly increasing"),
         ({"theta_deg": [0], "theta_dot_deg": [0], "x_m": [0]}, "missing: x_dot_m"),
         ({"theta_deg": [0], "theta_dot_deg": [0], "x_m": [0], "x_dot_m": [0], "y": [1]}, "unknown: y"),
@@ -104,9 +106,9 @@ theta_dot_deg = [-50, 50]
 x_m = [0]
 x_dot_m = [0]
 """)
-    from poleharness.registry.manager import Registry
-    from poleharness.engine.run import setup
     from poleharness.bench.suite import load
+    from poleharness.engine.run import setup
+    from poleharness.registry.manager import Registry
 
     (job,) = load(suite)
     registry = Registry.load(strict=True)

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.nn.network import Network
-from poleharness.registry.manager import Entry, Registry
-from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import anderson_ac
 from poleharness.plugins.learners.anderson_ac import AndersonAC, BartoAnderson
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Entry, Registry
+from poleharness.results import validate
 
 CMD = ["poleharness", "test"]
 
@@ -143,7 +143,8 @@ def test_flops_per_step_closed_form():
     derivative = h * (i + 5)
     assert AndersonAC(Barto(), np.random.default_rng(0), FlopCounter()).flops_per_step == (
         2 * 2 * i + 3 * forward + 4 + 1 + 3 + 2 * derivative + 3 * n + 2 + 3 * n + 2 * n + 2)
-    traced = AndersonAC(Barto(), np.random.default_rng(0), FlopCounter(), **{"lambda": 0.5, "hidden_update": "gradient"})
+    traced = AndersonAC(Barto(), np.random.default_rng(0), FlopCounter(),
+                        **{"lambda": 0.5, "hidden_update": "gradient"})
     assert traced.flops_per_step == 2 * 2 * i + 3 * forward + 4 + 1 + 3 + 2 * (derivative - h) + 2 * n + 8 * n + 4
 
 

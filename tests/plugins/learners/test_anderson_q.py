@@ -11,14 +11,13 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.nn import backprop
 from poleharness.nn.network import Network
-from poleharness.registry.manager import Entry, Registry
-from poleharness.engine.run import RunSpec, execute
-from poleharness.plugins.learners import anderson_q
 from poleharness.plugins.learners.anderson_q import AndersonQ
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Entry, Registry
 
 CMD = ["poleharness", "test"]
 SCALE = np.array([math.radians(12), math.radians(115), 2.4, 1.5])

@@ -11,17 +11,18 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from helpers.ase_ace_doubles import Recorded, Stepped
-from helpers.registries import registry_with
 from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
-from poleharness.errors import HarnessError
-from poleharness.registry.manager import Registry
-from poleharness.results import validate
 from poleharness.engine.run import RunSpec, execute
+from poleharness.errors import HarnessError
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import AseAce
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
+from poleharness.results import validate
+
+from helpers.ase_ace_doubles import Recorded, Stepped
+from helpers.registries import registry_with
 
 CMD = ["poleharness", "test"]
 #: A bounded decoder narrower than the plant's bounds: |theta| < 6 deg, |x| < 1 m.
@@ -36,7 +37,11 @@ def reg() -> Registry:
     return registry
 
 
-def run(reg, learner="ase-ace", budget=Budget(max_trials=5, max_steps=1000), **kw):
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(max_trials=5, max_steps=1000)
+
+
+def run(reg, learner="ase-ace", budget=RUN_BUDGET, **kw):
     return execute(RunSpec(plant="barto", learner=learner, budget=budget, **kw), reg, CMD)
 
 
@@ -183,7 +188,8 @@ def test_traces_stay_within_their_analytic_bounds(reg, seed, delta, lam, reset_a
 @pytest.mark.parametrize("params, message", [
     ({"delta": "1.5"}, "bad value 1.5 for parameter 'delta' of learner 'ase-ace': must be < 1.0"),
     ({"noise": "-1"}, "bad value -1.0 for parameter 'noise' of learner 'ase-ace': must be >= 0.0"),
-    ({"initial_weights": "ones"}, "parameter 'initial_weights' of learner 'ase-ace': must be one of zeros, random, prefill"),
+    ({"initial_weights": "ones"},
+     "parameter 'initial_weights' of learner 'ase-ace': must be one of zeros, random, prefill"),
     ({"lambda": "x"}, "bad value 'x' for parameter 'lambda' of learner 'ase-ace': expected a number"),
     ({"alpha": "0"}, "parameter 'alpha' of learner 'ase-ace': must be > 0.0"),
     ({"reset_ace_traces": "maybe"}, "parameter 'reset_ace_traces' of learner 'ase-ace': expected true or false"),

@@ -1,7 +1,8 @@
-"""The cheaper `bayesopt` (issue 10, item 8): its own L-BFGS-B loop gives scipy's iterates bit for
-bit, the distances by coordinates and the in-place screening kernel give the same bits as before,
-`refit_every = 1` is the algorithm as it was before (the trials and flops of the code at d4cbf8d),
-and the default `refit_every` gives its own pinned trials and flops.
+"""The cheaper `bayesopt` equals the one before it: its own L-BFGS-B loop gives scipy's iterates bit
+for bit, the distances by coordinates and the in-place screening kernel give the same bits as before,
+`refit_every = 1` is the algorithm as it was before (the trials and flops of the code before
+`refit_every` and its own L-BFGS-B loop), and the default `refit_every` gives its own pinned trials
+and flops.
 
 The pinned trials were computed on the development machine (OpenBLAS picks its kernels by CPU, so
 another CPU may round differently and, the search being chaotic, run other trials)."""
@@ -17,19 +18,29 @@ from scipy.special import ndtr
 
 from poleharness.budget import Budget, FlopCounter
 from poleharness.engine.run import RunSpec, execute
-from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.learners.bayesopt import (
-    HYPER_BOUNDS, HYPER_HIGH, HYPER_LOW, HYPER_START, REFIT_EVERY, SQRT5, BayesOpt, GaussianProcess, distances,
-    lbfgsb, posterior_flops,
+    HYPER_BOUNDS,
+    HYPER_HIGH,
+    HYPER_LOW,
+    HYPER_START,
+    REFIT_EVERY,
+    SQRT5,
+    BayesOpt,
+    GaussianProcess,
+    distances,
+    lbfgsb,
+    posterior_flops,
 )
+from poleharness.plugins.plants.barto import Barto
+
 from helpers.pinning import pinned_numerics
 
 CMD = ["poleharness", "test"]
-#: Seed 3, 30 trials, at d4cbf8d (before `refit_every` and `lbfgsb`): each trial's steps, the flops.
+#: Seed 3, 30 trials, by the code before `refit_every` and `lbfgsb`: each trial's steps, the flops.
 OLD_STEPS = [33, 27, 32, 29, 26, 33, 33, 5, 16, 21, 8, 12, 29, 44, 20, 18, 31, 39, 32, 18, 29, 56, 32, 67, 32, 12,
              28, 49, 24, 81]
 OLD_FLOPS = 52_208_530
-#: Seed 3, 40 trials with max_points = 12, at d4cbf8d.
+#: Seed 3, 40 trials with max_points = 12, by the same code.
 OLD_SMALL_STEPS = [33, 27, 32, 29, 26, 33, 33, 5, 16, 21, 8, 12, 29, 16, 17, 29, 26, 22, 29, 48, 10, 26, 11, 25, 25,
                    10, 29, 18, 9, 39, 18, 12, 37, 29, 46, 78, 31, 44, 35, 56]
 OLD_SMALL_FLOPS = 30_491_982
@@ -56,16 +67,24 @@ def scipy_lbfgsb(fun, x0, bounds, max_evals):
     return result.x, result.fun
 
 
+def recording(seen: list, fun):
+    """`fun`, appending a copy of each point it is evaluated at to `seen`."""
+
+    def evaluate(t):
+        seen.append(t.copy())
+        return fun(t)
+
+    return evaluate
+
+
 @pytest.mark.parametrize("max_evals", [1, 3, 15, 50, 1000])
 def test_the_own_lbfgsb_loop_gives_scipys_iterates_bit_for_bit_on_the_likelihood(max_evals):
     gp = small_gp()
     rng = np.random.default_rng(max_evals)
     for start in [HYPER_START, HYPER_HIGH + 1.0, *(rng.uniform(HYPER_LOW, HYPER_HIGH) for _ in range(4))]:
         seen_ours, seen_scipy = [], []
-        x, value = lbfgsb(lambda t: seen_ours.append(t.copy()) or gp.neg_lml(t), start, HYPER_LOW, HYPER_HIGH,
-                          max_evals)
-        x_ref, value_ref = scipy_lbfgsb(lambda t: seen_scipy.append(t.copy()) or gp.neg_lml(t), start, HYPER_BOUNDS,
-                                        max_evals)
+        x, value = lbfgsb(recording(seen_ours, gp.neg_lml), start, HYPER_LOW, HYPER_HIGH, max_evals)
+        x_ref, value_ref = scipy_lbfgsb(recording(seen_scipy, gp.neg_lml), start, HYPER_BOUNDS, max_evals)
         assert len(seen_ours) == len(seen_scipy)  # the same evaluations, at the same points
         np.testing.assert_array_equal(np.array(seen_ours), np.array(seen_scipy))
         np.testing.assert_array_equal(x, x_ref)

@@ -1,6 +1,6 @@
 """BPTT through a frozen network model (section 4.1.4): the gradient of the rollout error with
-respect to the controller's weights equals a finite-difference derivative (issue 12's Must show:
-relative error < 1e-5 over random weights)."""
+respect to the controller's weights equals a finite-difference derivative (relative error < 1e-5
+over random weights)."""
 
 from __future__ import annotations
 
@@ -37,20 +37,29 @@ def test_the_bptt_gradient_equals_a_finite_difference_derivative(seed, kind, hor
 def test_the_per_step_error_counts_every_step_and_the_final_only_the_last():
     wc, wm = np.zeros(CONTROLLER.n_weights), np.zeros(MODEL.n_weights)  # u = 0, the model predicts no change
     x0, q, target = np.array([0.1, 0.0, 0.0, 0.0]), np.ones(4), np.zeros(4)
-    assert rollout_gradient(CONTROLLER, wc, MODEL, wm, x0, 10, q, target, "per_step")[0] == pytest.approx(10 * 0.1 ** 2, rel=1e-14)
-    assert rollout_gradient(CONTROLLER, wc, MODEL, wm, x0, 10, q, target, "final")[0] == pytest.approx(0.1 ** 2, rel=1e-14)
+    per_step = rollout_gradient(CONTROLLER, wc, MODEL, wm, x0, 10, q, target, "per_step")[0]
+    final = rollout_gradient(CONTROLLER, wc, MODEL, wm, x0, 10, q, target, "final")[0]
+    assert per_step == pytest.approx(10 * 0.1 ** 2, rel=1e-14)
+    assert final == pytest.approx(0.1 ** 2, rel=1e-14)
 
 
 # --- the learner's own objectives (RolloutObjective: squashed actions, the lorry's whole trials) ---
 
 from poleharness.budget import Budget, FlopCounter  # noqa: E402
+from poleharness.engine.run import RunSpec, execute  # noqa: E402
 from poleharness.errors import HarnessError  # noqa: E402
 from poleharness.plugins.learners.bptt import (  # noqa: E402
-    BPTT, RolloutCost, RolloutObjective, fold_model, objective_weights, rollout, rollout_error)
+    BPTT,
+    RolloutCost,
+    RolloutObjective,
+    fold_model,
+    objective_weights,
+    rollout,
+    rollout_error,
+)
 from poleharness.plugins.plants.barto import Barto  # noqa: E402
 from poleharness.plugins.plants.lorry import Lorry  # noqa: E402
 from poleharness.results import validate  # noqa: E402
-from poleharness.engine.run import RunSpec, execute  # noqa: E402
 
 SMALL = dict(model_transitions=300, model_hidden=4, hidden=3, model_iterations=20, controller_iterations=3,
              rollouts=3, max_rollout=60, horizon=20)
@@ -143,7 +152,8 @@ def test_a_run_explores_then_runs_the_trained_controller(registry, plant, kind):
     assert 0 < len(explored) < len(trials) and all("policy" not in t for t in trials[:len(explored)])
     assert sum(t["steps"] for t in explored) >= 300 > sum(t["steps"] for t in explored[:-1])
     assert all(len(t["policy"]) == Network(4, 3, 1).n_weights for t in trials[len(explored):])
-    assert BPTT(Lorry() if plant == "lorry" else Barto(), np.random.default_rng(0), FlopCounter(), registry).kind == kind
+    learner = BPTT(Lorry() if plant == "lorry" else Barto(), np.random.default_rng(0), FlopCounter(), registry)
+    assert learner.kind == kind
 
 
 def test_bad_settings_are_one_line_errors(registry, cli):

@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.plugins.learners.bradtke import QuadraticRls, features, greedy_gain, n_features, quadratic_matrix
 from poleharness.plugins.plants.lqr import Lqr
-from poleharness.engine.run import RunSpec, execute
 
 CMD = ["poleharness", "test"]
 U_STAR = Lqr().optimal_gain().ravel()
@@ -38,7 +38,8 @@ def test_eq_4_17_is_the_minimiser_over_u_and_refuses_a_concave_q():
     theta = H[np.triu_indices(5)] * np.where(np.eye(5, dtype=bool)[np.triu_indices(5)], 1.0, 2.0)
     U = greedy_gain(theta, 4)
     x = rng.standard_normal(4)
-    q = lambda u: np.append(x, u) @ H @ np.append(x, u)
+    def q(u):
+        return np.append(x, u) @ H @ np.append(x, u)
     assert q(U @ x) < min(q(U @ x + 1e-3), q(U @ x - 1e-3))
     concave = theta.copy()
     concave[-1] = -1.0  # H22 < 0: no minimum over u
@@ -58,7 +59,7 @@ def test_rls_recovers_an_exact_linear_relation():
 
 
 def test_bradtke_pi_converges_to_the_discounted_optimum_on_10_seeds(registry):
-    """The issue's Must show: U within relative error 1e-3 of scipy's U* on seeds 0-9."""
+    """U within relative error 1e-3 of scipy's U* (the discounted Riccati solution) on seeds 0-9."""
     for seed in range(10):
         doc = execute(RunSpec(plant="lqr", learner="bradtke-pi", budget=Budget(10, 100), seed=seed,
                               stop_on_success=False), registry, CMD)
@@ -77,7 +78,8 @@ def test_bradtke_opt_near_the_optimum_stays_near_it(registry):
 
 def test_initial_optimal_needs_a_plant_that_knows_its_optimum(registry):
     with pytest.raises(HarnessError, match="initial=optimal needs a plant that knows its U"):
-        execute(RunSpec(plant="barto", learner="bradtke-pi", budget=Budget(1, 10), learner_params={"initial": "optimal"}),
+        execute(RunSpec(plant="barto", learner="bradtke-pi", budget=Budget(1, 10),
+                        learner_params={"initial": "optimal"}),
                 registry, CMD)
 
 

@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import brody as br
 from poleharness.plugins.learners import forward_model as fm
 from poleharness.plugins.learners.brody import Brody
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
+
 from helpers.learner_paths import both_paths, poisoned_run, two_paths
 from helpers.registries import registry_with
 
@@ -44,7 +45,7 @@ def test_the_world_model_predicts_the_next_state_over_the_sampled_space(reg):
     true = learner.plant.step(states, forces)
     inp, z, s_hat, d = np.zeros(5), np.zeros(6), np.zeros(4), np.zeros(4)
     errors, changes = [], np.abs(true - states) * learner.inv_scale
-    for s, u, t in zip(states, forces, true):
+    for s, u, t in zip(states, forces, true, strict=True):
         inp[:4], inp[4] = s * learner.inv_scale, u / 10.0
         br.world_step(learner.w1, learner.w2, learner.w3, inp, z, s_hat, d)
         # the same function as poleharness.nn's network with full connectivity (the flat layout)

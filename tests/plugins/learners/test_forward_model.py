@@ -14,13 +14,13 @@ from poleharness.budget import Budget, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn.backprop import gradient
 from poleharness.nn.derivatives import input_derivatives
-from poleharness.registry.manager import Registry
-from helpers.learner_paths import both_paths, poisoned_run, two_paths
-from helpers.registries import registry_with
-from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import forward_model as fm
 from poleharness.plugins.learners.forward_model import ForwardModel
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
+
+from helpers.learner_paths import both_paths, poisoned_run, two_paths
+from helpers.registries import registry_with
 
 CMD = ["poleharness", "test"]
 
@@ -73,7 +73,7 @@ def test_a_trial_ending_in_a_collapse_trains_on_eq_4_7_targets_grounded_to_1():
     assert targets[-1] == 1.0 and len(targets) == len(ps)
     # each update is one gradient step on 1/2 (p - t)^2 at the weights it found
     net = learner.net
-    for (v, w0, w1), t in zip(patterns, targets):
+    for (v, w0, w1), t in zip(patterns, targets, strict=True):
         fwd = net.forward(w0, v[None, :])
         p = float(fwd.o[0, 0])
         g, _ = gradient(net, w0, fwd, np.array([[(p - t) * p * (1 - p)]]))
@@ -94,7 +94,8 @@ def test_action_gradient_equals_finite_differences_of_the_model_output():
         up, down = v.copy(), v.copy()
         up[fm.ACTION] += h
         down[fm.ACTION] -= h
-        fd = (fm.model_forward(learner.w1, learner.w2, up, z) - fm.model_forward(learner.w1, learner.w2, down, z)) / (2 * h)
+        fd = (fm.model_forward(learner.w1, learner.w2, up, z)
+              - fm.model_forward(learner.w1, learner.w2, down, z)) / (2 * h)
         assert abs(g - fd) <= 1e-6 * abs(g)
         # and the same model as poleharness.nn's Network (layout, logistic output, input derivatives)
         assert fm.model_forward(learner.w1, learner.w2, v, z) == pytest.approx(

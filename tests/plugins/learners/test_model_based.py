@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.plugins.plants.barto import Barto, cartpole_step
-from poleharness.plugins.plants.lqr import Lqr
-from poleharness.results import validate
 from poleharness.engine.run import RunSpec, execute, setup
+from poleharness.plugins.plants.barto import Barto, cartpole_step
+from poleharness.results import validate
+
 from helpers.registries import added
 
 CMD = ["poleharness", "test"]
@@ -24,7 +24,11 @@ class PlainBarto(Barto):
     step_rows = None
 
 
-def run(registry, budget=Budget(20, 90_000), **kw):
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(20, 90_000)
+
+
+def run(registry, budget=RUN_BUDGET, **kw):
     doc = execute(RunSpec(learner="model-based", budget=budget, **{"plant": "barto", **kw}), registry, CMD)
     validate(doc)
     return doc
@@ -44,7 +48,8 @@ def test_compiled_trials_equal_step_by_step(registry):
     spec = dict(budget=Budget(6, 3000), seed=10007, stop_on_success=False)
     with added(registry, ("plants", PlainBarto)):
         fast, slow = run(registry, **spec), run(registry, plant="plain-barto", **spec)
-    key = lambda d: [(t["steps"], t["ended"], t["flops"], t.get("policy")) for t in d["trials"]]
+    def key(d):
+        return [(t["steps"], t["ended"], t["flops"], t.get("policy")) for t in d["trials"]]
     assert key(fast) == key(slow)
     assert [t["ended"] for t in fast["trials"]][-1] == "max_steps"
 
@@ -52,7 +57,8 @@ def test_compiled_trials_equal_step_by_step(registry):
 def test_an_ill_conditioned_fit_explores_again_and_says_why(registry):
     doc = run(registry, budget=Budget(4, 1000), seed=10001, learner_params={"max_condition": 1.0})
     assert all("policy" not in t for t in doc["trials"]) and doc["stop_reason"] == "max_trials"
-    s = setup(RunSpec(plant="barto", learner="model-based", budget=Budget(2, 100), learner_params={"max_condition": 1.0}),
+    s = setup(RunSpec(plant="barto", learner="model-based", budget=Budget(2, 100),
+                      learner_params={"max_condition": 1.0}),
               registry)
     learner = s.learner
     learner.start_trial(np.zeros(4))

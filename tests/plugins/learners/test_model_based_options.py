@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute, setup
 from poleharness.nn.network import Network
 from poleharness.plugins.learners import dynamics_models as dm
 from poleharness.plugins.learners.model_search import compiled_rollout, search_in_model
 from poleharness.plugins.plants.lqr import barto_linearisation
-from poleharness.engine.run import RunSpec, execute, setup
 
 CMD = ["poleharness", "test"]
 
@@ -20,7 +20,7 @@ def transitions(rng, step, rows=300, scale=0.1):
     """Random states and forces and the next states under `step(x, u)`."""
     x = rng.normal(0.0, scale, (rows, 4))
     u = rng.normal(0.0, 1.0, rows)
-    return x, u, np.array([step(xi, ui) for xi, ui in zip(x, u)])
+    return x, u, np.array([step(xi, ui) for xi, ui in zip(x, u, strict=True)])
 
 
 def fd_linearisation(model, eps=1e-4):
@@ -47,14 +47,15 @@ def test_gp_fits_a_noisy_linear_system_to_its_noise(barto_ab):
     nxt = nxt + rng.normal(0.0, noise, nxt.shape)
     model = dm.fit_gp(x, u, nxt, 1e10, 100, 50, FlopCounter())
     xt, ut, want = transitions(np.random.default_rng(2), lambda x, u: A @ x + B[:, 0] * u, rows=50)
-    got = np.array([model.predict(a, b) for a, b in zip(xt, ut)])
+    got = np.array([model.predict(a, b) for a, b in zip(xt, ut, strict=True)])
     assert np.sqrt(np.mean((got - want) ** 2)) < 2 * noise  # the mean is no worse than the noise
 
 
 def test_gp_learns_what_the_affine_mean_misses_and_its_linearisation_is_exact():
     """x' = x + 0.1 sin(5 x) + 0.05 u: the affine fit over x ~ N(0, 0.3) flattens the slope at 0
     (1.5 of the sine's at 0), the GP recovers it; its gradient is the FD derivative of predict."""
-    step = lambda x, u: x + 0.1 * np.sin(5 * x) + 0.05 * u
+    def step(x, u):
+        return x + 0.1 * np.sin(5 * x) + 0.05 * u
     x, u, nxt = transitions(np.random.default_rng(3), step, rows=150, scale=0.3)
     flops = FlopCounter()
     model = dm.fit_gp(x, u, nxt, 1e10, 150, 50, flops)
@@ -82,7 +83,7 @@ def test_network_fits_a_linear_system(registry, barto_ab):
     w0 = net.initial_weights(np.random.default_rng(6))
     model = dm.fit_network(x, u, nxt, net, w0, registry.get("optimizers", "scg")(), 2000, 300, 0.0, FlopCounter())
     xt, ut, want = transitions(np.random.default_rng(7), lambda x, u: A @ x + B[:, 0] * u, rows=50)
-    got = np.array([model.predict(a, b) for a, b in zip(xt, ut)])
+    got = np.array([model.predict(a, b) for a, b in zip(xt, ut, strict=True)])
     assert np.abs(got - want).max() < 1e-4 * np.abs(want - xt).max()  # of the change of state
     NA, NB = model.linearisation()
     assert np.abs(NA - A).max() < 1e-4 and np.abs(NB - B).max() < 1e-4
@@ -125,7 +126,8 @@ def run(registry, **params):
                                     {"model": "gp", "gp_points": 60}, {"model": "network", "net_iterations": 50}])
 def test_options_are_deterministic_by_seed_and_regulate(registry, params):
     one, two = run(registry, **params), run(registry, **params)
-    key = lambda d: [(t["steps"], t["flops"], t.get("policy")) for t in d["trials"]]
+    def key(d):
+        return [(t["steps"], t["flops"], t.get("policy")) for t in d["trials"]]
     assert key(one) == key(two)
     assert "policy" not in one["trials"][0] and "policy" in one["trials"][-1]
     assert one["trials"][-1]["ended"] == "max_steps"
@@ -140,10 +142,13 @@ def test_force_limit_clips_every_command(registry):
 
 
 @pytest.mark.parametrize("policy,says", [
-    ("search:cma-ess", "error: parameter 'policy' of learner 'model-based': unknown learner 'cma-ess' (did you mean 'cma-es'"),
-    ("lqrr", "error: parameter 'policy' of learner 'model-based': 'lqrr' is neither 'lqr' nor 'search:NAME' with NAME a "
+    ("search:cma-ess",
+     "error: parameter 'policy' of learner 'model-based': unknown learner 'cma-ess' (did you mean 'cma-es'"),
+    ("lqrr",
+     "error: parameter 'policy' of learner 'model-based': 'lqrr' is neither 'lqr' nor 'search:NAME' with NAME a "
              "policy-search learner (did you mean 'lqr'"),
-    ("search:watkins-q", "error: parameter 'policy' of learner 'model-based': learner 'watkins-q' is not a policy-search "
+    ("search:watkins-q",
+     "error: parameter 'policy' of learner 'model-based': learner 'watkins-q' is not a policy-search "
                          "learner; choose search:"),
 ])
 def test_a_bad_policy_is_one_line_exit_2(cli, policy, says):

@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry.manager import Entry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners.bayesopt import HYPER_START, BayesOpt, GaussianProcess
 from poleharness.plugins.learners.cma_es import CmaEs, ask_flops, tell_flops
 from poleharness.plugins.learners.simplex import initial_simplex
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Entry
 
 CMD = ["poleharness", "test"]
 CLASSES = (CmaEs, BayesOpt)
@@ -39,7 +39,11 @@ def reg(registry):
         del registry.entries["learners"][name]
 
 
-def run(reg, learner, seed=0, budget=Budget(max_trials=40, max_steps=2000), **params):
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(max_trials=40, max_steps=2000)
+
+
+def run(reg, learner, seed=0, budget=RUN_BUDGET, **params):
     return execute(RunSpec(plant="barto", learner=learner, budget=budget, seed=seed, learner_params=params), reg, CMD)
 
 
@@ -109,7 +113,7 @@ def test_cma_es_proposes_a_whole_population_before_it_updates():
     for generation in range(3):
         mean = search.es.mean.copy()
         population = []
-        for member in range(6):
+        for _ in range(6):
             assert search.es.countiter == generation
             np.testing.assert_array_equal(search.es.mean, mean)
             p = search.propose()

@@ -1,5 +1,5 @@
-"""The `nevergrad` learner (NGOpt, ask/tell; issue 14 item 8): a pure function of its seed, the
-process's global generators untouched, its budget and flop charges as documented."""
+"""The `nevergrad` learner (NGOpt, ask/tell): a pure function of its seed, the process's global
+generators untouched, its budget and flop charges as documented."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.errors import HarnessError
 from poleharness.engine.run import RunSpec, execute, setup
+from poleharness.errors import HarnessError
 
 LINEAR_FLOPS_PER_STEP = 8  # the linear regulator's per-step charge (4 products, 4 sums)
 

@@ -15,13 +15,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry.manager import Entry, Registry
 from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners.powell import Powell
 from poleharness.plugins.learners.random_search import RandomSearch
 from poleharness.plugins.learners.simplex import Simplex, initial_simplex
 from poleharness.plugins.learners.simplex_sa import SimplexSA
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Entry, Registry
 
 LEARNERS = {cls.name: cls for cls in (RandomSearch, Powell, Simplex, SimplexSA)}
 
@@ -142,7 +142,7 @@ def test_the_temperature_falls_one_block_at_a_time(seed, block):
     learner = make("simplex-sa", seed, block=block)
     start = learner.n_params + 1
     seen = []
-    drive(learner, bowl(np.full(5, 2.0)), 300, each=lambda l: seen.append((l.trials, l.blocks)))
+    drive(learner, bowl(np.full(5, 2.0)), 300, each=lambda search: seen.append((search.trials, search.blocks)))
     for trials, blocks in seen:
         assert blocks <= max(0, trials - start) / block
         assert blocks >= (trials - start) / (block + learner.n_params + 2) - 1
@@ -157,8 +157,8 @@ def test_simplex_sa_always_holds_a_non_degenerate_simplex(seed, block, t0, reg, 
     learner = make("simplex-sa", seed, block=block, t0=t0, **reg)
     n = learner.n_params
 
-    def full_rank(l):
-        v = l.vertices
+    def full_rank(search):
+        v = search.vertices
         assert np.all(np.isfinite(v))
         assert np.linalg.matrix_rank(v[1:] - v[0]) == n
 

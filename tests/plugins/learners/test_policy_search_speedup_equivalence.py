@@ -1,25 +1,25 @@
-"""The cheaper arithmetic of `bayesopt` and `predictor-eb` (issue 10, item 8) gives the same numbers
-bit for bit: each new computation against the one it replaced on small cases, and whole runs of
-the policy-search comparison against the shipped reference (results/control/policy-search-summary.csv)."""
+"""The cheaper arithmetic of `bayesopt` and `predictor-eb` gives the same numbers bit for bit: each new
+computation against the one it replaced on small cases, and whole runs of the policy-search comparison
+against the shipped reference (results/control/policy-search-summary.csv)."""
 
 from __future__ import annotations
 
 import csv
-from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute
 from poleharness.nn.derivatives import jacobian
 from poleharness.nn.network import Network
-from poleharness.engine.run import RunSpec, execute
-from helpers.pinning import pinned_numerics
 from poleharness.plugins.learners import bayesopt
 from poleharness.plugins.learners.bayesopt import HYPER_START, GaussianProcess, distances, lml_flops
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality
+
 from helpers.paths import ROOT
+from helpers.pinning import pinned_numerics
 
 SUMMARY = ROOT / "results" / "control" / "policy-search-summary.csv"
 
@@ -140,7 +140,8 @@ def shipped(learner: str, seed: int) -> dict[str, str]:
 
 
 @pinned_numerics
-@pytest.mark.parametrize("learner, seed", [("bayesopt", 2024), ("bayesopt", 2025), ("predictor-eb", 2018), ("predictor-eb", 2002)])
+@pytest.mark.parametrize("learner, seed",
+                         [("bayesopt", 2024), ("bayesopt", 2025), ("predictor-eb", 2018), ("predictor-eb", 2002)])
 def test_the_comparison_runs_give_the_shipped_trials_and_flops(registry, learner, seed):
     """The policy-search comparison's runs (same spec as tasks/control/policy-search-comparison.toml)
     reach success at the shipped trial with the shipped total of steps, charging the shipped flops

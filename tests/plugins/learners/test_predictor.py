@@ -12,15 +12,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.nn.derivatives import error_bars, gradient_fd, hessian_fd, relative_error
-from poleharness.registry.manager import Entry, Registry
-from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners.predictor import Predictor
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.learners.simplex import initial_simplex
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Entry, Registry
+from poleharness.results import validate
 
 CMD = ["poleharness", "test"]
 #: Cheaper searches for predictor-eb in the property tests (each evaluation solves for 11 error bars).
@@ -56,7 +56,11 @@ def barto_duration(max_steps=2000):
     return lambda learner: lambda p: learner.regulator.trial(plant, p, start, max_steps)[0]
 
 
-def run(reg, learner="predictor", budget=Budget(max_trials=20, max_steps=2000), seed=0, **params):
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(max_trials=20, max_steps=2000)
+
+
+def run(reg, learner="predictor", budget=RUN_BUDGET, seed=0, **params):
     return execute(RunSpec(plant="barto", learner=learner, budget=budget, seed=seed, learner_params=params), reg, CMD)
 
 
@@ -181,7 +185,7 @@ def test_the_learning_cost_of_a_trial_is_bounded(reg, learner, params):
     spec = dict(make(reg, PredictorEb if learner == "predictor-eb" else Predictor, **params).params)
     bound = spec["train_flops"] + spec["search_flops"] + 4 * 36 + 2 * 5  # own arithmetic: < 4m + 2n
     flops = [0] + [t["flops"] for t in doc["trials"]]
-    learning = [b - a - 8 * t["steps"] for a, b, t in zip(flops, flops[1:], doc["trials"])]
+    learning = [b - a - 8 * t["steps"] for a, b, t in zip(flops, flops[1:], doc["trials"], strict=False)]
     assert len(learning) == 50 and all(0 < cost <= bound for cost in learning)
     assert max(learning[6:]) > spec["train_flops"]  # the searches cost something too
 

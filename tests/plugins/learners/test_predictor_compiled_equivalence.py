@@ -1,6 +1,6 @@
-"""The compiled searches and retrainings of `predictor` and `predictor-eb` change no result: short runs pinned to
-the results of the numpy code before them (commit d4cbf8d), the numpy path forced giving the same,
-the compiled and numpy searches agreeing on random starts and budgets (where a charge is refused
+"""The compiled searches and retrainings of `predictor` and `predictor-eb` change no result: short runs
+pinned to the results of the numpy code before them, the numpy path forced giving the same, the
+compiled and numpy searches agreeing on random starts and budgets (where a charge is refused
 mid-evaluation too), and the error cases raising as before."""
 
 from __future__ import annotations
@@ -13,16 +13,17 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget, FlopCounter
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.nn import compiled
 from poleharness.nn.network import Network
-from poleharness.registry.manager import Registry
-from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners import predictor_eb
 from poleharness.plugins.learners.predictor import Predictor, _kernels_agree, _training_agrees
 from poleharness.plugins.learners.predictor_eb import ErrorBarQuality, PredictorEb
 from poleharness.plugins.optimizers.qp import Quickprop
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
+
 from helpers.pinning import pinned_numerics
 
 NET = Network(5, 5, 1, "logsig")
@@ -31,7 +32,7 @@ needs_kernels = pytest.mark.skipif(
     reason="this machine's numpy/BLAS sums differently from poleharness.nn.compiled: the numpy search runs")
 
 #: (learner, seed, params, trials) -> (last five durations, total flops, digest of every trial's
-#: steps, flops and policy), from commit d4cbf8d (before the compiled searches; its defaults, weight
+#: steps, flops and policy), from the numpy code before the compiled searches (its defaults, weight
 #: decay and alpha_eb 0.01, given), max_steps 2000, computed in the pinned environment (poleharness.numerics).
 PINNED = [
     ("predictor", 0, {"weight_decay": 0.01}, 40, [128, 99, 138, 74, 147], 9670286, "aef59a59792a74b9"),
@@ -159,7 +160,7 @@ def test_compiled_passes_are_numpys_for_the_predictor_and_refuse_other_shapes():
 
 
 def test_the_error_bar_search_without_weight_decay_is_refused(reg):
-    """J^T J alone is singular with fewer patterns than weights (d4cbf8d's Cholesky factorisation
+    """J^T J alone is singular with fewer patterns than weights (the numpy code's Cholesky factorisation
     failed at trial 7): predictor-eb's weight decay must be positive, a user's error."""
     with pytest.raises(HarnessError, match=r"weight_decay' of learner 'predictor-eb': must be > 0.0"):
         short_run(reg, "predictor-eb", 0, {"weight_decay": 0.0}, 20)

@@ -11,12 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.errors import HarnessError
-from poleharness.registry.manager import Entry
 from poleharness.engine.run import RunSpec, execute, setup, stepwise
+from poleharness.errors import HarnessError
 from poleharness.plugins.learners.q_boxes import TINY, QBoxes, q_boxes_update
 from poleharness.plugins.learners.random_boxes import RandomBoxes
 from poleharness.plugins.learners.watkins_q import WatkinsQ, watkins_update
+from poleharness.registry.manager import Entry
 
 CMD = ["poleharness", "test"]
 CLASSES = {cls.name: cls for cls in (QBoxes, WatkinsQ, RandomBoxes)}
@@ -56,8 +56,13 @@ def reg(registry):
         del registry.entries["learners"][name]
 
 
-def run(reg, learner, params=None, seed=0, budget=Budget(max_trials=20, max_steps=400), plant="barto"):
-    return execute(RunSpec(plant=plant, learner=learner, budget=budget, seed=seed, learner_params=params or {}), reg, CMD)
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(max_trials=20, max_steps=400)
+
+
+def run(reg, learner, params=None, seed=0, budget=RUN_BUDGET, plant="barto"):
+    return execute(RunSpec(plant=plant, learner=learner, budget=budget, seed=seed, learner_params=params or {}), reg,
+                   CMD)
 
 
 def outcome(doc):
@@ -87,7 +92,7 @@ def test_kernel_equals_step_by_step_runs(reg, name, data):
     assert any(t["ended"] == "collapse" for t in fast["trials"])
     kernel_learner, stepped_learner = BUILT
     learned = (lambda learner: (learner.table,)) if name == "random-boxes" else (lambda learner: learner.arrays)
-    for a, b in zip(learned(kernel_learner), learned(stepped_learner)):
+    for a, b in zip(learned(kernel_learner), learned(stepped_learner), strict=True):
         np.testing.assert_array_equal(a, b)
 
 
@@ -155,7 +160,8 @@ def test_bad_parameters_are_rejected_with_one_clear_line(reg, name, param, value
 
 
 def stepped_setup(reg, name, params, seed):
-    s = setup(RunSpec(plant="barto", learner=f"{name}-stepped", budget=Budget(1, 1), seed=seed, learner_params=params), reg)
+    s = setup(RunSpec(plant="barto", learner=f"{name}-stepped", budget=Budget(1, 1), seed=seed, learner_params=params),
+              reg)
     return s, s.plant.start(s.start_name).draw(s.start_rng, 4)
 
 
@@ -182,7 +188,8 @@ def test_q_boxes_traces_stay_within_their_analytic_bounds(reg, lam, reset, seed)
 
 
 @settings(max_examples=15)
-@given(st.floats(0.01, 1.0), st.floats(0.0, 1.0), st.sampled_from([0.0, 0.2]), st.floats(-1.0, 2.0), st.integers(0, 2**32))
+@given(st.floats(0.01, 1.0), st.floats(0.0, 1.0), st.sampled_from([0.0, 0.2]), st.floats(-1.0, 2.0),
+       st.integers(0, 2**32))
 def test_watkins_q_values_stay_within_their_analytic_bounds(reg, alpha, discount, epsilon, q0, seed):
     """Costs in {0, 1} with the collapse terminal: every target is in [0, 1], so Q stays in
     [min(0, q0), max(1, q0)] — [0, 1] from the default start, not merely [0, 1/(1 - discount)]."""
@@ -198,7 +205,8 @@ def test_watkins_q_values_stay_within_their_analytic_bounds(reg, alpha, discount
 
 def test_a_state_in_no_box_is_learned_as_a_collapse_while_the_trial_goes_on(reg):
     """barto162 has boxes only within 12 degrees; the geva plant collapses at 90."""
-    s = setup(RunSpec(plant="geva", learner="q-boxes-stepped", budget=Budget(1, 1), learner_params={"lambda": 0.5}), reg)
+    s = setup(RunSpec(plant="geva", learner="q-boxes-stepped", budget=Budget(1, 1), learner_params={"lambda": 0.5}),
+              reg)
     outside_boxes = 0
     for _u, state, failed in stepwise(s, np.array([0.1, 0.0, 0.0, 0.0])):
         if not failed and s.learner.box(state) < 0:
@@ -256,7 +264,8 @@ def test_random_boxes_draws_a_new_policy_every_trial_and_balances_only_seconds(r
             super().start_trial(state)
             tables.append(self.table.copy())
 
-    reg.entries["learners"][Watched.name] = Entry("learners", Watched.name, Watched, reg.entry("learners", "linear").plugin)
+    reg.entries["learners"][Watched.name] = Entry("learners", Watched.name, Watched,
+                                                  reg.entry("learners", "linear").plugin)
     try:
         doc = run(reg, Watched.name, seed=1, budget=Budget(max_trials=200, max_steps=100_000))
     finally:

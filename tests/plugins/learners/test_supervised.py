@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute, setup
 from poleharness.plugins.learners.supervised import Supervised
 from poleharness.plugins.plants.barto import Barto
+from poleharness.registry.manager import Registry
 
 CMD = ["poleharness", "test"]
 
@@ -61,7 +61,8 @@ def test_a_policy_search_teacher_and_another_optimizer(reg):
 
 
 @pytest.mark.parametrize("param, value, message", [
-    ("teacher", "lineer", "parameter 'teacher' of learner 'supervised': unknown learner 'lineer' (did you mean 'linear'"),
+    ("teacher", "lineer",
+     "parameter 'teacher' of learner 'supervised': unknown learner 'lineer' (did you mean 'linear'"),
     ("optimizer", "bfgz", "parameter 'optimizer' of learner 'supervised': unknown optimizer 'bfgz'"),
     ("teacher", "supervised", "parameter 'teacher' of learner 'supervised': a clone cannot be its own teacher"),
 ])

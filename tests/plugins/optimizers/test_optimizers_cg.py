@@ -12,10 +12,11 @@ from hypothesis import strategies as st
 
 from poleharness.budget import axpy, dot
 from poleharness.errors import HarnessError
-from poleharness.registry.manager import Registry
 from poleharness.plugins.optimizers.hscgrbp import HestenesStiefelRBackprop
 from poleharness.plugins.optimizers.scg import ScaledConjugateGradient
 from poleharness.plugins.optimizers.scgrbp import ScaledConjugateGradientRBackprop
+from poleharness.registry.manager import Registry
+
 from helpers.optimizer_problems import PROBLEMS, Quadratic, problem
 
 OPTIMIZERS = (HestenesStiefelRBackprop, ScaledConjugateGradient, ScaledConjugateGradientRBackprop)
@@ -113,7 +114,7 @@ def test_scg_flop_accounting_is_exact(cls):
 def test_scaled_methods_never_increase_the_objective(cls, name, seed, lambda_update):
     obj, w0 = problem(name, 1e5, seed)
     values = [c["objective"] for c in cls(lambda_update=lambda_update).minimize(obj, w0).curve]
-    assert all(b <= a for a, b in zip(values, values[1:]))
+    assert all(b <= a for a, b in zip(values, values[1:], strict=False))
 
 
 @settings(max_examples=20)

@@ -14,11 +14,12 @@ from poleharness.budget import FlopCounter, dot
 from poleharness.errors import HarnessError
 from poleharness.nn.objective import Objective
 from poleharness.optimizer import Optimizer
-from poleharness.registry.manager import Registry
 from poleharness.plugins.optimizers import deltabardelta, qp, rprop
 from poleharness.plugins.optimizers.deltabardelta import DeltaBarDelta
 from poleharness.plugins.optimizers.qp import Quickprop
 from poleharness.plugins.optimizers.rprop import RProp
+from poleharness.registry.manager import Registry
+
 from helpers.optimizer_problems import PROBLEMS
 from helpers.optimizer_problems import problem as problem_
 
@@ -46,7 +47,8 @@ def make(name: str) -> Optimizer:
 def test_registered_through_the_entry_points():
     points = [p for p in entry_points(group="poleharness") if p.name in ("deltabardelta", "rprop", "qp")]
     registry = Registry.load(strict=True, points=points)
-    assert [registry.get("optimizers", n) for n in ("deltabardelta", "rprop", "qp")] == [DeltaBarDelta, RProp, Quickprop]
+    found = [registry.get("optimizers", n) for n in ("deltabardelta", "rprop", "qp")]
+    assert found == [DeltaBarDelta, RProp, Quickprop]
     assert "Correction of eq 3.61" in qp.__doc__ and "iRprop-" in rprop.__doc__
 
 
@@ -225,7 +227,7 @@ def test_quickprop_in_a_run_limits_growth_and_moves_stuck_weights(monkeypatch, g
     obj, w0 = problem_("sin", 4e5)
     Quickprop(gradient_term=gradient_term).minimize(obj, w0)
     assert len(calls) > 100
-    for (g, g_prev, dw_prev, mu, _), dw_qp in calls:
+    for (_g, _g_prev, dw_prev, mu, _), dw_qp in calls:
         assert np.all(np.abs(dw_qp) <= mu * np.abs(dw_prev))
     g, g_prev, dw_prev = np.array([0.5, 0.5, 1.0]), np.array([0.5, 0.2, -2.0]), np.array([0.0, -0.1, 0.1])
     dw = qp.update(g, g_prev, dw_prev, 0.01, 1.75, gradient_term, FlopCounter())

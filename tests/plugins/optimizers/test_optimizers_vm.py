@@ -17,13 +17,14 @@ from poleharness.budget import FlopCounter, axpy, dot, matvec
 from poleharness.errors import HarnessError
 from poleharness.linesearch import bracket, brent, linmin, lnsrch
 from poleharness.nn.objective import Objective
-from poleharness.registry.manager import Registry
 from poleharness.plugins.optimizers.bfgslinmin import BfgsLinmin
 from poleharness.plugins.optimizers.bfgslnsrch import BfgsLnsrch
 from poleharness.plugins.optimizers.dfplinmin import DfpLinmin
 from poleharness.plugins.optimizers.dfplnsrch import DfpLnsrch
 from poleharness.plugins.optimizers.gdmom import Momentum
 from poleharness.plugins.optimizers.variable_metric import bfgs_update, bfgs_update_flops, dfp_update, dfp_update_flops
+from poleharness.registry.manager import Registry
+
 from helpers.optimizer_problems import PROBLEMS, Quadratic, problem
 
 OPTIMIZERS = {"bfgslnsrch": BfgsLnsrch, "bfgslinmin": BfgsLinmin, "dfplnsrch": DfpLnsrch, "dfplinmin": DfpLinmin}
@@ -315,7 +316,6 @@ def test_linmin_variants_charge_the_line_minimisation_and_one_more_gradient(name
     assert obj.evaluations["grad"] == 1 and obj.evaluations["f_and_grad"] == 1
     replica, _ = problem("sin")  # the same line minimisation and gradient, measured alone
     f0, g0 = replica.f_and_grad(w0)
-    start = replica.flops.spent
     found = linmin(replica, w0, -g0, f0)
     replica.grad(found.w)
     expected = replica.flops.spent + step_and_update_flops(name, obj.n_weights)

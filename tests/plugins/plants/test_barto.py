@@ -10,7 +10,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.errors import HarnessError
-from poleharness.registry.registration import check
 from poleharness.plugins.plants.barto import Barto, Geva, accelerations
 
 finite = st.floats(-3.0, 3.0, allow_nan=False)
@@ -87,15 +86,15 @@ def test_upright_equilibrium_and_gravity_direction():
 
 def test_euler_step_matches_eqs_b23_b24_by_hand():
     """One step computed directly from the printed equations (mu_p in the torque balance)."""
-    g, M, m, l, mu_p, mu_r, dt = 9.81, 1.0, 0.1, 0.5, 2e-6, 5e-4, 0.02
-    inertia = m * l * l / 3
+    g, M, m, length, mu_p, mu_r, dt = 9.81, 1.0, 0.1, 0.5, 2e-6, 5e-4, 0.02
+    inertia = m * length * length / 3
     th, thd, x, xd, u = 0.05, -0.3, 0.2, 0.7, 7.0
     sgn = 1.0
-    num = -mu_p * thd / (m * l) + g * math.sin(th) + math.cos(th) / (M + m) * (
-        u - mu_r * sgn - m * l * thd**2 * math.sin(th)
+    num = -mu_p * thd / (m * length) + g * math.sin(th) + math.cos(th) / (M + m) * (
+        u - mu_r * sgn - m * length * thd**2 * math.sin(th)
     )
-    th_acc = num / (l * (inertia / (m * l * l) + 1 - math.cos(th) ** 2 * m / (M + m)))
-    x_acc = (u - mu_r * sgn + m * l * (th_acc * math.cos(th) - thd**2 * math.sin(th))) / (M + m)
+    th_acc = num / (length * (inertia / (m * length * length) + 1 - math.cos(th) ** 2 * m / (M + m)))
+    x_acc = (u - mu_r * sgn + m * length * (th_acc * math.cos(th) - thd**2 * math.sin(th))) / (M + m)
     expected = [th + dt * thd, thd + dt * th_acc, x + dt * xd, xd + dt * x_acc]
     assert Barto().step(np.array([th, thd, x, xd]), u) == pytest.approx(expected, rel=1e-14, abs=1e-15)
 
@@ -106,15 +105,16 @@ def test_florian_friction_satisfies_newton_euler_with_coulomb_friction(s, u):
     """The corrected model's accelerations solve the force and torque balances (eqs B.2–B.4)
     with trolley friction mu_c |N| sign(x_dot) on the true normal force N."""
     plant = Barto(friction="florian", mu_r=0.8, mu_p=0.01)
-    g, M, m, l, inertia, mu_p, mu_r = plant.p[:7]
+    g, M, m, length, inertia, mu_p, mu_r = plant.p[:7]
     th, thd, _x, xd = s
     th_acc, x_acc = accelerations(th, thd, xd, u, plant.p)
     mu_c = mu_r / ((M + m) * g)
-    normal = (M + m) * g - m * l * (th_acc * math.sin(th) + thd**2 * math.cos(th))
+    normal = (M + m) * g - m * length * (th_acc * math.sin(th) + thd**2 * math.cos(th))
     friction = mu_c * abs(normal) * np.sign(xd)
-    torque = (inertia + m * l * l) * th_acc - (m * g * l * math.sin(th) + m * l * math.cos(th) * x_acc - mu_p * thd)
-    force = (M + m) * x_acc - (u + m * l * (th_acc * math.cos(th) - thd**2 * math.sin(th)) - friction)
-    scale = 1.0 + abs(u) + m * l * thd**2 + (M + m) * g
+    torque = (inertia + m * length * length) * th_acc - (m * g * length * math.sin(th)
+                                                         + m * length * math.cos(th) * x_acc - mu_p * thd)
+    force = (M + m) * x_acc - (u + m * length * (th_acc * math.cos(th) - thd**2 * math.sin(th)) - friction)
+    scale = 1.0 + abs(u) + m * length * thd**2 + (M + m) * g
     assert abs(torque) < 1e-9 * scale
     assert abs(force) < 1e-9 * scale
 
@@ -122,7 +122,8 @@ def test_florian_friction_satisfies_newton_euler_with_coulomb_friction(s, u):
 @given(states, forces)
 def test_florian_model_equals_thesis_model_without_friction(s, u):
     s = np.array(s)
-    assert np.allclose(plant_for("florian", True).step(s, u), plant_for("thesis", True).step(s, u), rtol=1e-13, atol=1e-13)
+    assert np.allclose(plant_for("florian", True).step(s, u), plant_for("thesis", True).step(s, u), rtol=1e-13,
+                       atol=1e-13)
 
 
 @pytest.mark.parametrize(

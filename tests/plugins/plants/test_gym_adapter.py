@@ -1,4 +1,5 @@
-"""Any Gymnasium environment as a plant, ``--plant gym:ID`` (the built-in plugin poleharness.plugins.plants.gym_adapter)."""
+"""Any Gymnasium environment as a plant, ``--plant gym:ID`` (the built-in plugin
+poleharness.plugins.plants.gym_adapter)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,11 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.plugins.plants import gym_adapter as adapter
 from poleharness.plugins.plants.barto import Barto
 from poleharness.results import read, validate
-from poleharness.engine.run import RunSpec, execute
 
 FORCE = 10.0
 
@@ -25,7 +26,8 @@ def _trials(document):
 
 def test_run_ase_ace_on_cartpole_v1_writes_a_valid_result(cli, tmp_path):
     out = tmp_path / "out"
-    args = ("run", "--plant", "gym:CartPole-v1", "--learner", "ase-ace", "--max-trials", "4", "--out", str(out), "--json")
+    args = ("run", "--plant", "gym:CartPole-v1", "--learner", "ase-ace", "--max-trials", "4", "--out", str(out),
+            "--json")
     r = cli(*args)
     assert r.code == 0, r.err
     doc = r.json()
@@ -124,8 +126,11 @@ def test_an_environment_that_truncates_aborts_the_trial(registry):
 
 
 @pytest.mark.parametrize("plant, message", [
-    ("gym:CartPole-v9", "unknown Gymnasium environment 'CartPole-v9' (plant 'gym:CartPole-v9') (did you mean 'CartPole-v1'"),
-    ("gym:MountainCar-v0", "Gymnasium environment 'MountainCar-v0' has action space Discrete(3): a plant needs Discrete(2) or a one-dimensional Box"),
+    ("gym:CartPole-v9",
+     "unknown Gymnasium environment 'CartPole-v9' (plant 'gym:CartPole-v9') (did you mean 'CartPole-v1'"),
+    ("gym:MountainCar-v0",
+     "Gymnasium environment 'MountainCar-v0' has action space Discrete(3): "
+     "a plant needs Discrete(2) or a one-dimensional Box"),
     ("gym:Blackjack-v1", "Gymnasium environment 'Blackjack-v1' has observation space Tuple("),
 ])
 def test_bad_gymnasium_plants_are_one_line_and_exit_2(cli, tmp_path, plant, message):

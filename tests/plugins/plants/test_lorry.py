@@ -10,9 +10,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.plants.lorry import Lorry
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
+
 from helpers.registries import added
 
 CMD = ["poleharness", "test"]
@@ -54,7 +55,8 @@ def test_the_yard_and_the_jack_knife_are_collapses_and_the_dock_a_goal():
 
 def test_backing_straight_at_the_dock_reaches_it_and_elsewhere_leaves_the_yard(registry):
     at_dock = execute(RunSpec(plant="lorry", learner="linear", budget=Budget(1, 1000), start="straight",
-                              plant_params={"dock_y": 25.0}, learner_params={k: 0.0 for k in ("k_theta", "k_theta_dot", "k_x", "k_x_dot")}),
+                              plant_params={"dock_y": 25.0},
+                              learner_params={k: 0.0 for k in ("k_theta", "k_theta_dot", "k_x", "k_x_dot")}),
                       registry, CMD)
     validate(at_dock)
     # from x = 100 at 0.2 a step, x < 1 after 496 steps (floating point decides the last one)
@@ -86,5 +88,6 @@ def test_compiled_trials_equal_step_by_step(registry, seed):
     with added(registry, ("plants", SlowLorry)):
         fast = execute(RunSpec(plant="lorry", **spec), registry, CMD)
         slow = execute(RunSpec(plant="slow-lorry", **spec), registry, CMD)
-    key = lambda d: [(t["steps"], t["ended"], t["flops"]) for t in d["trials"]]
+    def key(d):
+        return [(t["steps"], t["ended"], t["flops"]) for t in d["trials"]]
     assert key(fast) == key(slow) and "error" not in slow

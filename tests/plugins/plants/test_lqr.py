@@ -8,13 +8,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from poleharness.bench import suite
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lqr import Lqr, barto_linearisation, discounted_lqr_gain, stabilisable
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
-from poleharness.bench import suite
+
 from helpers.registries import added
 
 CMD = ["poleharness", "test"]
@@ -60,7 +61,8 @@ BAD = [
     ({"A": [[1.0, 0.0], [0.0]], "B": [0.0, 1.0]}, "its rows differ in length"),
     ({"A": [[1.0, 0.1], [0.0, 1.0]], "B": [[0.0, 1.0], [1.0, 0.0]]}, "B must be 2 x 1"),
     ({"E": [[1.0, 0.0], [0.0, 1.0]]}, "E must be 4 x 4, got 2 x 2"),
-    ({"E": [[1.0, 0.5, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]}, "E must be symmetric positive definite"),
+    ({"E": [[1.0, 0.5, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]},
+     "E must be symmetric positive definite"),
     ({"E": [[1.0, 0, 0, 0], [0, 0.0, 0, 0], [0, 0, 1.0, 0], [0, 0, 0, 1.0]]}, "E must be symmetric positive definite"),
     ({"F": -1.0}, "F must be symmetric positive definite"),
     ({"F": [[1.0, 0.0]]}, "F must be 1 x 1, got 1 x 2"),
@@ -139,7 +141,8 @@ def test_compiled_policy_trials_on_lqr_equal_step_by_step(registry, seed):
         fast = execute(RunSpec(plant="lqr", **spec), registry, CMD)
         slow = execute(RunSpec(plant="slow-lqr", **spec), registry, CMD)
     assert slow["stop_reason"] == "max_trials" and "error" not in slow
-    key = lambda d: [(t["steps"], t["ended"], t["flops"], t["return"]) for t in d["trials"]]
+    def key(d):
+        return [(t["steps"], t["ended"], t["flops"], t["return"]) for t in d["trials"]]
     assert key(fast) == key(slow)
 
 

@@ -8,26 +8,26 @@ from __future__ import annotations
 import itertools
 import math
 from collections import Counter
-from pathlib import Path
 from unittest import mock
 
 import numpy as np
 import pytest
 
-from helpers.ase_ace_doubles import Recorded, Stepped
-from helpers.registries import registry_with
+from poleharness.bench.suite import load
 from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
-from poleharness.errors import HarnessError
-from poleharness.preset import apply, problems
-from poleharness.registry.manager import Registry
 from poleharness.engine.run import RunSpec, execute
-from poleharness.bench.suite import load
+from poleharness.errors import HarnessError
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import RIG, AseAce
 from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1
 from poleharness.plugins.rig.rig import Rig
+from poleharness.preset import apply, problems
+from poleharness.registry.manager import Registry
+
+from helpers.ase_ace_doubles import Recorded, Stepped
 from helpers.paths import ROOT
+from helpers.registries import registry_with
 
 CMD = ["poleharness", "test"]
 #: Table D.3's 864 boxes' candidate points (section 5.2.2), worked out by hand from its edges:
@@ -117,7 +117,8 @@ def test_the_collapsed_states_box_gives_the_prediction_at_a_collapse(reg):
 
 def test_after_n_collapses_nothing_changes_and_a_step_costs_less(reg):
     learner = make(reg, decoder="864", stop_learning_after=3, update_queue=200, initial_weights="random")
-    run = lambda: learner.trial_kernel(learner.plant).run(np.zeros(4), 5000)
+    def run():
+        return learner.trial_kernel(learner.plant).run(np.zeros(4), 5000)
     assert learner.trial_kernel(learner.plant).flops_per_step == 8 * 200 + 12 + 8 + 18
     before = []
     for _ in range(3):
@@ -132,7 +133,7 @@ def test_after_n_collapses_nothing_changes_and_a_step_costs_less(reg):
         run()
         learner.act(np.zeros(4))
         learner.learn(-1.0, np.array([0.5, 0.0, 0.0, 0.0]), True)
-    for now, then in zip((learner.w, learner.v, learner.e, learner.xbar, learner.queue), frozen):
+    for now, then in zip((learner.w, learner.v, learner.e, learner.xbar, learner.queue), frozen, strict=True):
         np.testing.assert_array_equal(now, then)
     assert learner.collapses == 3
 
@@ -199,8 +200,8 @@ CASES = {
     "rig-preset-162": dict(preset=RIG, learner_params={"decoder": "rig162"}),
     "queue-5-stop-after-3": dict(preset=RIG, learner_params={"update_queue": 5, "stop_learning_after": 3,
                                                              "reset_ace_traces": True}),
-    "prefill-noisy-750": dict(learner_params={"decoder": "750", "initial_weights": "prefill", "noise": 0.3, "force": 0.08,
-                                              "update_queue": 40, "collapse_prediction": "box"}),
+    "prefill-noisy-750": dict(learner_params={"decoder": "750", "initial_weights": "prefill", "noise": 0.3,
+                                              "force": 0.08, "update_queue": 40, "collapse_prediction": "box"}),
     "flops": dict(preset=RIG, learner_params={"stop_learning_after": 3},
                   budget=Budget(max_trials=500, max_steps=100_000, max_flops=80_000)),
 }
@@ -274,7 +275,8 @@ def test_the_imperfections_task_turns_each_off_in_turn():
     assert variants["all on"] == figure
     everything = imperfections({})
     assert all(everything.values())
-    off = {label: {k for k, on in imperfections(spec.plant_params).items() if not on} for label, spec in variants.items()}
+    off = {label: {k for k, on in imperfections(spec.plant_params).items() if not on}
+           for label, spec in variants.items()}
     assert off == {"all on": set(), "no friction": {"friction"}, "no sensor noise": {"noise"},
                    "no sensor drift": {"drift"}, "no ADC quantisation": {"adc"}, "no control delay": {"delay"},
                    "ideal (all off)": set(everything), "a full period of delay": set()}

@@ -1,8 +1,8 @@
-"""`poleharness bench` with a live rig (issue 13, item 5): planning closes the link it opened to
-check a `rig-link` job, so the job's own run can connect to a rig that serves one controller at a
-time (`poleharness rig serve`); a run that stopped because its link was lost for good (stop_reason
-"link") is written with its trials, recorded as failed, and run again on resume. Loopback only
-(127.0.0.1), lockstep, short."""
+"""`poleharness bench` with a live rig: planning closes the link it opened to check a `rig-link`
+job, so the job's own run can connect to a rig that serves one controller at a time (`poleharness
+rig serve`); a run that stopped because its link was lost for good (stop_reason "link") is written
+with its trials, recorded as failed, and run again on resume. Loopback only (127.0.0.1), lockstep,
+short."""
 
 from __future__ import annotations
 
@@ -12,10 +12,10 @@ from pathlib import Path
 from poleharness.bench import runner as bench_module
 from poleharness.bench import workers
 from poleharness.bench.runner import bench, plan
-from poleharness.plugins.rig.server import RigCore, RigServer
-from poleharness.plugins.rig.rig import Rig
-from poleharness.results import read
 from poleharness.bench.suite import load
+from poleharness.plugins.rig.rig import Rig
+from poleharness.plugins.rig.server import RigCore, RigServer
+from poleharness.results import read
 
 
 def suite(tmp_path: Path, address: str) -> Path:
@@ -67,7 +67,8 @@ def test_a_run_that_lost_its_link_is_kept_failed_and_rerun_on_resume(registry, t
     jobs = load(suite(tmp_path, "sim:"))
     monkeypatch.setattr(workers, "run_job", lost)
     first = bench(jobs, registry, tmp_path / "out", ["test"], workers=1)
-    assert first.ran == 0 and [(f.error["type"], f.error["message"]) for f in first.failures] == [("LinkFailed", failure)]
+    assert first.ran == 0
+    assert [(f.error["type"], f.error["message"]) for f in first.failures] == [("LinkFailed", failure)]
     (path,) = (tmp_path / "out" / "runs").glob("*.json")
     kept = read(path)
     assert kept["stop_reason"] == "link" and len(kept["trials"]) == 2  # the trials so far are kept

@@ -1,9 +1,9 @@
-"""The rig link (issue 13, item 5): the protocol, the in-process and TCP/serial links giving the
-simulated rig's own trials (the rig seeded from the run's seed), fault injection on loopback
-(127.0.0.1 only) showing a park, an aborted trial, nothing learned from bad data and the results
-kept (with the link's statistics; a link lost for good stops the run with stop_reason "link"), a
-live link connecting once per run and the learner warmed up before it, and one-line errors (exit
-2) for a malformed address, an unreachable rig and a protocol version mismatch. Sessions are short."""
+"""The rig link: the protocol, the in-process and TCP/serial links giving the simulated rig's own
+trials (the rig seeded from the run's seed), fault injection on loopback (127.0.0.1 only) showing a
+park, an aborted trial, nothing learned from bad data and the results kept (with the link's
+statistics; a link lost for good stops the run with stop_reason "link"), a live link connecting once
+per run and the learner warmed up before it, and one-line errors (exit 2) for a malformed address,
+an unreachable rig and a protocol version mismatch. Sessions are short."""
 
 from __future__ import annotations
 
@@ -12,27 +12,45 @@ import math
 import socket
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from helpers.plant_shapes import add
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
-from poleharness.plugins.rig.protocol import (VERSION, Aborted, Address, Bye, Catch, Error, Heartbeat, Hello, Park, Parked,
-                                       Phases, ProtocolError, Reset, Sample, Seed, Torque, parse, parse_address)
-from poleharness.plugins.rig.server import Faults, RigCore, RigServer
 from poleharness.plugins.learners.linear import Linear
-from poleharness.plugins.rig.physics import TABLE_E1
-from poleharness.plugins.rig.rig import Rig
 from poleharness.plugins.rig.link import RigLink, rig_seed_of
+from poleharness.plugins.rig.physics import TABLE_E1
+from poleharness.plugins.rig.protocol import (
+    VERSION,
+    Aborted,
+    Address,
+    Bye,
+    Catch,
+    Error,
+    Heartbeat,
+    Hello,
+    Park,
+    Parked,
+    Phases,
+    ProtocolError,
+    Reset,
+    Sample,
+    Seed,
+    Torque,
+    parse,
+    parse_address,
+)
+from poleharness.plugins.rig.rig import Rig
+from poleharness.plugins.rig.server import Faults, RigCore, RigServer
 from poleharness.registry.manager import Registry
 from poleharness.results import read, validate
-from poleharness.engine.run import RunSpec, execute
-from helpers.paths import ROOT
 
-GAINS = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1))
+from helpers.paths import ROOT
+from helpers.plant_shapes import add
+
+GAINS = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1, strict=True))
 #: Real-time fault tests sample at 25 Hz with tolerances to match, so that a busy test machine's
 #: scheduling hiccups are not mistaken for the faults injected (which are far larger). Only the
 #: faults that are about time (a dropped, delayed or late sample, a slow decision, the warm-up) run
@@ -169,7 +187,8 @@ def test_the_rig_parks_on_a_garbled_command_and_refuses_another_version():
     other = RigCore(Rig(), Faults(version=VERSION + 1))
     other.connect()
     assert other.receive(Hello(VERSION).line()) == [
-        (f"ERROR version: this rig speaks poleharness-rig {VERSION + 1}, the controller {VERSION}", 0.0)] and other.hangup
+        (f"ERROR version: this rig speaks poleharness-rig {VERSION + 1}, the controller {VERSION}", 0.0)]
+    assert other.hangup
 
 
 def test_the_rig_takes_a_seed_between_trials_only():
@@ -238,7 +257,7 @@ def test_tcp_and_serial_links_in_lockstep_equal_the_simulated_rig(reg, serve):
     assert trials(tcp) == trials(simulated)
     serial = run(reg, "rig-link", steps=40, address=f"serial:socket://127.0.0.1:{server.port}", **loose)
     assert trials(serial) == trials(simulated)
-    assert len(learned()) == len(by_tcp) and all(np.array_equal(a, b) for a, b in zip(learned(), by_tcp))
+    assert len(learned()) == len(by_tcp) and all(np.array_equal(a, b) for a, b in zip(learned(), by_tcp, strict=True))
 
 
 def test_a_real_time_session_over_tcp_holds_with_table_e1_and_records_the_link(reg, serve):
@@ -371,8 +390,9 @@ def test_a_rig_that_stops_mid_trial_stops_the_run_on_the_link_and_keeps_the_tria
     doc, plant, server = faulty(reg, serve, Faults(stop_at=AT), trials_=3, lockstep=True, reconnects=2)
     assert trials(doc) == [(AT - 1, "aborted", "link lost: the rig closed the connection")]
     assert doc["stop_reason"] == "link" and "error" not in doc
-    assert doc["link"]["failure"].startswith(f"the link to the rig at {server.address} was lost and could not be "
-                                             f"re-established after 2 attempts: cannot reach the rig at {server.address}")
+    assert doc["link"]["failure"].startswith(
+        f"the link to the rig at {server.address} was lost and could not be re-established after 2 attempts: "
+        f"cannot reach the rig at {server.address}")
     assert doc["link"]["link_losses"] == 1 and doc["link"]["reconnects"] == 0
     assert len(learned()) == AT - 1
 

@@ -1,8 +1,8 @@
-"""The rig's own trial cycle over the link (issue 13, item 5; protocol version 3, CATCH): the phases
-of section 5.3.1 run on the rig (the served or in-process simulated one, `rig_cycle`'s compiled
-phases), the learner acts only from the hand-over, and the run records learning time and total
-rig time from the phase times the rig reports, as the `rig` plant's own cycle does. Loopback
-(127.0.0.1) and lockstep, except one short real-time session."""
+"""The rig's own trial cycle over the link (protocol version 3, CATCH): the phases of section 5.3.1
+run on the rig (the served or in-process simulated one, `rig_cycle`'s compiled phases), the learner
+acts only from the hand-over, and the run records learning time and total rig time from the phase
+times the rig reports, as the `rig` plant's own cycle does. Loopback (127.0.0.1) and lockstep,
+except one short real-time session."""
 
 from __future__ import annotations
 
@@ -10,17 +10,18 @@ import time
 
 import pytest
 
-from helpers.plant_shapes import add
 from poleharness.budget import Budget
-from poleharness.plugins.rig.server import Faults
+from poleharness.engine.run import RunSpec, execute
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.rig.physics import TABLE_E1
+from poleharness.plugins.rig.server import Faults
 from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute
+
+from helpers.plant_shapes import add
 
 #: Table E.1's gains, and none (the pendulum falls: collapses, so parks, in every trial).
-E1 = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1))
+E1 = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1, strict=True))
 NONE = dict.fromkeys(E1, 0.0)
 #: A shorter park and pause than the defaults (15-30 s of park), so real-time sessions stay short.
 QUICK = {"park_timeout": 0.4, "pause_s": 0.1}

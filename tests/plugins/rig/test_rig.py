@@ -1,7 +1,7 @@
-"""The simulated rig of chapter 5 (issue 13, items 1-2): eqs E.1-E.2 against an independent
-transcription, mirror symmetry, the linearisation of eqs E.3-E.4 against a finite-difference
-Jacobian, table E.1's eigenvalues, the 10-minute hold with every imperfection on, the largest
-holding control delay, and each imperfection doing what its parameter says."""
+"""The simulated rig of chapter 5: eqs E.1-E.2 against an independent transcription, mirror
+symmetry, the linearisation of eqs E.3-E.4 against a finite-difference Jacobian, table E.1's
+eigenvalues, the 10-minute hold with every imperfection on, the largest holding control delay, and
+each imperfection doing what its parameter says."""
 
 from __future__ import annotations
 
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
 from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1, TABLE_E1_PRINTED, accelerations
 from poleharness.plugins.rig.rig import E_TO_HARNESS, Rig, closed_loop_eigenvalues, linearised
-from poleharness.engine.run import RunSpec, execute
 
 #: Every imperfection off except the symmetric ones (quantisation, delay).
 SYMMETRIC = {"friction_max": 0.0, "noise_theta": 0.0, "noise_theta_dot": 0.0, "noise_x": 0.0, "noise_x_dot": 0.0,
@@ -27,10 +27,11 @@ def e_derivative(e: np.ndarray, T: float, q) -> np.ndarray:
     theta_E_dot), solved as the linear system they are in (theta_E'', x'')."""
     x, xd, th, thd = e
     J = q["M"] / q["m"] + q["I"] / (q["m"] * q["a"] ** 2) + 1.0
-    l, g = q["l"], q["g"]
+    length, g = q["l"], q["g"]
     # E.1: l theta'' + cos(theta) x'' = g sin(theta); E.2: l cos(theta) theta'' + J x'' = T/(m a) + l theta'^2 sin
-    lhs = np.array([[l, math.cos(th)], [l * math.cos(th), J]])
-    rhs = np.array([g * math.sin(th), T / (q["m"] * q["a"]) + l * thd ** 2 * math.sin(th)])
+    # (l, here `length`: pivot to the pendulum's centre of mass)
+    lhs = np.array([[length, math.cos(th)], [length * math.cos(th), J]])
+    rhs = np.array([g * math.sin(th), T / (q["m"] * q["a"]) + length * thd ** 2 * math.sin(th)])
     thdd, xdd = np.linalg.solve(lhs, rhs)
     return np.array([xd, xdd, thd, thdd])
 
@@ -133,7 +134,7 @@ def test_table_e1_gains_place_every_eigenvalue_in_the_left_half_plane():
 def hold(registry, steps: int = TEN_MINUTES, start: str = "upright", **plant_params) -> dict:
     """A run of table E.1's linear feedback (the `linear` learner, its torque clipped at the
     rig's limit) on the rig: one trial of at most `steps` samples."""
-    gains = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1))
+    gains = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1, strict=True))
     spec = RunSpec(plant="rig", learner="linear", budget=Budget(max_trials=1, max_steps=steps), seed=0, start=start,
                    plant_params=plant_params, learner_params=gains)
     return execute(spec, registry, ["test"])
@@ -150,7 +151,7 @@ def test_table_e1_holds_the_nonlinear_rig_with_every_imperfection_on_for_ten_min
     assert held(hold(registry, start="random"))
     for seed in (1, 2):
         assert held(hold(registry, rig_seed=seed))
-    bang = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1), bang=BANG_BANG)
+    bang = dict(zip(("k_theta", "k_theta_dot", "k_x", "k_x_dot"), TABLE_E1, strict=True), bang=BANG_BANG)
     spec = RunSpec(plant="rig", learner="linear", budget=Budget(max_trials=1, max_steps=500), start="upright",
                    learner_params=bang)
     assert execute(spec, registry, ["test"])["trials"][0]["steps"] > 1  # the bang-bang form runs (section 5.2.1)

@@ -8,18 +8,19 @@ import math
 import numpy as np
 import pytest
 
-from helpers.ase_ace_doubles import Stepped
-from helpers.registries import registry_with
 from poleharness.budget import Budget
+from poleharness.engine.run import RunSpec, execute, trajectory
 from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner
 from poleharness.plant import LEARNER_PHASE
+from poleharness.plugins.rig.cycle import ABORTS, PHASES
 from poleharness.plugins.rig.physics import TABLE_E1
 from poleharness.plugins.rig.rig import Rig
-from poleharness.plugins.rig.cycle import ABORTS, PHASES
 from poleharness.registry.manager import Registry
 from poleharness.results import validate
-from poleharness.engine.run import RunSpec, execute, trajectory
+
+from helpers.ase_ace_doubles import Stepped
+from helpers.registries import registry_with
 
 CMD = ["test"]
 ASE = {"decoder": "864", "force": 0.08}  # table D.3's decoder, the bang-bang torque of section 5.2.1
@@ -51,7 +52,11 @@ def reg() -> Registry:
     return registry_with(Recording, Stepped)
 
 
-def run(reg, learner="ase-ace", params=ASE, budget=Budget(max_trials=4, max_steps=1000), **kw) -> dict:
+#: `run`'s budget unless a test gives its own.
+RUN_BUDGET = Budget(max_trials=4, max_steps=1000)
+
+
+def run(reg, learner="ase-ace", params=ASE, budget=RUN_BUDGET, **kw) -> dict:
     doc = execute(RunSpec(plant="rig", learner=learner, budget=budget, learner_params=params, **kw), reg, CMD)
     validate(doc)
     return doc
@@ -146,7 +151,8 @@ def test_max_samples_on_a_plant_without_a_cycle_and_budget_records(reg):
 def test_the_compiled_path_equals_step_by_step_and_a_run_is_a_function_of_its_seed(reg):
     budget = Budget(max_trials=6, max_steps=1000)
     fast, slow = run(reg, "ase-ace", budget=budget, seed=3), run(reg, "ase-ace-stepped", budget=budget, seed=3)
-    key = lambda d: [(t["steps"], t["ended"], t["phases"], t["start_state"], t["flops"]) for t in d["trials"]]
+    def key(d):
+        return [(t["steps"], t["ended"], t["phases"], t["start_state"], t["flops"]) for t in d["trials"]]
     assert key(fast) == key(slow)
     assert key(run(reg, "ase-ace", budget=budget, seed=3)) == key(fast)
     assert key(run(reg, "ase-ace", budget=budget, seed=4)) != key(fast)  # other initial ASE weights
@@ -192,6 +198,7 @@ def test_run_cli_max_samples(cli, tmp_path):
             "--max-samples", "50", "--out", str(tmp_path), "--json")
     assert r.code == 0, r.err
     doc = r.json()
-    assert doc["stop_reason"] == "samples" and doc["metrics"]["total_steps"] == 50 and doc["budget"]["max_samples"] == 50
+    assert doc["stop_reason"] == "samples"
+    assert doc["metrics"]["total_steps"] == 50 and doc["budget"]["max_samples"] == 50
     r = cli("run", "--plant", "rig", "--learner", "ase-ace", "--max-samples", "0", "--out", str(tmp_path))
     assert r.code == 2 and r.err.strip().splitlines() == ["error: --max-samples must be positive, got 0"]

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from poleharness.registry.manager import Registry
 from poleharness.analysis.report import direct_inverse_figures, training_figures
 from poleharness.engine.train import TrainSpec, train
 from poleharness.plugins.tasks.direct_inverse import DirectInverse, characteristic
+from poleharness.registry.manager import Registry
 
 
 @pytest.fixture(scope="module")
