@@ -24,7 +24,7 @@
 
 Keyword arguments of `gymnasium.make` other than these are the plant's parameters, validated as
 ``--plant-param`` values are: ``gymnasium.make("poleharness/barto-v0", mu_p=0, mu_r=0, g=9.8)`` is
-CartPole-v1's plant (tests/test_gym_env.py checks it step for step under the sign mapping).
+CartPole-v1's plant (tests/gym/test_gym_env.py checks it step for step under the sign mapping).
 """
 
 from __future__ import annotations

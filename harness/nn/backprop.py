@@ -5,7 +5,7 @@ chains through the output function, so they serve every output type; a network w
 nodes runs them with empty hidden arrays (its hidden terms cost nothing).
 
 Each pass has a companion `*_flops(net, patterns)` that counts its operations line by line;
-`tests/test_nn.py` checks those counts against closed forms in the weight and pattern counts.
+`tests/api/test_nn.py` checks those counts against closed forms in the weight and pattern counts.
 """
 
 from __future__ import annotations

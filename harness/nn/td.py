@@ -11,7 +11,7 @@ prediction of the state after it is taken as 0: delta = r - p(t) (`td_error(...,
 and the traces start again from zero (`TDLambda.start`).
 
 With lambda = 0 the trace is the current gradient and the update is one step of gradient descent
-on 1/2 (r + gamma p(t + 1) - p(t))^2 with the target r + gamma p(t + 1) held fixed (tests/test_td.py
+on 1/2 (r + gamma p(t + 1) - p(t))^2 with the target r + gamma p(t + 1) held fixed (tests/api/test_td.py
 shows both identities). `alpha` may be one rate or one per weight (a learner with a rate per
 layer, as Anderson's networks have, passes a vector).
 

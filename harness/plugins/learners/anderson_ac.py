@@ -34,7 +34,7 @@ Weights start U(-`initial_range`, `initial_range`) (0.1: Anderson's code), criti
 the run's generator; they persist across trials; the critic's traces restart at each trial. The
 U(0, 1) action draws come from the run's generator in blocks of `NOISE_BLOCK`, consumed identically
 by `act` and the compiled trial kernel, which call the same compiled functions, so both paths
-give the same trials (tests/test_anderson_ac.py).
+give the same trials (tests/plugins/learners/test_anderson_ac.py).
 
 Diverging weights: after each update the weights are summed; a non-finite sum (a NaN or infinite
 weight) undoes that update (the weights before it are kept) and marks the networks diverged: the

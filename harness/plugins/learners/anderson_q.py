@@ -37,7 +37,7 @@ constants are this harness's reading of "re-initialising hidden units that have 
 Weights start U(-`initial_range`, `initial_range`) from the run's generator; every step takes
 five U(0, 1) draws from blocks of `NOISE_BLOCK` (one for exploration, four for a restart's
 direction, used or not), so `act`/`learn` and the compiled kernel consume them alike and give the
-same trials (tests/test_anderson_q.py). An update that makes a weight non-finite is undone and
+same trials (tests/plugins/learners/test_anderson_q.py). An update that makes a weight non-finite is undone and
 ends the trial as a collapse (the next force is NaN); the run continues (`divergences` counts
 them), as in `anderson-ac`.
 

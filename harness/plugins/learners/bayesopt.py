@@ -94,7 +94,8 @@ HYPER_LOW, HYPER_HIGH = (np.array(b) for b in zip(*HYPER_BOUNDS, strict=True))
 #: Rows of query points whose differences to the fitted points `distances` forms at once.
 DISTANCE_BLOCK = 100
 #: The most dimensions in which NumPy's sum of a q x m x n array over its last axis adds the n
-#: terms in order (checked by tests/test_bayesopt_speed.py); beyond, it adds them in another order.
+#: terms in order (checked by tests/plugins/learners/test_bayesopt_speedup_equivalence.py);
+#: beyond, it adds them in another order.
 SEQUENTIAL_SUM_MAX = 7
 #: `refit_every`'s default (1 fits the hyperparameters on every proposal).
 REFIT_EVERY = 8

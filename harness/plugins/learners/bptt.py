@@ -68,7 +68,7 @@ a_t = 1 while the rollout runs (0 once it has ended, the state frozen),
   dE/dw_C += a_t (dM/dv)^T lambda_{t+1} (dv/dw_C at z_t),
   lambda_t = e_t'(z_t) + lambda_{t+1} + a_t (dM/dz + dM/dv dv/dz)^T lambda_{t+1},
 each Jacobian-transpose product one backward pass through a network (checked against finite
-differences, tests/test_bptt.py).
+differences, tests/plugins/learners/test_bptt.py).
 
 Flops (poleharness.budget's table), per rollout row and step (`RolloutCost`): forward, the
 controller's and the model's forward passes (`Network.forward_flops(1)`), the squashing (1), the

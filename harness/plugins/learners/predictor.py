@@ -49,7 +49,7 @@ patterns: numpy's own BLAS called as numpy calls it). Each is used only where it
 code's floats bit for bit on this machine (checked once per process: `compiled_search`,
 `compiled_training`); elsewhere, for a history of one policy, and for any other optimizer, the
 optimizer objects run on the numpy objectives. Results are the same either way
-(tests/test_predictor_speed.py); only the wall time differs.
+(tests/plugins/learners/test_predictor_compiled_equivalence.py); only the wall time differs.
 
 Choices where the thesis is silent, documented here: the proposal is the best point the search
 evaluated (quickprop is not monotone, and its last iterate can be worse than its start); a search

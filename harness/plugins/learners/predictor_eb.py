@@ -48,7 +48,7 @@ search would charge them (at the first evaluation). It is used only where it giv
 `ErrorBarQuality`'s floats bit for bit (checked once per process); a factor that cannot be formed
 (not positive definite, non-finite) hands the search to the numpy objective, which raises as before.
 The retraining is `predictor`'s (compiled `bfgslnsrch`). Same results
-(tests/test_predictor_speed.py); only the wall time differs.
+(tests/plugins/learners/test_predictor_compiled_equivalence.py); only the wall time differs.
 
 Flops: once per search J at the training policies (`jacobian`'s count), J^T J (an n x P by
 P x n product), adding alpha (n) and the Cholesky factorisation (n^3 / 3); per evaluation the
