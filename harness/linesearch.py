@@ -45,14 +45,6 @@ LNSRCH_CUBIC_FLOPS = 28
 LNSRCH_LIMIT_FLOPS = 4
 
 
-def lnsrch_setup_flops(n: int, scaled: bool) -> int:
-    """Flops before lnsrch's first trial: |p| (dot, sqrt) and its test against stpmax (1); if
-    scaled, stpmax / |p| (1) and the product with p (n); the slope g.p (dot) and its sign (1);
-    lam_min = tolx / max_i(|p_i| / max(|w_i|, 1)) (abs twice, max, divide: 4n; the max over
-    i: n - 1; the division: 1)."""
-    return dot(n) + 2 + (n + 1 if scaled else 0) + dot(n) + 1 + 5 * n
-
-
 class LnsrchResult(NamedTuple):
     """The point lnsrch returns, its objective and gradient, and whether the search failed
     (no point met the sufficient-decrease condition: then w, f, g are the start's)."""

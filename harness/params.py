@@ -72,11 +72,6 @@ class Param:
         if problem is not None:
             raise ValueError(f"parameter {self.name!r}: {problem}")
 
-    @property
-    def source_kind(self) -> str:
-        """The first word of `source`: one of `SOURCES`, or `UNSPECIFIED`."""
-        return self.source.partition(":")[0]
-
     def parse(self, text: str, owner: str) -> Any:
         """Convert the text of a command-line value to this parameter's type, then validate it."""
         where = f"parameter {self.name!r} of {owner}"

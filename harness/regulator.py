@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from poleharness.budget import FlopCounter, dot
 from poleharness.errors import HarnessError
@@ -51,19 +51,6 @@ def linear_trial(step_one, p, bounds, gains, bias, bang, state, max_steps):
         if outside(state, bounds):
             return steps, True, state
     return max_steps, False, state
-
-
-@njit(parallel=True)  # not cached, as linear_trial
-def linear_trials(step_one, p, bounds, gains, bias, bang, starts, max_steps):
-    """Independent trials, threaded over rows: regulator `gains[i]` (b, 4) from `starts[i]` (b, 4);
-    returns (steps, collapsed) arrays. The batch form of `linear_trial` (same arithmetic), for
-    evaluating many regulators at once."""
-    steps = np.empty(starts.shape[0], dtype=np.int64)
-    collapsed = np.empty(starts.shape[0], dtype=np.bool_)
-    for i in prange(starts.shape[0]):
-        state = (starts[i, 0], starts[i, 1], starts[i, 2], starts[i, 3])
-        steps[i], collapsed[i], _ = linear_trial(step_one, p, bounds, gains[i], bias, bang, state, max_steps)
-    return steps, collapsed
 
 
 @njit(cache=True)

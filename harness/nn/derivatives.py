@@ -27,13 +27,6 @@ def hessian(objective: Objective, w: np.ndarray) -> np.ndarray:
     return np.column_stack([objective.hvp(w, e) for e in np.eye(n)])
 
 
-def hessian_fd(objective: Objective, w: np.ndarray, eps: float = FD_STEP) -> np.ndarray:
-    """The Hessian by central differences of the gradient, column by column."""
-    n = objective.n_weights
-    cols = [(objective.grad(w + eps * e) - objective.grad(w - eps * e)) / (2 * eps) for e in np.eye(n)]
-    return np.column_stack(cols)
-
-
 def gradient_fd(objective: Objective, w: np.ndarray, eps: float = FD_STEP) -> np.ndarray:
     """The gradient by central differences of f."""
     return np.array([(objective.f(w + eps * e) - objective.f(w - eps * e)) / (2 * eps)

@@ -10,9 +10,11 @@ from hypothesis import strategies as st
 from poleharness.budget import FlopBudgetExhausted, FlopCounter
 from poleharness.errors import HarnessError
 from poleharness.nn import backprop
-from poleharness.nn.derivatives import error_bars, gradient_fd, hessian, hessian_fd, input_derivatives, jacobian
+from poleharness.nn.derivatives import error_bars, gradient_fd, hessian, input_derivatives, jacobian
 from poleharness.nn.network import ACTIVATION_FLOPS, Network
 from poleharness.nn.objective import Objective
+
+from helpers.derivatives import hessian_fd
 
 
 @st.composite

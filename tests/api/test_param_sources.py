@@ -10,7 +10,7 @@ from poleharness.params import SOURCES, UNSPECIFIED, Param, source_problem
 from poleharness.registry.manager import Registry
 
 from helpers.plugin_factory import install_fake_plugin
-from helpers.registries import builtin_parameters
+from helpers.registries import builtin_parameters, source_kind
 
 
 def test_every_builtin_parameter_has_a_well_formed_source():
@@ -19,7 +19,7 @@ def test_every_builtin_parameter_has_a_well_formed_source():
     unsourced = [where for where, p in params.items() if p.source == UNSPECIFIED]
     assert unsourced == []
     assert {where: source_problem(p.source) for where, p in params.items() if source_problem(p.source)} == {}
-    assert {p.source_kind for p in params.values()} == set(SOURCES)
+    assert {source_kind(p) for p in params.values()} == set(SOURCES)
 
 
 def test_builtin_plugins_are_not_noted_for_missing_sources():
@@ -44,7 +44,7 @@ def test_a_malformed_source_is_refused_when_the_param_is_made(source, problem):
 @pytest.mark.parametrize("source", ["thesis: table 2.1", "thesis: eqs B.23-B.24", "authors: Fahlman 1988",
                                     "tuned: seeds 10000-10019 by tasks/tuning/x.toml", "harness: a safeguard"])
 def test_well_formed_sources(source):
-    assert Param("x", 1.0, "a value", source=source).source_kind == source.partition(":")[0]
+    assert source_problem(source) is None and Param("x", 1.0, "a value", source=source).source == source
     assert Param("x", 1.0, "a value").source == UNSPECIFIED
 
 
@@ -80,7 +80,7 @@ def test_the_tuned_defaults_say_on_which_seeds_and_by_which_sweep(cli):
     assert "tasks/tuning/predictor-eb-alpha.toml" in eb["alpha_eb"]["source"]
     assert "disjoint from every reported seed" in eb["alpha_eb"]["source"]
     assert eb["weight_decay"]["source"] == decay["source"] and eb["weight_decay"]["default"] == 0.1
-    tuned = sorted(where for where, p in builtin_parameters() if p.source_kind == "tuned")
+    tuned = sorted(where for where, p in builtin_parameters() if source_kind(p) == "tuned")
     assert tuned == ["learners predictor weight_decay", "learners predictor-eb alpha_eb",
                      "learners predictor-eb weight_decay"]
 

@@ -17,7 +17,7 @@ import pytest
 from poleharness.bench.suite import load
 
 from helpers.paths import ROOT
-from helpers.registries import builtin_parameters
+from helpers.registries import builtin_parameters, source_kind
 
 TUNING = ROOT / "tasks" / "tuning"
 RESULTS = ROOT / "results" / "tuning"
@@ -30,7 +30,7 @@ THESIS = {"weight_decay": 0.0}
 
 def _tuned_parameters():
     for where, p in builtin_parameters():
-        if p.source_kind == "tuned":
+        if source_kind(p) == "tuned":
             yield where, where.split()[1], p
 
 

@@ -38,7 +38,7 @@ import pytest
 from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
 from poleharness.plugins.plants.barto import Barto
-from poleharness.regulator import linear_trial, linear_trials
+from poleharness.regulator import linear_trial
 
 SEED = 12345
 FORCE = 10.0
@@ -199,21 +199,6 @@ def test_batch_poleharness(benchmark, record_rate, threads):
     benchmark.extra_info["numba_threads"] = used
     side = "poleharness" if threads is None else f"poleharness-{threads}thread"
     record_rate(benchmark, "batch", side, BATCH_STEPS * BATCH)
-
-
-def test_batch_trials_poleharness(benchmark, record_rate):
-    """The compiled batch of regulator trials (`linear_trials`, as used to sample many regulators):
-    4096 bang-bang trials of BATCH_STEPS steps from U(-0.05, 0.05), one lane per state."""
-    plant = Barto()
-    rng = np.random.default_rng(SEED)
-    gains = np.tile(GAINS, (BATCH, 1))
-    starts = rng.uniform(-SPREAD, SPREAD, (BATCH, 4))
-    def run():
-        return linear_trials(type(plant).step_one, plant.p, plant.bounds, gains, 0.0, FORCE, starts, BATCH_STEPS)
-    run()  # compile outside the timing
-    steps, collapsed = benchmark.pedantic(run, rounds=30, iterations=1, warmup_rounds=1)
-    assert int(steps.sum()) == BATCH * BATCH_STEPS and not collapsed.any()
-    record_rate(benchmark, "batch", "poleharness-trials", BATCH * BATCH_STEPS)
 
 
 def test_batch_gymnasium(benchmark, record_rate):

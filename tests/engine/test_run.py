@@ -12,9 +12,7 @@ from hypothesis import strategies as st
 from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute, setup, stepwise, trajectory
 from poleharness.plugins.learners.linear import Linear
-from poleharness.plugins.plants.barto import Barto
 from poleharness.registry.manager import Entry
-from poleharness.regulator import linear_trial, linear_trials
 from poleharness.results import validate
 
 CMD = ["poleharness", "test"]
@@ -158,18 +156,6 @@ def test_nan_from_a_wild_policy_is_a_collapse_not_a_crash(registry):
     s.learner = NanLearner(s.plant, s.start_rng, s.flops)
     steps = list(stepwise(s, np.array([0.01, 0.0, 0.0, 0.0])))
     assert len(steps) == 1 and steps[0][2] is True and math.isnan(steps[0][1][1])
-
-
-@given(st.integers(0, 2**32), st.sampled_from([0.0, 10.0]))
-def test_batch_of_linear_trials_equals_one_trial_at_a_time(seed, bang):
-    plant = Barto()
-    rng = np.random.default_rng(seed)
-    gains = rng.uniform(-30, 10, (17, 4))
-    starts = rng.uniform(-0.05, 0.05, (17, 4))
-    steps, collapsed = linear_trials(Barto.step_one, plant.p, plant.bounds, gains, 0.0, bang, starts, 400)
-    for i in range(17):
-        one = linear_trial(Barto.step_one, plant.p, plant.bounds, gains[i], 0.0, bang, tuple(starts[i]), 400)
-        assert (steps[i], collapsed[i]) == one[:2]
 
 
 # --- Failures stay contained (the control side) ---

@@ -42,3 +42,8 @@ def builtin_parameters() -> Iterator[tuple[str, Param]]:
             if entry.plugin.distribution == "poleharness":
                 for p in getattr(entry.obj, "parameters", ()):
                     yield f"{kind} {name} {p.name}", p
+
+
+def source_kind(param: Param) -> str:
+    """The first word of a parameter's `source`: one of `poleharness.params.SOURCES`, or `UNSPECIFIED`."""
+    return param.source.partition(":")[0]

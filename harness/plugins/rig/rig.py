@@ -22,7 +22,7 @@ with s = sin theta, c = cos theta (`accelerations`). Within each 20 ms sample pe
 section 5.2.1) the continuous dynamics are integrated by classical Runge-Kutta (RK4) at the finer
 internal step dt/`substeps` (2 ms by default), the torque held constant between commands.
 
-Linearisation (`linearised`), from eqs E.3-E.4 (l theta_E'' = g theta_E - x'' and
+Linearisation (tests/plugins/rig/test_rig.py checks it), from eqs E.3-E.4 (l theta_E'' = g theta_E - x'' and
 J x'' = T/(m a) - l theta_E''): x'' = (-g theta_E + T/(m a)) / (J - 1) and
 theta_E'' = g J theta_E / (l (J - 1)) - T / (l m a (J - 1)). Slip of the printed eq E.5: its input
 column gives +1/(l m a (J-1)) for theta_E''; E.3-E.4 give **-1/(l m a (J-1))** (a torque that
@@ -133,13 +133,11 @@ from poleharness.plugins.rig.physics import (
     SEED_HIGH,
     SIZE,
     SUBSTEPS,
-    TABLE_E1,
     TORQUE_LIMIT,
     TRUE,
     G,
     J,
     L,
-    friction_level,
     rig_step,
     rig_step_rows,
 )
@@ -313,36 +311,6 @@ class Rig(SimulatedPlant):
     def true_state(self) -> np.ndarray:
         """The rig's true state after the last step (the measured one is what `step_one` returned)."""
         return self.p[TRUE:TRUE + 4].copy()
-
-    def friction_profile(self, x: np.ndarray) -> np.ndarray:
-        """The size of the friction at each position, N (0 where friction is off)."""
-        on = self.p[FRICTION_ON] != 0.0
-        return np.array([friction_level(float(v), self.p) if on else 0.0 for v in np.atleast_1d(x)])
-
-
-def linearised(rig: Rig, printed: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) of the rig linearised at upright rest, x' = A x + B T, in the harness's order
-    (theta, theta_dot, x, x_dot) and convention: eqs E.3-E.4 rearranged (eq E.5 with its slip
-    corrected; `printed=True` gives eq E.5's input column as printed, for the record)."""
-    q = rig.params
-    g, length, m, a, J = q["g"], q["l"], q["m"], q["a"], rig.J
-    # eq E.5's coordinates (x, x_dot, theta_E, theta_E_dot)
-    A = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -g / (J - 1.0), 0.0], [0.0, 0.0, 0.0, 1.0],
-                  [0.0, 0.0, g * J / (length * (J - 1.0)), 0.0]])
-    B = np.array([0.0, 1.0 / (m * a * (J - 1.0)), 0.0, (1.0 if printed else -1.0) / (length * m * a * (J - 1.0))])
-    P = E_TO_HARNESS
-    return P @ A @ P.T, P @ B
-
-
-#: The map from eq E.7's state (x, x_dot, theta_E, theta_E_dot) to the harness's (theta, theta_dot,
-#: x, x_dot), theta = -theta_E (an orthogonal matrix: its inverse is its transpose).
-E_TO_HARNESS = np.array([[0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, -1.0], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
-
-
-def closed_loop_eigenvalues(rig: Rig, gains=TABLE_E1, printed: bool = False) -> np.ndarray:
-    """Eigenvalues of A + B k (eq E.9) for state feedback T = k . state in the harness's coordinates."""
-    A, B = linearised(rig, printed)
-    return np.linalg.eigvals(A + np.outer(B, np.asarray(gains, dtype=np.float64)))
 
 
 @hookimpl

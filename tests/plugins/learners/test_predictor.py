@@ -14,13 +14,15 @@ from hypothesis import strategies as st
 from poleharness.budget import Budget, FlopCounter
 from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
-from poleharness.nn.derivatives import error_bars, gradient_fd, hessian_fd, relative_error
+from poleharness.nn.derivatives import error_bars, gradient_fd, relative_error
 from poleharness.plugins.learners.predictor import Predictor
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.learners.simplex import initial_simplex
 from poleharness.plugins.plants.barto import Barto
 from poleharness.registry.manager import Entry, Registry
 from poleharness.results import validate
+
+from helpers.derivatives import hessian_fd
 
 CMD = ["poleharness", "test"]
 #: Cheaper searches for predictor-eb in the property tests (each evaluation solves for 11 error bars).

@@ -30,6 +30,14 @@ from helpers.optimizer_problems import PROBLEMS, Quadratic, problem
 OPTIMIZERS = {"bfgslnsrch": BfgsLnsrch, "bfgslinmin": BfgsLinmin, "dfplnsrch": DfpLnsrch, "dfplinmin": DfpLinmin}
 LNSRCH_OPTIMIZERS = ("bfgslnsrch", "dfplnsrch")
 
+def lnsrch_setup_flops(n: int, scaled: bool) -> int:
+    """Flops before lnsrch's first trial: |p| (dot, sqrt) and its test against stpmax (1); if
+    scaled, stpmax / |p| (1) and the product with p (n); the slope g.p (dot) and its sign (1);
+    lam_min = tolx / max_i(|p_i| / max(|w_i|, 1)) (abs twice, max, divide: 4n; the max over
+    i: n - 1; the division: 1)."""
+    return dot(n) + 2 + (n + 1 if scaled else 0) + dot(n) + 1 + 5 * n
+
+
 def lnsrch_flops(obj: Objective, trials: int, failed: bool, scaled: bool = False) -> int:
     """What a descending lnsrch with `trials` finite evaluations charges, by the documented counts."""
     n = obj.n_weights
@@ -38,7 +46,7 @@ def lnsrch_flops(obj: Objective, trials: int, failed: bool, scaled: bool = False
     if backtracks:
         interpolation = linesearch.LNSRCH_QUADRATIC_FLOPS + (backtracks - 1) * linesearch.LNSRCH_CUBIC_FLOPS
     return (
-        linesearch.lnsrch_setup_flops(n, scaled)
+        lnsrch_setup_flops(n, scaled)
         + (trials + failed) * linesearch.LNSRCH_TRIAL_FLOPS + trials * (axpy(n) + obj.f_flops())
         + interpolation + backtracks * linesearch.LNSRCH_LIMIT_FLOPS
         + (0 if failed else obj.grad_flops())

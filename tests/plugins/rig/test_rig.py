@@ -13,8 +13,44 @@ import pytest
 from poleharness.budget import Budget
 from poleharness.engine.run import RunSpec, execute
 from poleharness.errors import HarnessError
-from poleharness.plugins.rig.physics import BANG_BANG, TABLE_E1, TABLE_E1_PRINTED, accelerations
-from poleharness.plugins.rig.rig import E_TO_HARNESS, Rig, closed_loop_eigenvalues, linearised
+from poleharness.plugins.rig.physics import (
+    BANG_BANG,
+    FRICTION_ON,
+    TABLE_E1,
+    TABLE_E1_PRINTED,
+    accelerations,
+    friction_level,
+)
+from poleharness.plugins.rig.rig import Rig
+
+#: The map from eq E.7's state (x, x_dot, theta_E, theta_E_dot) to the harness's (theta, theta_dot,
+#: x, x_dot), theta = -theta_E (an orthogonal matrix: its inverse is its transpose).
+E_TO_HARNESS = np.array([[0.0, 0.0, -1.0, 0.0], [0.0, 0.0, 0.0, -1.0], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
+
+def linearised(rig: Rig, printed: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the rig linearised at upright rest, x' = A x + B T, in the harness's order
+    (theta, theta_dot, x, x_dot) and convention: eqs E.3-E.4 rearranged (eq E.5 with its slip
+    corrected; `printed=True` gives eq E.5's input column as printed, for the record)."""
+    q = rig.params
+    g, length, m, a, J = q["g"], q["l"], q["m"], q["a"], rig.J
+    # eq E.5's coordinates (x, x_dot, theta_E, theta_E_dot)
+    A = np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -g / (J - 1.0), 0.0], [0.0, 0.0, 0.0, 1.0],
+                  [0.0, 0.0, g * J / (length * (J - 1.0)), 0.0]])
+    B = np.array([0.0, 1.0 / (m * a * (J - 1.0)), 0.0, (1.0 if printed else -1.0) / (length * m * a * (J - 1.0))])
+    P = E_TO_HARNESS
+    return P @ A @ P.T, P @ B
+
+def closed_loop_eigenvalues(rig: Rig, gains=TABLE_E1, printed: bool = False) -> np.ndarray:
+    """Eigenvalues of A + B k (eq E.9) for state feedback T = k . state in the harness's coordinates."""
+    A, B = linearised(rig, printed)
+    return np.linalg.eigvals(A + np.outer(B, np.asarray(gains, dtype=np.float64)))
+
+
+def friction_profile(rig: Rig, x: np.ndarray) -> np.ndarray:
+    """The size of the rig's friction at each position, N (0 where friction is off)."""
+    on = rig.p[FRICTION_ON] != 0.0
+    return np.array([friction_level(float(v), rig.p) if on else 0.0 for v in np.atleast_1d(x)])
+
 
 #: Every imperfection off except the symmetric ones (quantisation, delay).
 SYMMETRIC = {"friction_max": 0.0, "noise_theta": 0.0, "noise_theta_dot": 0.0, "noise_x": 0.0, "noise_x_dot": 0.0,
@@ -224,12 +260,12 @@ def test_drift_starts_calibrated_and_grows_slowly():
 def test_friction_lies_between_one_and_three_newtons_and_varies_smoothly_along_the_track():
     rig = Rig()
     x = np.linspace(-0.5, 0.5, 2001)
-    force = rig.friction_profile(x)
+    force = friction_profile(rig, x)
     assert force.min() >= 1.0 and force.max() <= 3.0
     assert force.min() < 1.05 and force.max() > 2.95
     assert np.abs(np.diff(force)).max() < 0.05  # smooth: under 0.05 N per 0.5 mm
-    assert not np.allclose(Rig(rig_seed=1).friction_profile(x), force)
-    assert np.all(Rig(friction_max=0.0).friction_profile(x) == 0.0)
+    assert not np.allclose(friction_profile(Rig(rig_seed=1), x), force)
+    assert np.all(friction_profile(Rig(friction_max=0.0), x) == 0.0)
     # a pull under the friction (0.016 N m is 1 N at the pulley, against 3 N) only creeps, at the
     # velocity where 3 z / sqrt(1 + z^2) = 1, z = v / friction_v; without friction it accelerates at 1 N / 1.0125 kg
     rubbing = Rig(**{**SYMMETRIC, "friction_min": 3.0, "friction_max": 3.0}, adc_bits=0, delay=0.0)
