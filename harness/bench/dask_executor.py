@@ -40,7 +40,7 @@ from poleharness.bench.claims import HOST
 from poleharness.bench.code_hash import code_hash
 from poleharness.bench.suite import Job
 from poleharness.bench.workers import ExecutorLost, Executors, run_spec
-from poleharness.engine.run import RunSpec
+from poleharness.engine.setup import RunSpec
 from poleharness.engine.train import TrainSpec
 from poleharness.errors import HarnessError
 from poleharness.registry.manager import Registry

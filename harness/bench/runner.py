@@ -55,8 +55,8 @@ from poleharness.bench.code_hash import code_hash
 from poleharness.bench.suite import Job
 from poleharness.bench.workers import Executor, ExecutorLost, Executors
 from poleharness.engine.envelope import CONTROL_KEYS, TRAINING_KEYS, run_id
-from poleharness.engine.run import Setup, setup
-from poleharness.engine.run import identity as run_identity
+from poleharness.engine.setup import Setup, setup
+from poleharness.engine.setup import identity as run_identity
 from poleharness.engine.train import TrainSpec, identity, prepare
 from poleharness.errors import HarnessError
 from poleharness.registry.failure import PluginFailure

@@ -72,7 +72,7 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec
+from poleharness.engine.setup import RunSpec
 from poleharness.engine.train import TrainSpec
 from poleharness.errors import HarnessError
 from poleharness.params import HIDDEN, MAX_JOBS, MAX_SEEDS, STEPS, Param, verbatim

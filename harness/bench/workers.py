@@ -21,7 +21,8 @@ from typing import Any, Protocol
 
 from poleharness import numerics
 from poleharness.bench.suite import Job
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.engine.train import TrainSpec, train
 from poleharness.errors import HarnessError
 from poleharness.registry.manager import Registry

@@ -43,8 +43,10 @@ import numpy as np
 import poleharness
 from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
-from poleharness.engine.run import RunSpec, Setup, execute, stepwise
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, Setup
 from poleharness.engine.train import TrainSpec, prepare, train
+from poleharness.engine.trials import stepwise
 from poleharness.errors import HarnessError, close_matches
 from poleharness.learner import OnlineLearner, PolicySearchLearner
 from poleharness.nn.losses import LOSSES

@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.engine.train import TrainSpec, train
 from poleharness.errors import HarnessError
 from poleharness.numerics import environment

@@ -24,12 +24,12 @@ from poleharness.errors import HarnessError
 from poleharness.params import check_options, parse_assignments
 
 if TYPE_CHECKING:
-    from poleharness.engine.run import RunSpec
+    from poleharness.engine.setup import RunSpec
 
 
 def _spec(plant: str, learner: str, seed: int, start: str | None, budget: Budget,
           params: list[str], plant_params: list[str], preset: str | None = None) -> RunSpec:
-    from poleharness.engine.run import RunSpec
+    from poleharness.engine.setup import RunSpec
 
     return RunSpec(
         plant=plant, learner=learner, budget=budget, seed=seed, start=start,
@@ -70,7 +70,8 @@ def run_command(
     still written, naming the plugin), as a live link lost for good does with stop_reason "link";
     the other seeds run, and the command exits 1."""
     from poleharness.engine.aggregate import run_aggregate
-    from poleharness.engine.run import execute, setup
+    from poleharness.engine.run import execute
+    from poleharness.engine.setup import setup
     from poleharness.results import ensure_out_dir, write_run
 
     check_options(runs=runs, max_steps=max_steps)
@@ -159,7 +160,7 @@ def trajectory_command(
 
     With a policy-search learner (random-search, cma-es, ...) the trial is of the learner's first
     proposed regulator, held fixed (run step by step, the same trial a run's first trial is)."""
-    from poleharness.engine.run import trajectory
+    from poleharness.engine.trajectory import trajectory
     from poleharness.plant import LEARNER_PHASE
     from poleharness.results import atomic_write, csv_text, ensure_out_dir
 

@@ -1,1 +1,2 @@
-"""Runs: a control run's specification, set-up, trial paths and loop (`run`), and a training run (`train`)."""
+"""Running: a control run (its set-up, its trial paths, the loop, a trajectory) and a training run, each written as a
+result document (the envelope), and the aggregate over seeds."""

@@ -18,7 +18,7 @@ import poleharness
 from poleharness.numerics import environment
 from poleharness.registry.manager import Registry
 
-#: The fields of a control run's document that define it (`poleharness.engine.run.identity`).
+#: The fields of a control run's document that define it (`poleharness.engine.setup.identity`).
 CONTROL_KEYS = ("plant", "learner", "seed", "start", "budget")
 #: The fields of a training run's document that define it (`poleharness.engine.train.identity`).
 TRAINING_KEYS = ("task", "network", "optimizer", "seed", "budget")

@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 
 from poleharness.analysis.compare import Side, cell_of, compare, control_tests, fails, label_of, score
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.results import write_run
 from poleharness.stats import bootstrap_ratio_ci, median_ratio
 

@@ -15,7 +15,8 @@ from poleharness.analysis import index as index_module
 from poleharness.analysis.index import CURVE_GRID, PER_RUN, Index, curve_grid, default_path, open_index, record
 from poleharness.analysis.resultset import load
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.results import read, restore_nonfinite, write_run
 

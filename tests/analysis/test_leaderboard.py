@@ -25,7 +25,8 @@ from poleharness.analysis.leaderboard import (
     to_dict,
 )
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.results import read_summary, write_run
 
 from helpers.browser import headless_chromium

@@ -10,7 +10,9 @@ import pytest
 
 from poleharness.bench.suite import load
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute, trajectory
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
+from poleharness.engine.trajectory import trajectory
 from poleharness.errors import HarnessError
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param

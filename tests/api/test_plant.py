@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plant import Plant, Start
 from poleharness.plugins.plants.barto import Barto
 from poleharness.registry.registration import check

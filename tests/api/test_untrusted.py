@@ -14,7 +14,8 @@ import pytest
 from poleharness.analysis.report import report
 from poleharness.analysis.report.tables import NONFINITE_MARK
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.engine.train import TrainSpec, train
 from poleharness.errors import HarnessError
 from poleharness.results import read, restore_nonfinite, slug, write_run

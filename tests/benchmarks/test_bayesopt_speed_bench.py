@@ -24,7 +24,8 @@ import pytest
 from scipy.optimize import minimize
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners import bayesopt
 from poleharness.registry.manager import Registry
 

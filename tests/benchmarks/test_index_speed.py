@@ -15,7 +15,8 @@ import pytest
 from poleharness.analysis.index import Index
 from poleharness.analysis.leaderboard import boards, gather
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.results import read, seal, to_json
 
 COUNT = int(os.environ.get("POLEHARNESS_BENCH_DOCUMENTS", "100000"))

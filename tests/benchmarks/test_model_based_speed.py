@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from poleharness.engine.run import linear_goal_trial
+from poleharness.engine.trials import linear_goal_trial
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lorry import Lorry
 from poleharness.plugins.plants.lqr import Lqr

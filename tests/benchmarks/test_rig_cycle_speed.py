@@ -21,7 +21,8 @@ import time
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.registry.manager import Registry
 
 SAMPLES = 20_000  # learner samples a round (400 s of learning; several thousand s of rig time)

@@ -26,7 +26,8 @@ import sys
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.registry.manager import Registry
 from poleharness.results import validate
 

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from numba import njit
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plant import never_goal, survival_reward
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.plants.barto import Barto, cartpole_step

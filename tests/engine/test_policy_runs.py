@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
 from poleharness.plugins.plants.barto import Barto
@@ -101,7 +102,7 @@ def test_flop_budget_caps_policy_trials(with_fixed):
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from poleharness.engine.run import trajectory  # noqa: E402
+from poleharness.engine.trajectory import trajectory  # noqa: E402
 
 from helpers.plant_shapes import add  # noqa: E402
 

@@ -10,7 +10,10 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute, setup, stepwise, trajectory
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, setup
+from poleharness.engine.trajectory import trajectory
+from poleharness.engine.trials import stepwise
 from poleharness.plugins.learners.linear import Linear
 from poleharness.registry.manager import Entry
 from poleharness.results import validate

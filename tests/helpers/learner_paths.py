@@ -7,7 +7,8 @@ from __future__ import annotations
 from unittest import mock
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners import forward_model as fm
 from poleharness.registry.manager import Registry
 

@@ -11,7 +11,8 @@ import sys
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.engine.train import TrainSpec, train
 from poleharness.errors import HarnessError
 from poleharness.registry.manager import Registry

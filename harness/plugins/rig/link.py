@@ -174,7 +174,7 @@ class RigLink(Plant):
         return self._core
 
     def seed(self, sequence: np.random.SeedSequence) -> None:
-        """The run's plant seed (`poleharness.engine.run.setup` calls this once, after construction): the
+        """The run's plant seed (`poleharness.engine.setup.setup` calls this once, after construction): the
         simulated rig's `rig_seed` is drawn from it unless the parameter gives one, and the rig
         takes it (SEED, after every HELLO), so a run over `sim:` or `rig serve` is a pure function
         of its seed. HarnessError (one line) if the rig refuses it."""

@@ -107,7 +107,7 @@ x_m = [0]
 x_dot_m = [0]
 """)
     from poleharness.bench.suite import load
-    from poleharness.engine.run import setup
+    from poleharness.engine.setup import setup
     from poleharness.registry.manager import Registry
 
     (job,) = load(suite)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.nn.network import Network
 from poleharness.plugins.learners import anderson_ac

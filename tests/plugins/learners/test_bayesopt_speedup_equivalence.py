@@ -17,7 +17,8 @@ from scipy.optimize import minimize
 from scipy.special import ndtr
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners.bayesopt import (
     HYPER_BOUNDS,
     HYPER_HIGH,

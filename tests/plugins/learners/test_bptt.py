@@ -46,7 +46,8 @@ def test_the_per_step_error_counts_every_step_and_the_final_only_the_last():
 # --- the learner's own objectives (RolloutObjective: squashed actions, the lorry's whole trials) ---
 
 from poleharness.budget import Budget, FlopCounter  # noqa: E402
-from poleharness.engine.run import RunSpec, execute  # noqa: E402
+from poleharness.engine.run import execute  # noqa: E402
+from poleharness.engine.setup import RunSpec  # noqa: E402
 from poleharness.errors import HarnessError  # noqa: E402
 from poleharness.plugins.learners.bptt import (  # noqa: E402
     BPTT,

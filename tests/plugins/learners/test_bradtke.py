@@ -9,7 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.plugins.learners.bradtke import QuadraticRls, features, greedy_gain, n_features, quadratic_matrix
 from poleharness.plugins.plants.lqr import Lqr

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners import brody as br
 from poleharness.plugins.learners import forward_model as fm
 from poleharness.plugins.learners.brody import Brody

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute, setup
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, setup
 from poleharness.plugins.plants.barto import Barto, cartpole_step
 from poleharness.results import validate
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute, setup
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, setup
 from poleharness.nn.network import Network
 from poleharness.plugins.learners import dynamics_models as dm
 from poleharness.plugins.learners.model_search import compiled_rollout, search_in_model

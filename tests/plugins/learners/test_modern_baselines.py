@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 from scipy.optimize import approx_fprime
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners.bayesopt import HYPER_START, BayesOpt, GaussianProcess
 from poleharness.plugins.learners.cma_es import CmaEs, ask_flops, tell_flops
 from poleharness.plugins.learners.simplex import initial_simplex

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute, setup
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, setup
 from poleharness.errors import HarnessError
 
 LINEAR_FLOPS_PER_STEP = 8  # the linear regulator's per-step charge (4 products, 4 sums)

@@ -15,7 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners.powell import Powell
 from poleharness.plugins.learners.random_search import RandomSearch
 from poleharness.plugins.learners.simplex import Simplex, initial_simplex

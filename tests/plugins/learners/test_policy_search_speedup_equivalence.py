@@ -11,7 +11,8 @@ import pytest
 from scipy.linalg import cho_factor, cho_solve, solve_triangular
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.nn.derivatives import jacobian
 from poleharness.nn.network import Network
 from poleharness.plugins.learners import bayesopt

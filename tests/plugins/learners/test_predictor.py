@@ -12,7 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.nn.derivatives import error_bars, gradient_fd, relative_error
 from poleharness.plugins.learners.predictor import Predictor

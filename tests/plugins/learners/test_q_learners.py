@@ -11,7 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute, setup, stepwise
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, setup
+from poleharness.engine.trials import stepwise
 from poleharness.errors import HarnessError
 from poleharness.plugins.learners.q_boxes import TINY, QBoxes, q_boxes_update
 from poleharness.plugins.learners.random_boxes import RandomBoxes

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget, FlopCounter
-from poleharness.engine.run import RunSpec, execute, setup
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec, setup
 from poleharness.plugins.learners.supervised import Supervised
 from poleharness.plugins.plants.barto import Barto
 from poleharness.registry.manager import Registry

@@ -10,7 +10,8 @@ from hypothesis import strategies as st
 
 from poleharness.bench import suite
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.plugins.plants.barto import Barto
 from poleharness.plugins.plants.lqr import Lqr, barto_linearisation, discounted_lqr_gain, stabilisable

@@ -16,7 +16,8 @@ import pytest
 from poleharness.bench.suite import load
 from poleharness.budget import Budget, FlopCounter
 from poleharness.decoder import Decoder
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.plugins.learners import ase_ace
 from poleharness.plugins.learners.ase_ace import RIG, AseAce

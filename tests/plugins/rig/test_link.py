@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.errors import HarnessError
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.rig.link import RigLink, rig_seed_of

@@ -11,7 +11,8 @@ import time
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.rig.physics import TABLE_E1
 from poleharness.plugins.rig.server import Faults

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 from poleharness.budget import Budget
-from poleharness.engine.run import RunSpec, execute, trajectory
+from poleharness.engine.run import execute
+from poleharness.engine.setup import RunSpec
+from poleharness.engine.trajectory import trajectory
 from poleharness.errors import HarnessError
 from poleharness.learner import OnlineLearner
 from poleharness.plant import LEARNER_PHASE
