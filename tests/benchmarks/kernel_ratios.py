@@ -47,7 +47,8 @@ from poleharness.plugins.learners.brody import Brody
 from poleharness.plugins.learners.forward_model import ForwardModel
 from poleharness.plugins.learners.linear import Linear
 from poleharness.plugins.learners.model_based import ModelBased
-from poleharness.plugins.learners.predictor import Predictor, RegularisedQuality, _input_derivative_flops
+from poleharness.plugins.learners.predictor import Predictor, RegularisedQuality
+from poleharness.plugins.learners.predictor_kernels import input_derivative_flops
 from poleharness.plugins.learners.q_boxes import QBoxes
 from poleharness.plugins.learners.random_boxes import RandomBoxes
 from poleharness.plugins.learners.supervised import Supervised
@@ -382,7 +383,7 @@ def search_iterations(learner: Predictor, budget: float) -> int:
     charges: the first evaluation, the default step and eta, then per iteration the quickprop step,
     the gradient term, the move and an evaluation)."""
     n, net = learner.n_params, learner.net
-    evaluation = net.forward_flops(1) + _input_derivative_flops(net) + RegularisedQuality.penalty_flops(n, True) + 1
+    evaluation = net.forward_flops(1) + input_derivative_flops(net) + RegularisedQuality.penalty_flops(n, True) + 1
     first = evaluation + dot(n) + 2 + 1
     return int((budget - first) // (quickprop_flops(n) + gradient_flops(n) + n + evaluation))
 
