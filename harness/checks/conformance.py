@@ -53,7 +53,8 @@ from poleharness.nn.losses import LOSSES
 from poleharness.optimizer import Optimizer
 from poleharness.params import UNSPECIFIED, Param
 from poleharness.plant import Plant, SimulatedPlant, Start
-from poleharness.registry.manager import KINDS, Entry, PluginInfo, Registry, canonical
+from poleharness.registry.entries import KINDS, Entry, PluginInfo, canonical
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
 from poleharness.task import TrainingTask
 

@@ -8,10 +8,8 @@ from pathlib import Path
 from typing import Any
 
 import typer
-from rich.table import Table
-from rich.text import Text
 
-from poleharness.cli.console import err_console, out_console, print_json, say
+from poleharness.cli.console import err_console, new_table, out_console, print_json, say
 from poleharness.cli.context import load_registry, new_out_dir
 from poleharness.errors import HarnessError
 
@@ -102,9 +100,11 @@ def compare_command(
 
 
 def _print_comparison(result: Any) -> None:
+    from rich.text import Text
+
     from poleharness.analysis.compare import COLUMNS
 
-    table = Table(*COLUMNS)
+    table = new_table(*COLUMNS)
     for row in result.rows():
         table.add_row(Text(row[0]), *row[1:])
     out_console.print(table)

@@ -7,6 +7,7 @@ progress bar on stderr; every command has `--json` for machines (stdout then hol
 
 from __future__ import annotations
 
+import importlib
 import sys
 from typing import TYPE_CHECKING
 
@@ -15,21 +16,33 @@ from typer.core import TyperGroup
 from typer.exceptions import TyperException
 
 import poleharness
-from poleharness.cli import analysis, bench, catalogue, check, control, numerics, training
 from poleharness.cli.console import err_console, out_console, say
 from poleharness.cli.context import DEBUG_ENV, report_failure, root
 from poleharness.errors import HarnessError
+from poleharness.registry.entries import DISABLE_ENV, STRICT_ENV, command_points, disabled_from_env
 from poleharness.registry.failure import PluginFailure
-from poleharness.registry.manager import DISABLE_ENV, STRICT_ENV, command_points, disabled_from_env
 
 if TYPE_CHECKING:
     from typer._click import Command, Context  # typer's own click, not the click distribution
 
 
-class _WithPluginCommands(TyperGroup):
-    """The root command group: its own commands and those plugins add (entry-point group
-    ``poleharness.commands``, a typer app each, e.g. `rig` from the rig plugin), which are looked up
-    only when listed (`--help`) or asked for by name, and left out when their plugin is disabled
+#: The built-in commands, in `--help`'s order: name -> (module of `poleharness.cli`, its command
+#: function, or the typer app of a command group).
+BUILTIN = {
+    "list": ("catalogue", "list_command"), "show": ("catalogue", "show_command"),
+    "plugins": ("catalogue", "plugins_command"), "run": ("control", "run_command"),
+    "trajectory": ("control", "trajectory_command"), "train": ("training", "train_command"),
+    "bench": ("bench", "bench_command"), "report": ("analysis", "report_command"),
+    "compare": ("analysis", "compare_command"), "leaderboard": ("analysis", "leaderboard_command"),
+    "numerics": ("numerics", "numerics_command"), "check": ("check", "check_app"),
+}
+
+
+class _Commands(TyperGroup):
+    """The root command group. Its commands, the built-in ones (`BUILTIN`) and those plugins add
+    (entry-point group ``poleharness.commands``, a typer app each, e.g. `rig` from the rig
+    plugin), are imported only when listed (`--help`) or asked for by name, so a command line
+    loads the code of its own command alone; a plugin's are left out when the plugin is disabled
     (--disable-plugin or the environment, as for plugins)."""
 
     @staticmethod
@@ -41,14 +54,23 @@ class _WithPluginCommands(TyperGroup):
         return ctx.meta["poleharness.commands"]
 
     def list_commands(self, ctx: Context) -> list[str]:
-        own = super().list_commands(ctx)
-        return own + [name for name in self._points(ctx) if name not in own]
+        return [*BUILTIN, *(name for name in self._points(ctx) if name not in BUILTIN)]
 
     def get_command(self, ctx: Context, name: str) -> Command | None:
-        found = super().get_command(ctx, name)
-        point = None if found is not None else self._points(ctx).get(name)
+        if name in BUILTIN:
+            module, attribute = BUILTIN[name]
+            found = getattr(importlib.import_module(f"poleharness.cli.{module}"), attribute)
+            if isinstance(found, typer.Typer):
+                command = typer.main.get_group(found)
+            else:
+                single = typer.Typer(add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None)
+                single.command(name)(found)
+                command = typer.main.get_command(single)
+            command.name = name
+            return command
+        point = self._points(ctx).get(name)
         if point is None:
-            return found
+            return None
         try:
             command = typer.main.get_group(point.load())  # a group, as add_typer mounts it
         except Exception as exc:  # a third party's import can fail any way at all
@@ -61,7 +83,7 @@ class _WithPluginCommands(TyperGroup):
 # The modules that do the work (numba, numpy, jsonschema) are imported by the commands that use
 # them, so that `poleharness --version` and `--help` start in a fraction of the time.
 app = typer.Typer(
-    cls=_WithPluginCommands,
+    cls=_Commands,
     name="poleharness",
     help="Benchmark harness for learning controllers and network optimizers "
     "(the experiments of 'Connectionist Adaptive Control').",
@@ -99,16 +121,6 @@ def _root(
     root.strict = strict_plugins
     root.debug = debug
     root.disable = disable_plugin
-
-
-for name, command in (
-    ("list", catalogue.list_command), ("show", catalogue.show_command), ("plugins", catalogue.plugins_command),
-    ("run", control.run_command), ("trajectory", control.trajectory_command), ("train", training.train_command),
-    ("bench", bench.bench_command), ("report", analysis.report_command), ("compare", analysis.compare_command),
-    ("leaderboard", analysis.leaderboard_command), ("numerics", numerics.numerics_command),
-):
-    app.command(name)(command)
-app.add_typer(check.check_app, name="check")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -6,13 +6,12 @@ from __future__ import annotations
 from typing import Any
 
 import typer
-from rich.table import Table
 
-from poleharness.cli.console import out_console, print_json, say
+from poleharness.cli.console import new_table, out_console, print_json, say
 from poleharness.cli.context import load_registry
 from poleharness.errors import HarnessError, close_matches
 from poleharness.preset import declared
-from poleharness.registry.manager import KINDS
+from poleharness.registry.entries import KINDS
 
 
 def list_command(
@@ -33,7 +32,7 @@ def list_command(
     if as_json:
         print_json(rows)
         return
-    table = Table("name", "kind", "plugin", "version", "description")
+    table = new_table("name", "kind", "plugin", "version", "description")
     for r in rows:
         description = r["description"]
         if r.get("conflict"):
@@ -85,7 +84,8 @@ def show_command(
     say(out_console, info["description"])
     if params:
         names = sorted(presets)
-        table = Table("parameter", "default", "source", *(f"preset {n}" for n in names), "type", "allowed", "meaning")
+        columns = ("parameter", "default", "source", *(f"preset {n}" for n in names), "type", "allowed", "meaning")
+        table = new_table(*columns)
         for p in params:
             given = [repr(presets[n][p["name"]]) if p["name"] in presets[n] else "" for n in names]
             table.add_row(p["name"], repr(p["default"]), p["source"], *given, p["type"], p["allowed"], p["doc"])
@@ -103,7 +103,7 @@ def plugins_command(as_json: bool = typer.Option(False, "--json", help="Print JS
     if as_json:
         print_json(rows)
         return
-    table = Table("plugin", "distribution", "version", "module", "status")
+    table = new_table("plugin", "distribution", "version", "module", "status")
     for p in rows:
         table.add_row(p["name"], p["distribution"], p["version"], p["module"], _status(p))
     out_console.print(table)

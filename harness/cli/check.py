@@ -6,14 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
-from poleharness.cli.console import out_console, print_json, progress_bar, say
+from poleharness.cli.console import new_table, out_console, print_json, progress_bar, say
 from poleharness.cli.context import command_line, load_registry
 from poleharness.errors import HarnessError
 from poleharness.params import MAX_HESSIAN_WEIGHTS, check_options, parse_assignments
 
-check_app = typer.Typer(help="Checks for plugin authors.", no_args_is_help=True)
+check_app = typer.Typer(help="Checks for plugin authors.", no_args_is_help=True, rich_markup_mode=None)
 
 
 @check_app.command("derivatives")
@@ -82,7 +81,7 @@ def check_plugin_command(
         print_json({"target": dist_or_entry, "entries": len(entries), "failed": len(failed),
                      "checks": [o.record() for o in outcomes]})
     else:
-        table = Table("entry", "check", "status", "detail")
+        table = new_table("entry", "check", "status", "detail")
         for o in outcomes:
             table.add_row(o.entry, o.check, o.status, o.detail)
         out_console.print(table)
@@ -122,7 +121,7 @@ def check_reference_command(
     if as_json:
         print_json(report)
     else:
-        table = Table("run", "outcome", "differences")
+        table = new_table("run", "outcome", "differences")
         for r in report["runs"]:
             table.add_row(r["name"], "equal" if r["equal"] else "DIFFERS", "; ".join(r["differences"][:3]))
         out_console.print(table)

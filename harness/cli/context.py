@@ -9,10 +9,14 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from poleharness.cli.console import err_console, print_json, say
+from poleharness.registry.entries import disabled_from_env
 from poleharness.registry.failure import PluginFailure, describe
-from poleharness.registry.manager import Registry, disabled_from_env
+
+if TYPE_CHECKING:
+    from poleharness.registry.manager import Registry
 
 DEBUG_ENV = "POLEHARNESS_DEBUG"
 
@@ -46,7 +50,10 @@ def report_failure(failure: PluginFailure, context: str = "") -> None:
 
 
 def load_registry(strict: bool | None = None) -> Registry:
-    """The plugins' registry, loaded as the root options say (`strict` overrides theirs)."""
+    """The plugins' registry, loaded as the root options say (`strict` overrides theirs); the
+    manager is imported here, so that `--help` and `--version` never load it."""
+    from poleharness.registry.manager import Registry
+
     return Registry.load(strict=root.strict if strict is None else strict,
                          disable=[*disabled_from_env(), *root.disable],
                          warn=lambda m: say(err_console, f"poleharness: {m}"))

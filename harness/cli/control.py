@@ -7,10 +7,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import typer
-from rich.table import Table
 
 from poleharness.budget import Budget
-from poleharness.cli.console import err_console, out_console, print_json, progress_bar, say
+from poleharness.cli.console import err_console, new_table, out_console, print_json, progress_bar, say
 from poleharness.cli.context import (
     PARAM_HELP,
     PLANT_PARAM_HELP,
@@ -122,7 +121,7 @@ def run_command(
 def _print_run_table(documents: list[dict], files: list[tuple[Path, Path]], aggregate: dict | None) -> None:
     """One row per seed, then the aggregate (with --runs) and where the files went."""
     first = documents[0]
-    table = Table(title=f"{first['learner']['name']} on {first['plant']['name']}, start {first['start']['name']}")
+    table = new_table(title=f"{first['learner']['name']} on {first['plant']['name']}, start {first['start']['name']}")
     for column in ("seed", "trials", "solved at", "best s", "steps", "flops", "wall s", "stop"):
         table.add_column(column, justify="left" if column == "stop" else "right", no_wrap=True)
     for d in documents:

@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
-from rich.table import Table
 
-from poleharness.cli.console import out_console, progress_bar, say
+from poleharness.cli.console import new_table, out_console, progress_bar, say
 from poleharness.cli.context import PRESET_HELP, command_line, load_registry, report_failure, write_aggregate_or_json
 from poleharness.params import check_options, parse_assignments
 from poleharness.registry.failure import PluginFailure
@@ -78,7 +77,7 @@ def _print_train_table(documents: list[dict], files: list[tuple[Path, Path]], ag
     """One row per seed, then the median over seeds (with --runs) and where the files went."""
     first = documents[0]
     net = first["network"]
-    table = Table(title=f"{first['optimizer']['name']} on {first['task']['name']} "
+    table = new_table(title=f"{first['optimizer']['name']} on {first['task']['name']} "
                         f"({net['n_in']}-{net['n_hidden']}-{net['n_out']}, "
                         f"{net['activation']}, {net['connectivity']})")
     for column in ("seed", "final error", "objective", "iterations", "flops", "wall s", "stop"):

@@ -41,8 +41,9 @@ from poleharness.plant import (
     SimulatedPlant,
     TrialAborted,
 )
+from poleharness.registry.entries import PluginInfo
 from poleharness.registry.failure import PluginFailure, contained
-from poleharness.registry.manager import PluginInfo, Registry
+from poleharness.registry.manager import Registry
 
 #: The provider recorded for what a task file defines (its decoders).
 TASK_FILE = PluginInfo(name="task-file", distribution="task-file", version="-", module="-")

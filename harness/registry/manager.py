@@ -28,8 +28,6 @@ boxes learner's decoder or the predictor's optimizers, included), and its docume
 
 from __future__ import annotations
 
-import os
-import re
 import sys
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
@@ -41,86 +39,27 @@ import pluggy
 
 from poleharness import hookspecs
 from poleharness.errors import HarnessError, close_matches, unknown_name
+from poleharness.registry.entries import (
+    DISABLE_ENV,
+    KINDS,
+    ROLES,
+    Entry,
+    PluginInfo,
+    Report,
+    disabled_from_env,
+    names_plugin,
+    plugin_info,
+    strict_from_env,
+)
 
-KINDS = ("plants", "learners", "optimizers", "tasks", "decoders")
-STRICT_ENV = "POLEHARNESS_STRICT_PLUGINS"
-DISABLE_ENV = "POLEHARNESS_DISABLE_PLUGINS"
-#: The entry-point group through which a plugin adds a sub-command (a typer app).
-COMMANDS = "poleharness.commands"
 _SINGULAR = {"plants": "plant", "learners": "learner", "optimizers": "optimizer", "tasks": "task",
              "decoders": "decoder"}
-#: The roles of a result document's `provenance` that a run uses directly, and their kinds.
-ROLES = {"plant": "plants", "learner": "learners", "task": "tasks", "optimizer": "optimizers"}
-
-
-@dataclass(frozen=True)
-class PluginInfo:
-    """One entry point of the group: where it came from and, if it broke, why."""
-
-    name: str
-    distribution: str
-    version: str
-    module: str
-    error: str | None = None
-    disabled: bool = False
-
-    def label(self) -> str:
-        return f"{self.name!r} ({self.distribution} {self.version})"
-
-
-@dataclass(frozen=True)
-class Entry:
-    """One registered object and the plugin that provided it."""
-
-    kind: str
-    name: str
-    obj: Any
-    plugin: PluginInfo
-
-    @property
-    def description(self) -> str:
-        lines = self.obj.description.strip().splitlines()
-        return lines[0] if lines else ""
-
-    def provenance(self) -> dict[str, str]:
-        """Who provided this entry, as a result document's `provenance` records it."""
-        return {"kind": self.kind, "name": self.name, "plugin": self.plugin.name,
-                "distribution": self.plugin.distribution, "version": self.plugin.version}
-
-
-@dataclass(frozen=True)
-class Report:
-    """What loading found in one plugin: an entry `skipped` (why in `message`; `name` None when
-    it had no usable name), its ``register_KIND`` hook that `failed` (the exception in `message`),
-    or a `note` on an entry that is kept."""
-
-    plugin: PluginInfo
-    status: str
-    kind: str
-    name: str | None
-    message: str
-
-
 def _check(kind: str, singular: str, obj: Any) -> Any:
     """`poleharness.registry.registration.check`, imported with the first entry registered: it imports the
     core's base classes (and numba), which `poleharness --version` never needs."""
     from poleharness.registry.registration import check
 
     return check(kind, singular, obj)
-
-
-def strict_from_env() -> bool:
-    return os.environ.get(STRICT_ENV, "").strip().lower() in ("1", "true", "yes")
-
-
-def disabled_from_env() -> list[str]:
-    """The names of ``POLEHARNESS_DISABLE_PLUGINS``, comma- or space-separated."""
-    return [n for n in re.split(r"[,\s]+", os.environ.get(DISABLE_ENV, "")) if n]
-
-
-def canonical(distribution: str) -> str:
-    """A distribution name as packaging compares them (PEP 503): case and -_. runs ignored."""
-    return re.sub(r"[-_.]+", "-", distribution).lower()
 
 
 def _stderr(message: str) -> None:
@@ -160,7 +99,7 @@ class Registry:
         pm = pluggy.PluginManager(hookspecs.PROJECT)
         pm.add_hookspecs(hookspecs)
         found = entry_points(group=hookspecs.PROJECT) if points is None else points
-        infos = sorted(((point, _info(point)) for point in found),
+        infos = sorted(((point, plugin_info(point)) for point in found),
                        key=lambda pair: (pair[1].name, pair[1].distribution))
         off = registry._to_disable([info for _point, info in infos], names)
         loaded: dict[str, PluginInfo] = {}
@@ -377,30 +316,6 @@ class Registry:
             for p in self.plugins
             if p.error is None and not p.disabled
         ]
-
-
-def names_plugin(name: str, info: PluginInfo) -> bool:
-    """Whether a `--disable-plugin` NAME names this plugin: its entry point's name, its
-    distribution's (compared as PEP 503 normalises them) or DISTRIBUTION:ENTRY_POINT."""
-    dist, sep, point = name.partition(":")
-    if sep:
-        return canonical(info.distribution) == canonical(dist) and info.name == point
-    return info.name == name or canonical(info.distribution) == canonical(name)
-
-
-def command_points(disable: Iterable[str]) -> dict[str, EntryPoint]:
-    """The sub-commands plugins add (entry-point group ``poleharness.commands``, each naming a typer
-    app), by name, not loaded; those of a plugin `disable` names (as `names_plugin`) left out."""
-    names = list(disable)
-    points = sorted(entry_points(group=COMMANDS), key=lambda p: p.name)
-    return {p.name: p for p in points if not (names and any(names_plugin(n, _info(p)) for n in names))}
-
-
-def _info(point: EntryPoint) -> PluginInfo:
-    dist = getattr(point, "dist", None)
-    metadata = dist.metadata if dist is not None else {}  # parsed once: each access reads the file
-    return PluginInfo(name=point.name, distribution=metadata.get("Name", "?"), version=metadata.get("Version", "?"),
-                      module=point.value)
 
 
 def _key(info: PluginInfo) -> str:

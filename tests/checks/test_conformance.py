@@ -19,7 +19,8 @@ from poleharness.checks.conformance import (
 )
 from poleharness.learner import OnlineLearner
 from poleharness.params import Param
-from poleharness.registry.manager import KINDS, Registry
+from poleharness.registry.entries import KINDS
+from poleharness.registry.manager import Registry
 
 from helpers.paths import TESTS
 

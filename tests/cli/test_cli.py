@@ -176,6 +176,19 @@ def test_help_explains_commands(cli):
         assert flag in r.out
 
 
+@pytest.mark.parametrize("args", [(), ("check",), ("rig",), ("rig", "serve"), ("list",), ("train",)])
+def test_every_commands_help_is_plain_text_in_one_order(cli, args):
+    """Built-in and plugin commands alike, loaded only when named, print plain help (no rich
+    panels), and the root help lists the built-in commands first, in their order, then the rig's."""
+    r = cli(*args, "--help")
+    assert r.code == 0 and r.out.startswith(f"Usage: poleharness {' '.join(args)}".rstrip() + " [OPTIONS]")
+    assert not set("╭╰│━") & set(r.out)
+    if not args:
+        listed = [line.split()[0] for line in r.out.split("Commands:")[1].splitlines() if line.strip()]
+        assert listed == ["list", "show", "plugins", "run", "trajectory", "train", "bench", "report", "compare",
+                          "leaderboard", "numerics", "check", "rig"]
+
+
 def test_show_describes_parameters(cli):
     info = cli("show", "learner", "ase-ace", "--json").json()
     params = {p["name"]: p for p in info["parameters"]}

@@ -13,7 +13,7 @@ from poleharness.engine.setup import RunSpec
 from poleharness.learner import REGULATOR_PARAMS, PolicySearchLearner
 from poleharness.params import Param
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import Entry
+from poleharness.registry.entries import Entry
 from poleharness.regulator import Regulator
 from poleharness.results import validate
 

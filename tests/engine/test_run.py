@@ -15,7 +15,7 @@ from poleharness.engine.setup import RunSpec, setup
 from poleharness.engine.trajectory import trajectory
 from poleharness.engine.trials import stepwise
 from poleharness.plugins.learners.linear import Linear
-from poleharness.registry.manager import Entry
+from poleharness.registry.entries import Entry
 from poleharness.results import validate
 
 CMD = ["poleharness", "test"]

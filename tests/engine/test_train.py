@@ -420,7 +420,7 @@ def own_registry():
 
 
 def _add(registry, kind, cls):
-    from poleharness.registry.manager import PluginInfo
+    from poleharness.registry.entries import PluginInfo
 
     if cls.name not in registry.names(kind):
         registry.add(kind, cls, PluginInfo("test-plugin", "test-dist", "9.9", "tests"))

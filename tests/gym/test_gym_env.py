@@ -21,7 +21,8 @@ from poleharness.errors import HarnessError
 from poleharness.gym.env import MAX_EPISODE_STEPS, PlantEnv, env_id, register_envs
 from poleharness.plant import Plant, SimulatedPlant, Start
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import PluginInfo, Registry
+from poleharness.registry.entries import PluginInfo
+from poleharness.registry.manager import Registry
 
 IDS = sorted(i for i in gymnasium.registry if i.startswith("poleharness/"))
 TOY = PluginInfo(name="toy", distribution="toy-dist", version="1", module="toy")

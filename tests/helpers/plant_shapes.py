@@ -20,7 +20,8 @@ import numpy as np
 from poleharness.params import Param
 from poleharness.plant import Plant, Start, TrialAborted
 from poleharness.plugins.plants.barto import Barto, accelerations
-from poleharness.registry.manager import Entry, PluginInfo, Registry
+from poleharness.registry.entries import Entry, PluginInfo
+from poleharness.registry.manager import Registry
 
 #: The provider the test entries are registered under.
 TEST_PLUGIN = PluginInfo("shapes-test", "shapes-test-dist", "0.1", "helpers.plant_shapes")

@@ -7,7 +7,8 @@ import contextlib
 from collections.abc import Iterator
 
 from poleharness.params import Param
-from poleharness.registry.manager import KINDS, Entry, Registry
+from poleharness.registry.entries import KINDS, Entry
+from poleharness.registry.manager import Registry
 
 
 def registry_with(*learners: type) -> Registry:

@@ -13,7 +13,7 @@ from poleharness.errors import HarnessError
 from poleharness.params import parse_assignments
 
 rig_app = typer.Typer(help="The rig of chapter 5: serve the simulated rig over the link (docs/rig-protocol.md).",
-                      no_args_is_help=True)
+                      no_args_is_help=True, rich_markup_mode=None)
 
 
 def _indices(values: list[int], flag: str) -> frozenset[int]:

@@ -18,7 +18,8 @@ from poleharness.nn.network import Network
 from poleharness.plugins.learners import anderson_ac
 from poleharness.plugins.learners.anderson_ac import AndersonAC, BartoAnderson
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import Entry, Registry
+from poleharness.registry.entries import Entry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
 
 CMD = ["poleharness", "test"]

@@ -18,7 +18,8 @@ from poleharness.nn import backprop
 from poleharness.nn.network import Network
 from poleharness.plugins.learners.anderson_q import AndersonQ
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import Entry, Registry
+from poleharness.registry.entries import Entry
+from poleharness.registry.manager import Registry
 
 CMD = ["poleharness", "test"]
 SCALE = np.array([math.radians(12), math.radians(115), 2.4, 1.5])

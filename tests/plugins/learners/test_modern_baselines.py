@@ -18,7 +18,7 @@ from poleharness.plugins.learners.bayesopt import HYPER_START, BayesOpt, Gaussia
 from poleharness.plugins.learners.cma_es import CmaEs, ask_flops, tell_flops
 from poleharness.plugins.learners.simplex import initial_simplex
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import Entry
+from poleharness.registry.entries import Entry
 
 CMD = ["poleharness", "test"]
 CLASSES = (CmaEs, BayesOpt)

@@ -22,7 +22,8 @@ from poleharness.plugins.learners.random_search import RandomSearch
 from poleharness.plugins.learners.simplex import Simplex, initial_simplex
 from poleharness.plugins.learners.simplex_sa import SimplexSA
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import Entry, Registry
+from poleharness.registry.entries import Entry
+from poleharness.registry.manager import Registry
 
 LEARNERS = {cls.name: cls for cls in (RandomSearch, Powell, Simplex, SimplexSA)}
 

@@ -20,7 +20,8 @@ from poleharness.plugins.learners.predictor import Predictor
 from poleharness.plugins.learners.predictor_eb import PredictorEb
 from poleharness.plugins.learners.simplex import initial_simplex
 from poleharness.plugins.plants.barto import Barto
-from poleharness.registry.manager import Entry, Registry
+from poleharness.registry.entries import Entry
+from poleharness.registry.manager import Registry
 from poleharness.results import validate
 
 from helpers.derivatives import hessian_fd

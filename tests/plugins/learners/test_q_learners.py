@@ -18,7 +18,7 @@ from poleharness.errors import HarnessError
 from poleharness.plugins.learners.q_boxes import TINY, QBoxes, q_boxes_update
 from poleharness.plugins.learners.random_boxes import RandomBoxes
 from poleharness.plugins.learners.watkins_q import WatkinsQ, watkins_update
-from poleharness.registry.manager import Entry
+from poleharness.registry.entries import Entry
 
 CMD = ["poleharness", "test"]
 CLASSES = {cls.name: cls for cls in (QBoxes, WatkinsQ, RandomBoxes)}
