@@ -218,34 +218,31 @@ def quickprop_step(g, g_prev, dw, mu):
 
 
 @njit(cache=True)
-def _evaluate(w1, w2, p, gamma, error_bars, first, limit, spent, costs, z, g, best_p, best):
-    """One f_and_grad of the search's objective at p: `RegularisedQuality` (`regularised_point`)
-    when `error_bars` is None, else `ErrorBarQuality` (`error_bar_point`, its factor, fd_step,
-    alpha_eb, buffers and LAPACK arguments in `error_bars`). Returns (spent, f, status): 0
-    completed, 1 a charge refused, 2 a non-finite Jacobian."""
-    if error_bars is None:
-        spent, f, completed = regularised_point(w1, w2, p, gamma, limit, spent, costs, z, g, best_p, best)
-        return spent, f, 0 if completed else 1
-    factor, fd_step, alpha_eb, x, zx, jac, s2, chars, ints = error_bars
-    return error_bar_point(w1, w2, factor, p, fd_step, alpha_eb, limit, spent, costs, first, z, g, x, zx, jac, s2,
-                           best_p, best, (chars, ints))
-
-
-@njit(cache=True)
 def quickprop_search(w1, w2, start, gamma, error_bars, mu, eta_factor, fahlman, spent, limit, costs, step_flops,
                      qp_flops, term_flops):
     """The search of `Predictor.propose` (or, given `error_bars`, `PredictorEb.propose`) with the
     optimizer `qp` in one compiled call: exactly `Quickprop.iterate` (eqs 3.60-3.61 as
-    harness/plugins/optimizers/qp.py mends them) on the search objective (`_evaluate`), driven as
+    harness/plugins/optimizers/qp.py mends them) on the search objective, driven as
     `Optimizer.minimize` drives it on a counter of budget `limit` (a refused charge ends the
-    search; so does a non-finite value), `spent` flops already spent. Returns the flops spent
-    then, the best value and point evaluated, whether there was one, and the status of the last
-    evaluation (see `_evaluate`)."""
+    search; so does a non-finite value), `spent` flops already spent. The objective is
+    `RegularisedQuality` (`regularised_point`) when `error_bars` is None, else `ErrorBarQuality`
+    (`error_bar_point`; `error_bars` holds its factor, fd_step, alpha_eb, buffers and LAPACK
+    arguments); numba compiles each case apart, the other's branch pruned. Returns the flops
+    spent then, the best value and point evaluated, whether there was one, and the status of the
+    last evaluation: 0 completed, 1 a charge refused, 2 a non-finite Jacobian."""
     n = start.size
     z, g = np.empty(w2.size - 1), np.empty(n)
     best_p, best = start.copy(), np.zeros(2)
     w = start.copy()
-    spent, f, status = _evaluate(w1, w2, w, gamma, error_bars, True, limit, spent, costs, z, g, best_p, best)
+    # The objective's branch stands at both evaluations, not in a helper: a compiled call between
+    # the loop and the objective (numba counting each array passed) slowed the whole search.
+    if error_bars is None:
+        spent, f, completed = regularised_point(w1, w2, w, gamma, limit, spent, costs, z, g, best_p, best)
+        status = 0 if completed else 1
+    else:
+        factor, fd_step, alpha_eb, x, zx, jac, s2, chars, ints = error_bars
+        spent, f, status = error_bar_point(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, True, z, g, x,
+                                           zx, jac, s2, best_p, best, (chars, ints))
     if status != 0:
         return spent, best[0], best_p, best[1] == 1.0, status
     if spent + step_flops > limit:  # eq 3.17's default step from |g|
@@ -279,7 +276,13 @@ def quickprop_search(w1, w2, start, gamma, error_bars, mu, eta_factor, fahlman, 
         spent += n
         w = w + dw
         g_prev = g.copy()
-        spent, f, status = _evaluate(w1, w2, w, gamma, error_bars, False, limit, spent, costs, z, g, best_p, best)
+        if error_bars is None:
+            spent, f, completed = regularised_point(w1, w2, w, gamma, limit, spent, costs, z, g, best_p, best)
+            status = 0 if completed else 1
+        else:
+            factor, fd_step, alpha_eb, x, zx, jac, s2, chars, ints = error_bars
+            spent, f, status = error_bar_point(w1, w2, factor, w, fd_step, alpha_eb, limit, spent, costs, False, z, g,
+                                               x, zx, jac, s2, best_p, best, (chars, ints))
         if status != 0:
             break
     return spent, best[0], best_p, best[1] == 1.0, status
