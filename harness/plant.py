@@ -27,7 +27,7 @@ section 5.3.1: hanging, a kick, a catch, the learner, a park, a pause) offers th
 type `CycleStart` and `trial_cycle()`, a `TrialCycle`: `begin` runs the phases before the
 learner's and hands over a state (or reports an aborted trial), `end` those after a collapse.
 
-Goals and rewards (issue 12). A *survival* plant (the cart-pole) has no goal: a trial ends at a
+Goals and rewards. A *survival* plant (the cart-pole) has no goal: a trial ends at a
 collapse, or lasting `max_steps` is a success (``ended: "max_steps"``). A *goal* plant
 (`has_goal`, its goal states the predicate `at_goal(state)`, documented on the plant) ends a
 trial as a success when the state after a step — or the start state — is a goal state

@@ -73,7 +73,7 @@ def _validator(kind: str, version: int) -> jsonschema.Draft202012Validator:
 
 @cache
 def _fast_validator(kind: str, version: int) -> Any:
-    """The same schema compiled by jsonschema-rs, about 200 times faster on a run of 500 trials:
+    """The same schema compiled by jsonschema-rs, which validates a long run many times faster:
     a document it passes is valid; any other is judged (and its error worded) by `jsonschema`."""
     return jsonschema_rs.validator_for(schema(kind, version))
 

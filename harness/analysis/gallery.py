@@ -1,4 +1,4 @@
-"""The gallery of a report (issue 15): `gallery.md` and a static `gallery.html` (no script, no
+"""The gallery of a report: `gallery.md` and a static `gallery.html` (no script, no
 server) listing every figure `poleharness report` drew, grouped by the thesis's chapter, each with
 its one-line caption, the thesis figure it redraws, the thesis's own caption beside it and links
 to the tables it draws from (medians.md, control-table.md, chapter4-table.md).
