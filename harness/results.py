@@ -384,11 +384,3 @@ def finite_or_none(value: float) -> float | None:
     """JSON has no infinity: an unbounded value is written as null."""
     return None if math.isinf(value) or math.isnan(value) else value
 
-
-def read_summary(path: Path) -> list[dict[str, str]]:
-    """The rows of a summary CSV (bench's summary.csv or control-summary.csv, or a shipped copy)."""
-    try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            return list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise HarnessError(f"cannot read summary {path}: {exc}") from None

@@ -32,7 +32,8 @@ import numpy as np
 
 from poleharness.analysis.compare import Side, control_tests, fails
 from poleharness.bench.suite import discover, load
-from poleharness.results import atomic_write, csv_text, read_summary
+from poleharness.bench.summaries import read_summary
+from poleharness.results import atomic_write, csv_text
 from poleharness.stats import median_ratio, wilson_interval
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -41,8 +41,8 @@ import numpy as np
 
 from poleharness.analysis.index import CURVE_GRID
 from poleharness.analysis.labels import distinct, name_part, settings, unusual
+from poleharness.bench.summaries import read_summary
 from poleharness.errors import HarnessError
-from poleharness.results import read_summary
 from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, censored_trials, median, wilson_interval
 
 #: The training target of a board's profile: this many times its best entry's median final error.

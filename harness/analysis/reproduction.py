@@ -37,8 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from poleharness.bench.summaries import read_summary
 from poleharness.errors import HarnessError
-from poleharness.results import atomic_write, read_summary
+from poleharness.results import atomic_write
 from poleharness.stats import (
     CONVERGED_FLOOR,
     at_floor,

@@ -9,9 +9,9 @@ import math
 from pathlib import Path
 from typing import Any
 
+from poleharness.bench.summaries import read_summary
 from poleharness.errors import HarnessError
 from poleharness.learner import default_start
-from poleharness.results import read_summary
 
 
 def _suite_jobs(suites: Path | None, suite: str, cache: dict) -> list | None:

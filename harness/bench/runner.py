@@ -15,11 +15,8 @@ What a bench folder `OUT` holds:
   optimizer label, seed and the metrics; a control row the suite, plant, learner label, seed and
   the metrics; a failure row the job and its error.
 
-Resuming. A run is reused when its result is there, valid, of the same run id and of the same
-resume key: a hash of the run id, the distributions and versions of the entries the run uses
-(its provenance; before result documents record one, the job's plant and learner or task and
-optimizer) and a hash of the harness's own code (`code_hash`). A result whose key differs was computed
-by other code, and is rerun (or kept, with `reuse_stale`). A failed job is retried.
+Resuming: a run is reused when its stored result holds the resume key of its plan
+(`poleharness.bench.plan`); a failed job is retried. The summaries are `poleharness.bench.summaries`'s.
 
 Containment. A job whose run raises, ends with stop_reason "error" or takes its worker process
 down is recorded as failed; every other job still runs and is written. A run that stopped because
@@ -33,85 +30,31 @@ a Dask cluster, `poleharness.bench.dask_executor`); whichever it is, only this p
 
 from __future__ import annotations
 
-import csv
-import hashlib
 import json
 import os
-import re
 import time
 import traceback
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_COMPLETED, Future, wait
 from concurrent.futures.process import BrokenProcessPool
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 from poleharness import numerics
-from poleharness.bench.claims import HOST, Claims, Owner, locked
-from poleharness.bench.code_hash import code_hash
+from poleharness.bench.claims import HOST, Claims, Owner
+from poleharness.bench.plan import Failure, Planned, error_record, plan, recorded_providers, resume_key, stored
 from poleharness.bench.suite import Job
+from poleharness.bench.summaries import write_summaries
 from poleharness.bench.workers import Executor, ExecutorLost, Executors
-from poleharness.engine.envelope import CONTROL_KEYS, TRAINING_KEYS, run_id
-from poleharness.engine.setup import Setup, setup
-from poleharness.engine.setup import identity as run_identity
-from poleharness.engine.train import TrainSpec, identity, prepare
 from poleharness.errors import HarnessError
-from poleharness.registry.failure import PluginFailure
 from poleharness.registry.manager import Registry
-from poleharness.results import atomic_write, csv_text, read, restore_nonfinite, run_stem, write_run
+from poleharness.results import atomic_write, write_run
 
-CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
-                  "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")
-SUMMARY_HEADER = ("suite", "task", "variant", "optimizer", "optimizer_name", "seed", "final_error", "objective",
-                  "flops", "max_flops", "iterations", "f", "grad", "f_and_grad", "hvp", "wall_s", "cpu_s",
-                  "stop_reason", "run_id", "file")
-FAILURE_HEADER = ("suite", "variant", "subject", "label", "name", "seed", "error", "message", "provider", "run_id",
-                  "record")
-PROVIDER_KEYS = ("kind", "name", "plugin", "distribution", "version")
 #: How often (s) a bench waiting for runs another process claimed looks again.
 POLL_S = 0.2
-
-@dataclass(frozen=True)
-class Planned:
-    """A job checked and named: its run id, result file, and the key it is resumed by."""
-
-    job: Job
-    run_id: str
-    path: Path
-    resume_key: str
-    providers: tuple[dict[str, str], ...] = field(compare=False)
-    #: The error (and traceback) of a plugin's code that raised while the job was set up.
-    setup_error: tuple[dict[str, Any], str] | None = field(default=None, compare=False)
-
-    @property
-    def failure_path(self) -> Path:
-        return self.path.with_suffix(".failed")
-
-    @property
-    def subject(self) -> str:
-        """The task (training) or the plant (control)."""
-        return self.job.spec.task if isinstance(self.job.spec, TrainSpec) else self.job.spec.plant
-
-    def describe(self) -> str:
-        return f"{self.job.suite}: {self.subject} {self.job.entry_label} seed {self.job.spec.seed}"
-
-
-@dataclass(frozen=True)
-class Failure:
-    """A failed job and its error: `type` and `message`, and, when the run's document named it,
-    the entry's `kind`, `entry`, `plugin`, `distribution` and `version`."""
-
-    planned: Planned
-    error: dict[str, Any]
-
-    def line(self, out: Path) -> str:
-        first = str(self.error.get("message", "")).strip().splitlines()
-        record = self.planned.failure_path.relative_to(out)
-        return f"{self.planned.describe()}: {self.error.get('type', 'error')}: {first[0] if first else ''} ({record})"
-
 
 @dataclass
 class BenchResult:
@@ -160,114 +103,6 @@ class BenchResult:
             parts.append(f"{len(self.failures)} FAILED (listed in {out / 'failures.csv'})")
         written = [str(p) for p in self.summaries if p.name != "failures.csv"]
         return f"{jobs} jobs, {self.runs} distinct runs: {', '.join(parts)}; summaries: {', '.join(written) or 'none'}"
-
-
-def _current_provider(registry: Registry, kind: str, name: str) -> dict[str, str]:
-    """Who provides entry `name` of `kind` now (distribution "(missing)" when nobody does)."""
-    try:
-        entry = registry.entry(kind, name)
-    except (HarnessError, KeyError):  # no such name, or no such kind (a document's own words)
-        return {"kind": kind, "name": name, "plugin": "", "distribution": "(missing)", "version": ""}
-    p = entry.plugin
-    return {"kind": kind, "name": name, "plugin": p.name, "distribution": p.distribution, "version": p.version}
-
-
-def _recorded(document: dict[str, Any]) -> list[dict[str, str]] | None:
-    """The providers a document's provenance records (its direct roles and `uses`), or None
-    for a document without provenance."""
-    provenance = document.get("provenance")
-    if not isinstance(provenance, dict):
-        return None
-    items = [v for k, v in provenance.items() if k != "uses"] + list(provenance.get("uses") or [])
-    return [{k: str(item.get(k, "")) for k in PROVIDER_KEYS} for item in items if isinstance(item, dict)]
-
-
-def resume_key(rid: str, providers: Iterable[dict[str, str]]) -> str:
-    """The key bench resumes by: the run id, the providers' distributions and versions, and the
-    harness's code hash (the run id alone is version-free, so results of versions compare)."""
-    canon = json.dumps({"run_id": rid, "providers": sorted({json.dumps(p, sort_keys=True) for p in providers}),
-                        "harness": code_hash()}, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(canon.encode()).hexdigest()[:32]
-
-
-def plan(jobs: list[Job], registry: Registry, out: Path) -> list[Planned]:
-    """Check every job (names, parameters, budgets) and name its result file, before any work.
-
-    A user's error raises HarnessError; a plugin's code that raises while a job is set up makes
-    that job fail (it is named by a hash of its spec, as it has no run id), not the bench."""
-    planned = []
-    for job in jobs:
-        spec = job.spec
-        training = isinstance(spec, TrainSpec)
-        setup_error = None
-        try:
-            if training:
-                rid = run_id(identity(spec, prepare(spec, registry)), TRAINING_KEYS)
-            else:
-                rid = run_id(run_identity(_checked(spec, registry)), CONTROL_KEYS)
-        except HarnessError as exc:  # named by its suite and label: a file may hold many configurations
-            raise HarnessError(f"suite {job.suite!r}, {job.entry_label!r}: {exc}") from None
-        except Exception as exc:
-            rid = run_id({"spec": json.loads(json.dumps(asdict(spec), sort_keys=True, default=str))}, ("spec",))
-            setup_error = (_error(exc), "".join(traceback.format_exception(exc)))
-        if training:
-            names = {"task": {"name": spec.task}, "optimizer": {"name": spec.optimizer}}
-            direct = (("tasks", spec.task), ("optimizers", spec.optimizer))
-        else:
-            names = {"plant": {"name": spec.plant}, "learner": {"name": spec.learner}}
-            direct = (("plants", spec.plant), ("learners", spec.learner))
-        providers = tuple(_current_provider(registry, kind, name) for kind, name in direct)
-        stem = run_stem({**names, "seed": spec.seed, "run_id": rid})
-        planned.append(Planned(job, rid, out / "runs" / f"{stem}.json", resume_key(rid, providers), providers,
-                               setup_error))
-    return planned
-
-
-def _checked(spec: Any, registry: Registry) -> Setup:
-    """A control job set up (its names, parameters and plant checked), then released: the plant's
-    session and the plant itself closed (`close`, where it has one) at once, not when the garbage
-    collector gets to it. A live plant (`rig-link` over TCP) connects while it is made, and
-    `poleharness rig serve` serves one controller at a time: a planning connection left open would
-    stall the job's own run, which connects again in its worker."""
-    s = setup(spec, registry)
-    try:
-        s.close()
-    finally:
-        close = getattr(s.plant, "close", None)
-        if close is not None:
-            close()
-    return s
-
-
-def _stored(p: Planned, registry: Registry) -> tuple[str, dict[str, Any] | None]:
-    """The state of a job's stored result: ("missing", None), ("stale", doc) or ("fresh", doc). A
-    run that stopped because its live link was lost for good (stop_reason "link") did not finish:
-    it is "missing", so a resume runs it again (its document, the trials so far, is kept until then)."""
-    if not p.path.exists():
-        return "missing", None
-    try:
-        document = restore_nonfinite(read(p.path, require_digest=True))
-    except HarnessError:
-        return "missing", None  # a damaged, edited or digest-less result is redone
-    if document.get("run_id") != p.run_id or document.get("stop_reason") == "link":
-        return "missing", None
-    return ("fresh" if document.get("resume_key") == stored_key(p, document, registry) else "stale"), document
-
-
-def stored_key(p: Planned, document: dict[str, Any], registry: Registry) -> str:
-    """The resume key a stored result of `p` must hold to be reused: the one its providers, as
-    installed now, give (the entries its provenance names, or the job's direct entries)."""
-    recorded = _recorded(document)
-    if recorded is None:
-        return p.resume_key
-    return resume_key(p.run_id, [_current_provider(registry, r["kind"], r["name"]) for r in recorded])
-
-
-def _error(exc: BaseException) -> dict[str, Any]:
-    """A failure record's `error`: a plugin's attributed record, or the exception's type and message."""
-    if isinstance(exc, PluginFailure) and exc.record:
-        return dict(exc.record)
-    return {"type": type(exc).__name__, "message": str(exc) or repr(exc)}
 
 
 class _Runner:
@@ -339,7 +174,7 @@ class _Runner:
         if owner is not None:
             waiting[p.run_id] = (p, owner)
             return False
-        status, document = _stored(p, self.registry)
+        status, document = stored(p, self.registry)
         if status == "fresh":  # another process computed it since we looked
             assert document is not None
             self.results[p.run_id] = document
@@ -370,7 +205,7 @@ class _Runner:
             except ExecutorLost:  # no job's fault: the bench stops, what is done is kept
                 raise
             except Exception as exc:
-                self.failed(p, _error(exc), "".join(traceback.format_exception(exc)))
+                self.failed(p, error_record(exc), "".join(traceback.format_exception(exc)))
             else:
                 self._finished(p, document, trace)
         if not broken:
@@ -389,7 +224,7 @@ class _Runner:
             record = document.get("error") or {"type": "error", "message": "the run ended in an error"}
             self.failed(p, dict(record), trace)
             return
-        recorded = _recorded(document)
+        recorded = recorded_providers(document)
         document = {**document, "resume_key": p.resume_key if recorded is None else resume_key(p.run_id, recorded)}
         try:
             write_run(document, self.out / "runs")
@@ -459,7 +294,7 @@ def run_planned(
             broken.append(p)
             result.retried += p.failure_path.exists()
             continue
-        status, document = _stored(p, registry)
+        status, document = stored(p, registry)
         if status == "fresh" or (status == "stale" and reuse_stale):
             assert document is not None
             results[p.run_id] = document
@@ -498,74 +333,3 @@ def bench(
                        executors)
 
 
-def _slug(suite: str) -> str:
-    """A suite's summary file name: its name with anything but letters, digits, - and _ replaced."""
-    return re.sub(r"[^A-Za-z0-9_-]+", "-", suite).strip("-") or "suite"
-
-
-def _row(out: Path, p: Planned, d: dict[str, Any]) -> tuple[Any, ...]:
-    m, spec, job = d["metrics"], p.job.spec, p.job
-    file = str(p.path.relative_to(out))
-    if isinstance(spec, TrainSpec):
-        e = d["evaluations"]
-        return (job.suite, spec.task, job.variant, job.entry_label, spec.optimizer, spec.seed,
-                repr(m["final_error"]), repr(m["objective"]), m["flops"], d["budget"]["max_flops"], d["iterations"],
-                e["f"], e["grad"], e["f_and_grad"], e["hvp"], f"{m['wall_s']:.6f}", f"{m['cpu_s']:.6f}",
-                d["stop_reason"], p.run_id, file)
-    return (job.suite, spec.plant, job.entry_label, spec.learner, spec.seed, m["trials"],
-            "" if m["trials_to_success"] is None else m["trials_to_success"], repr(m["best_duration_s"]),
-            m["total_steps"], m["flops"], f"{m['wall_s']:.6f}", d["stop_reason"], p.run_id, file)
-
-
-def _failure_row(out: Path, f: Failure) -> tuple[Any, ...]:
-    p, e = f.planned, f.error
-    name = p.job.spec.optimizer if isinstance(p.job.spec, TrainSpec) else p.job.spec.learner
-    provider = " ".join(str(e[k]) for k in ("entry", "distribution", "version") if e.get(k))
-    message = (str(e.get("message", "")).strip().splitlines() or [""])[0]
-    return (p.job.suite, p.job.variant, p.subject, p.job.entry_label, name, p.job.spec.seed, e.get("type", "error"),
-            message, provider, p.run_id, str(p.failure_path.relative_to(out)))
-
-
-COMBINED = (("summary.csv", SUMMARY_HEADER), ("control-summary.csv", CONTROL_HEADER), ("failures.csv", FAILURE_HEADER))
-
-
-def write_summaries(out: Path, planned: list[Planned], results: dict[str, dict[str, Any]],
-                    failures: dict[str, Failure]) -> list[Path]:
-    """Each suite's summaries in `out/summaries/` (replacing that suite's earlier ones), then the
-    combined summary.csv, control-summary.csv and failures.csv over every suite there; returns
-    the combined files written (failures.csv is removed when no suite has a failure)."""
-    folder = out / "summaries"
-    suites: dict[str, dict[str, tuple[tuple[str, ...], list]]] = {}
-    for p in planned:
-        files = suites.setdefault(_slug(p.job.suite), {})
-        if p.run_id in failures:
-            name, header, row = ".failures.csv", FAILURE_HEADER, _failure_row(out, failures[p.run_id])
-        elif p.run_id in results:
-            training = isinstance(p.job.spec, TrainSpec)
-            name, header = (".csv", SUMMARY_HEADER) if training else (".control.csv", CONTROL_HEADER)
-            row = _row(out, p, results[p.run_id])
-        else:
-            continue
-        files.setdefault(name, (header, []))[1].append(row)
-    with locked(out):  # so that a concurrent bench's combined files include these suites
-        folder.mkdir(exist_ok=True)
-        for slug, files in suites.items():
-            for name in (".csv", ".control.csv", ".failures.csv"):
-                if name in files:
-                    atomic_write(folder / f"{slug}{name}", csv_text(*files[name]))
-                else:
-                    (folder / f"{slug}{name}").unlink(missing_ok=True)
-        combined: dict[tuple[str, ...], list[list[str]]] = {header: [] for _, header in COMBINED}
-        for path in sorted(folder.glob("*.csv")):
-            with path.open(newline="", encoding="utf-8") as handle:
-                reader = csv.reader(handle)
-                header = tuple(next(reader, ()))
-                if header in combined:
-                    combined[header].extend(reader)
-        written = []
-        for name, header in COMBINED:
-            if combined[header]:
-                written.append(atomic_write(out / name, csv_text(header, combined[header])))
-            elif header is FAILURE_HEADER:
-                (out / name).unlink(missing_ok=True)
-    return written

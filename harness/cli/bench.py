@@ -31,7 +31,8 @@ def bench_command(
     ones are retried) and shareable (bench processes on one --out compute each run once).
     Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1)."""
     from poleharness.bench.executors import check_executor, executors
-    from poleharness.bench.runner import plan, run_planned
+    from poleharness.bench.plan import plan
+    from poleharness.bench.runner import run_planned
     from poleharness.bench.suite import discover, load
     from poleharness.results import ensure_out_dir
 

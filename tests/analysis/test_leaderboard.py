@@ -24,10 +24,11 @@ from poleharness.analysis.leaderboard import (
     stratified_bootstrap_ci,
     to_dict,
 )
+from poleharness.bench.summaries import read_summary
 from poleharness.budget import Budget
 from poleharness.engine.run import execute
 from poleharness.engine.setup import RunSpec
-from poleharness.results import read_summary, write_run
+from poleharness.results import write_run
 
 from helpers.browser import headless_chromium
 from helpers.paths import ROOT

@@ -19,7 +19,8 @@ import pytest
 from poleharness.bench import workers
 from poleharness.bench.claims import HOST, Claims, Owner
 from poleharness.bench.code_hash import code_hash
-from poleharness.bench.runner import Planned, bench, plan, stored_key
+from poleharness.bench.plan import Planned, plan, stored_key
+from poleharness.bench.runner import bench
 from poleharness.bench.suite import load
 from poleharness.registry.manager import Registry
 from poleharness.results import read
@@ -179,7 +180,7 @@ def test_a_plugin_version_bump_reruns_exactly_its_jobs(cli, site, tmp_path):
 
 
 def test_a_change_of_the_harness_code_reruns_everything(registry, tmp_path, monkeypatch):
-    import poleharness.bench.runner as bench_module
+    import poleharness.bench.plan as bench_module
 
     jobs = load(write_suite(tmp_path, ["gd"], 2))
     assert bench(jobs, registry, tmp_path / "out", ["test"], workers=1).ran == 2
@@ -203,10 +204,10 @@ def test_the_stored_key_follows_the_documents_provenance(registry, tmp_path):
                   "uses": [entry("optimizers", "scg", current)]}
     key = stored_key(p, {"provenance": provenance}, registry)
     assert key != p.resume_key  # the inner optimizer counts
-    from poleharness.bench.runner import _recorded, resume_key
+    from poleharness.bench.plan import recorded_providers, resume_key
 
     provenance["uses"][0] = entry("optimizers", "scg", "0.0.1")  # written by an older version
-    assert resume_key(p.run_id, _recorded({"provenance": provenance})) != key
+    assert resume_key(p.run_id, recorded_providers({"provenance": provenance})) != key
     assert stored_key(p, {"provenance": provenance}, registry) == key
 
 

@@ -183,7 +183,7 @@ def test_malformed_task_files(cli, tmp_path, text, message):
 def test_shipped_task_files_expand(registry):
     from pathlib import Path
 
-    from poleharness.bench.runner import plan
+    from poleharness.bench.plan import plan
     from poleharness.bench.suite import discover, load
 
     files = discover(ROOT / "tasks" / "training")
@@ -201,7 +201,7 @@ def test_shipped_task_files_expand(registry):
 def test_shipped_control_task_files_expand(registry):
     from pathlib import Path
 
-    from poleharness.bench.runner import plan
+    from poleharness.bench.plan import plan
     from poleharness.bench.suite import discover, load
 
     files = discover(ROOT / "tasks" / "control")

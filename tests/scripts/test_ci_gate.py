@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from poleharness.bench.suite import discover, load
-from poleharness.results import read_summary
+from poleharness.bench.summaries import read_summary
 
 from helpers.paths import ROOT
 

@@ -10,7 +10,8 @@ import numpy as np
 
 from poleharness.analysis.report.tables import cell, trials_text
 from poleharness.analysis.summary_documents import float_or_nan
-from poleharness.results import atomic_write, read_summary
+from poleharness.bench.summaries import read_summary
+from poleharness.results import atomic_write
 from poleharness.stats import bootstrap_median_ci, deterministic, median, outcome_key, trials_or_inf
 
 #: The summaries the chapter-4 comparison reads (file name below the results folder, what it holds).

@@ -523,7 +523,8 @@ def docking_table(summary_csv: str) -> str:
     from collections import Counter
     from pathlib import Path
 
-    from poleharness.results import read, read_summary
+    from poleharness.bench.summaries import read_summary
+    from poleharness.results import read
 
     root = Path(summary_csv).parent
     rows, total = [], Counter()

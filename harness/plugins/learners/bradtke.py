@@ -327,8 +327,9 @@ def convergence_table(summary_csv: str) -> str:
     from collections import defaultdict
     from pathlib import Path
 
+    from poleharness.bench.summaries import read_summary
     from poleharness.plugins.plants.lqr import Lqr
-    from poleharness.results import read, read_summary
+    from poleharness.results import read
 
     root = Path(summary_csv).parent
     errors: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))

@@ -9,9 +9,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from poleharness.bench import runner as bench_module
+from poleharness.bench import plan as bench_module
 from poleharness.bench import workers
-from poleharness.bench.runner import bench, plan
+from poleharness.bench.plan import plan
+from poleharness.bench.runner import bench
 from poleharness.bench.suite import load
 from poleharness.plugins.rig.rig import Rig
 from poleharness.plugins.rig.server import RigCore, RigServer
