@@ -65,7 +65,8 @@ def check_plugin_command(
     """Conformance checks of a plugin's entries (docs/plugins.md): small bounded runs with a default
     partner check determinism, compiled against step-by-step paths, flop charging and budgets,
     non-finite values and parameter validation; exits 1 when a check fails."""
-    from poleharness.checks.conformance import STATUS_FAILED, check_entries, select
+    from poleharness.checks.conformance import check_entries, select
+    from poleharness.checks.subject import STATUS_FAILED
 
     registry = load_registry()
     entries = select(registry, dist_or_entry)

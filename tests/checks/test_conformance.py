@@ -7,16 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from poleharness.checks.conformance import (
-    STATUS_FAILED,
-    STATUS_OK,
-    PlantSubject,
-    check_entries,
-    first_difference,
-    select,
-    stable,
-    with_entry,
-)
+from poleharness.checks.conformance import check_entries, select
+from poleharness.checks.control_subjects import PlantSubject
+from poleharness.checks.subject import STATUS_FAILED, STATUS_OK, first_difference, stable, with_entry
 from poleharness.learner import OnlineLearner
 from poleharness.params import Param
 from poleharness.registry.entries import KINDS
