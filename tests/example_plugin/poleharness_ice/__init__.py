@@ -16,6 +16,7 @@ base classes:
 from __future__ import annotations
 
 from poleharness import hookimpl
+
 from poleharness_ice.decoder import ICE81
 from poleharness_ice.learner import IceAse
 from poleharness_ice.optimizer import Backtrack

@@ -25,8 +25,8 @@ class Backtrack(Optimizer):
     parameters = (
         Param("eta", 0.1, "initial step size", low=0.0, low_open=True,
               source="harness: a first step; it adapts at once"),
-        Param("shrink", 0.5, "factor of eta after a failed trial point", low=0.0, high=1.0, low_open=True,
-              high_open=True, source="harness: halve on failure"),
+        Param("shrink", 0.5, "factor of eta after a failed trial point", low=0.0, high=1.0, low_open=True, high_open=True,
+              source="harness: halve on failure"),
         Param("grow", 2.0, "factor of eta after an accepted point", low=1.0, source="harness: double on success"),
         Param("c", 1e-4, "sufficient decrease constant of the Armijo condition", low=0.0, high=1.0, low_open=True,
               high_open=True, source="harness: a small sufficient-decrease constant"),

@@ -15,6 +15,7 @@ import numpy as np
 
 from poleharness.params import Param
 from poleharness.plant import Plant
+
 from poleharness_ice.plant import STARTS, THETA_LIMIT, X_LIMIT, Ice
 
 
@@ -27,7 +28,7 @@ def out_of_bounds(state: np.ndarray) -> bool:
 class RigSession:
     """One connection to the rig: `reset(start)` then `apply(u)` once per control period."""
 
-    def __init__(self, rig: IceRig) -> None:
+    def __init__(self, rig: "IceRig") -> None:
         self.limit = rig.params["force_limit"]
         self.simulation = Ice(dt=rig.params["dt"])
         self.state = (0.0, 0.0, 0.0, 0.0)
