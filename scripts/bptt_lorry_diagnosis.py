@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import sys
 
+import poleharness  # noqa: F401 (first: importing it pins the floating-point environment before numpy)
+
+# isort: split
 import numpy as np
 
 from poleharness.budget import FlopCounter

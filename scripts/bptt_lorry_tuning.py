@@ -17,6 +17,9 @@ import sys
 import time
 from types import MappingProxyType
 
+import poleharness  # noqa: F401 (first: importing it pins the floating-point environment before numpy)
+
+# isort: split
 import numpy as np
 from bptt_lorry_diagnosis import explored
 

@@ -28,6 +28,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import poleharness  # noqa: F401 (first: importing it pins the floating-point environment before numpy)
+
+# isort: split
 import numpy as np
 
 from poleharness.analysis.compare import Side, control_tests, fails
