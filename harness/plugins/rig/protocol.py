@@ -280,9 +280,10 @@ def _phases(fields: list[str]) -> Phases:
 
 
 def shown(line: str, limit: int = 60) -> str:
-    """A line as an error message quotes it: repr, cut to `limit` characters."""
-    text = repr(line)
-    return text if len(text) <= limit else text[:limit - 1] + "…"
+    """A line as an error message quotes it: its ASCII repr (every other character escaped, so a
+    reply quoting it can always be sent), cut to `limit` characters with "..."."""
+    text = ascii(line)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 # --- addresses ---------------------------------------------------------------------------------

@@ -219,8 +219,12 @@ class RigCore:
         return [Out(Seed(seed).line())]
 
     def _garbled(self, text: str) -> list[Out]:
+        """A line that does not parse: refused; before HELLO the connection is closed (as any line
+        before HELLO closes it), during a trial the rig parks."""
         self.counts["garbled"] += 1
         out = [Out(Error(text).line())]
+        if not self.greeted:
+            self.hangup = True
         if self.streaming:
             self._park()
             out.append(Out(Parked("garbled").line()))
@@ -366,7 +370,8 @@ class RigServer:
             try:
                 while outbox and outbox[0][0] <= now:
                     conn.setblocking(True)
-                    conn.sendall((outbox.pop(0)[1] + "\n").encode("ascii"))
+                    # ASCII whatever a reply quotes (messages quote through `shown`; any other text escaped)
+                    conn.sendall((outbox.pop(0)[1] + "\n").encode("ascii", "backslashreplace"))
                     conn.setblocking(False)
             except OSError:
                 break
