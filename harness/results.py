@@ -332,6 +332,23 @@ def parse(text: str | bytes) -> Any:
                       object_pairs_hook=_no_duplicates)
 
 
+def read_bounded(path: Path, limit: int, what: str) -> bytes:
+    """At most `limit` bytes of a file read as untrusted input: a regular file (a link is followed
+    to one), else refused before it is opened (a FIFO would block, a device never end); a larger
+    file refused. Every refusal is one HarnessError naming the `what` and the file."""
+    name = str(path)
+    if not os.path.isfile(path):
+        raise HarnessError(f"cannot read {what} {name!r}: not a regular file")
+    try:
+        with open(path, "rb") as handle:
+            data = handle.read(limit + 1)
+    except OSError as exc:
+        raise HarnessError(f"cannot read {what} {name!r}: {exc.strerror or exc}") from None
+    if len(data) > limit:
+        raise HarnessError(f"cannot read {what} {name!r}: larger than the limit of {limit:,} bytes")
+    return data
+
+
 def read(path: Path, *, require_digest: bool = False, max_bytes: int | None = None) -> dict[str, Any]:
     """Load a result document as untrusted data: at most `max_bytes` (MAX_DOCUMENT_BYTES by
     default), strict JSON, valid against its schema, every `nonfinite` pointer a null, and its
@@ -339,17 +356,8 @@ def read(path: Path, *, require_digest: bool = False, max_bytes: int | None = No
     without its (checked) `digest`; non-finite values stay null (see `restore_nonfinite`). Every
     rejection is a HarnessError (NotAResult for JSON that is not a result document) naming the
     file."""
-    limit = MAX_DOCUMENT_BYTES if max_bytes is None else max_bytes
     name = str(path)
-    if not os.path.isfile(path):
-        raise HarnessError(f"cannot read result {name!r}: not a regular file")
-    try:
-        with open(path, "rb") as handle:
-            data = handle.read(limit + 1)
-    except OSError as exc:
-        raise HarnessError(f"cannot read result {name!r}: {exc.strerror or exc}") from None
-    if len(data) > limit:
-        raise HarnessError(f"cannot read result {name!r}: larger than the limit of {limit:,} bytes")
+    data = read_bounded(path, MAX_DOCUMENT_BYTES if max_bytes is None else max_bytes, "result")
     try:
         document = parse(data)
         validate(document)

@@ -41,7 +41,7 @@ import numpy as np
 
 from poleharness.analysis.index import CURVE_GRID
 from poleharness.analysis.labels import distinct, name_part, settings, unusual
-from poleharness.bench.summaries import read_summary
+from poleharness.bench.summaries import read_summary, summary_text
 from poleharness.errors import HarnessError
 from poleharness.stats import CONVERGED_FLOOR, bootstrap_median_ci, censored_trials, median, wilson_interval
 
@@ -158,13 +158,9 @@ def run_of(document: dict[str, Any], provider: str | None = None, memo: dict[str
 
 
 def _is_summary(path: Path) -> str | None:
-    """'control' or 'training' for a summary CSV the leaderboard reads, else None."""
-    try:
-        with path.open(encoding="utf-8") as handle:
-            header = handle.readline()
-    except (OSError, UnicodeDecodeError):
-        return None
-    columns = header.strip().split(",")
+    """'control' or 'training' for a summary CSV the leaderboard reads, else None; a file that
+    cannot be read as one (not a regular file, too large, not UTF-8) is a HarnessError."""
+    columns = summary_text(path).partition("\n")[0].strip().split(",")
     if "suite" in columns and "trials_to_success" in columns:
         return "control"
     if "suite" in columns and "final_error" in columns and "variant" in columns:
@@ -188,7 +184,14 @@ def gather(folders: Sequence[Path], suites: Path | None, registry, strict: bool 
                 seen.add(document["run_id"])
                 runs.append(run_of(document, memo=memo))
         for path in sorted(folder.rglob("*summary.csv")):
-            kind = _is_summary(path)
+            try:
+                kind = _is_summary(path)
+            except HarnessError as exc:  # the file, not the run: rejected as a document would be
+                if strict:
+                    raise
+                if note is not None:
+                    note(f"rejected: {exc}")
+                continue
             if kind is None:
                 continue
             if {row.get("run_id") for row in read_summary(path)} <= seen:

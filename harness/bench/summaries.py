@@ -9,6 +9,7 @@ reads any of them, or a shipped copy.
 from __future__ import annotations
 
 import csv
+import io
 import re
 from pathlib import Path
 from typing import Any
@@ -17,7 +18,7 @@ from poleharness.bench.claims import locked
 from poleharness.bench.plan import Failure, Planned
 from poleharness.engine.train import TrainSpec
 from poleharness.errors import HarnessError
-from poleharness.results import atomic_write, csv_text
+from poleharness.results import atomic_write, csv_text, read_bounded
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
                   "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")
@@ -105,10 +106,24 @@ def write_summaries(out: Path, planned: list[Planned], results: dict[str, dict[s
     return written
 
 
+#: The largest summary CSV read (the shipped ones are under 1 MB; a bench of 100,000 runs is ~20 MB).
+MAX_SUMMARY_BYTES = 64 * 2**20
+
+
+def summary_text(path: Path) -> str:
+    """A summary CSV's text, read as untrusted input (`poleharness.results.read_bounded`: a regular
+    file of at most MAX_SUMMARY_BYTES) and decoded as UTF-8."""
+    data = read_bounded(path, MAX_SUMMARY_BYTES, "summary")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise HarnessError(f"cannot read summary {str(path)!r}: {exc}") from None
+
+
 def read_summary(path: Path) -> list[dict[str, str]]:
     """The rows of a summary CSV (bench's summary.csv or control-summary.csv, or a shipped copy)."""
+    text = summary_text(path)
     try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            return list(csv.DictReader(handle))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise HarnessError(f"cannot read summary {path}: {exc}") from None
+        return list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as exc:
+        raise HarnessError(f"cannot read summary {str(path)!r}: {exc}") from None
