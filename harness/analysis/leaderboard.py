@@ -157,10 +157,9 @@ def run_of(document: dict[str, Any], provider: str | None = None, memo: dict[str
                curve_grid=document.get("curve_grid"))
 
 
-def _is_summary(path: Path) -> str | None:
-    """'control' or 'training' for a summary CSV the leaderboard reads, else None; a file that
-    cannot be read as one (not a regular file, too large, not UTF-8) is a HarnessError."""
-    columns = summary_text(path).partition("\n")[0].strip().split(",")
+def _summary_kind(text: str) -> str | None:
+    """'control' or 'training' for the text of a summary CSV the leaderboard reads, else None."""
+    columns = text.partition("\n")[0].strip().split(",")
     if "suite" in columns and "trials_to_success" in columns:
         return "control"
     if "suite" in columns and "final_error" in columns and "variant" in columns:
@@ -185,16 +184,17 @@ def gather(folders: Sequence[Path], suites: Path | None, registry, strict: bool 
                 runs.append(run_of(document, memo=memo))
         for path in sorted(folder.rglob("*summary.csv")):
             try:
-                kind = _is_summary(path)
+                text = summary_text(path)
             except HarnessError as exc:  # the file, not the run: rejected as a document would be
                 if strict:
                     raise
                 if note is not None:
                     note(f"rejected: {exc}")
                 continue
+            kind = _summary_kind(text)
             if kind is None:
                 continue
-            if {row.get("run_id") for row in read_summary(path)} <= seen:
+            if {row.get("run_id") for row in read_summary(path, text)} <= seen:
                 continue  # a bench output's summary of the documents already read
             if suites is None:
                 message = f"skipped {path}: a summary needs --suites (the folder of its task files) to resolve its rows"

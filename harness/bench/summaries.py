@@ -120,9 +120,10 @@ def summary_text(path: Path) -> str:
         raise HarnessError(f"cannot read summary {str(path)!r}: {exc}") from None
 
 
-def read_summary(path: Path) -> list[dict[str, str]]:
-    """The rows of a summary CSV (bench's summary.csv or control-summary.csv, or a shipped copy)."""
-    text = summary_text(path)
+def read_summary(path: Path, text: str | None = None) -> list[dict[str, str]]:
+    """The rows of a summary CSV (bench's summary.csv or control-summary.csv, or a shipped copy);
+    `text`, when given, is its `summary_text`, already read."""
+    text = summary_text(path) if text is None else text
     try:
         return list(csv.DictReader(io.StringIO(text, newline="")))
     except csv.Error as exc:
