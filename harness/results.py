@@ -169,8 +169,11 @@ def canonical_json(document: Mapping[str, Any]) -> str:
 
 def digest(document: Mapping[str, Any]) -> str:
     """"sha256:" + the hex SHA-256 of the canonical JSON of `document` without its `digest`."""
-    body = {k: v for k, v in document.items() if k != "digest"}
-    return "sha256:" + hashlib.sha256(canonical_json(body).encode("utf-8")).hexdigest()
+    return _sha256(canonical_json({k: v for k, v in document.items() if k != "digest"}))
+
+
+def _sha256(canonical: str) -> str:
+    return "sha256:" + hashlib.sha256(canonical.encode("utf-8")).hexdigest()
 
 
 def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
@@ -259,15 +262,21 @@ def seal(document: Mapping[str, Any]) -> dict[str, Any]:
     """The document as it is written: non-finite values as null and listed in `nonfinite`, its
     `digest` set (run and training documents of version 2 and later), and checked against its
     schema."""
-    clean, found = without_nonfinite({k: v for k, v in document.items() if k not in ("digest", "nonfinite")})
+    body = {k: v for k, v in document.items() if k not in ("digest", "nonfinite")}
+    canonical: str | None
+    try:  # the C encoder finds a NaN or infinity fast; without one, the values are shared, not copied
+        canonical, clean, found = canonical_json(body), body, {}
+    except (TypeError, ValueError):
+        canonical, (clean, found) = None, without_nonfinite(body)
     marks = {**document.get("nonfinite", {}), **found}
     if marks:
         clean["nonfinite"] = dict(sorted(marks.items()))
+        canonical = None
     validate(clean)
     _check_marks(clean)
     check_fields(clean, schema(clean["schema"], clean["schema_version"]))
     if "digest" in schema(clean["schema"], clean["schema_version"])["properties"]:
-        clean["digest"] = digest(clean)
+        clean["digest"] = digest(clean) if canonical is None else _sha256(canonical)
     return clean
 
 

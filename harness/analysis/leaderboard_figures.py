@@ -124,7 +124,8 @@ def figure(board: Board) -> bytes:
 def write(boards: list[Board], sources: Sequence[str], out: Path, gallery: str | None = None) -> list[Path]:
     """Write figures/, then leaderboard.md, leaderboard.json and leaderboard.html into `out` (the
     pages linking to `gallery` if given): each file atomically and the pages last, so a write the
-    machine refuses midway never leaves a page naming a figure that is not there."""
+    machine refuses midway never leaves a page naming a figure that is not there; then the
+    figures of an earlier write's boards that this one lacks are removed."""
     if not boards:
         raise HarnessError("no runs to rank: the folders hold no run documents or summaries")
     make_dir(out / "figures")
@@ -132,4 +133,6 @@ def write(boards: list[Board], sources: Sequence[str], out: Path, gallery: str |
     written += [atomic_write(out / "leaderboard.md", markdown(boards, sources, gallery)),
                 atomic_write(out / "leaderboard.json", json.dumps(to_dict(boards, sources), indent=1) + "\n"),
                 atomic_write(out / "leaderboard.html", html_page(boards, sources, gallery))]
+    for stale in set((out / "figures").glob("profile-*.png")) - set(written):  # an earlier write's boards
+        stale.unlink(missing_ok=True)
     return written

@@ -6,14 +6,15 @@ per claim its id, chapter, reference, the claim in a few words, the thesis's num
 which summary rows it reads (`rows`: column = value filters, a list meaning any of them, numbers
 compared as numbers, and optionally the `file` they are in), a named `measure` with its
 parameters, a named `verdict` rule with its thresholds, and a short static `note`. Re-pointing a
-claim at other results (a new seed range, a preset's rows) is an edit of its `rows` line.
+claim at other results (a preset's rows) is an edit of its `rows` line.
 
 Evidence comes from the summary CSVs below the results folder (the shipped `results/`, or a
 bench output: `summary.csv`, `control-summary.csv`, `summaries/`), every CSV with a `suite` and
-`run_id` column read, one row per suite and run; a selector with `file` reads that file only, and
-the `text_count` measure
-reads a number out of a shipped note (figure 6.4's count of 50,000 regulators is not in a row).
-A claim whose rows are missing is an error naming it: every row of the report is filled.
+`run_id` column read, one row per suite and run; a selector with `file` reads that file only.
+Every claim is judged twice, on the claims file's two disjoint seed ranges (`[seeds]`: the
+reported seeds, and the held-out ones that confirm them; the tuning seeds above both are never
+read). A claim whose rows are missing is an error naming it: every row of the report is filled;
+a claim whose suite has not run its held-out range says so in its row.
 
 Measures (MEASURES) return an Evidence: a value, its 95% interval where it has one, the number
 of runs it rests on and the cell text. Control runs whose group is one run repeated
@@ -26,7 +27,6 @@ the computed half of the "why" line.
 from __future__ import annotations
 
 import math
-import re
 import tomllib
 from collections import defaultdict
 from collections.abc import Callable, Mapping, Sequence
@@ -45,6 +45,7 @@ from poleharness.stats import (
     at_floor,
     bootstrap_median_ci,
     deterministic,
+    fisher_rates,
     median,
     outcome_key,
     trials_or_inf,
@@ -55,6 +56,28 @@ CLAIMS_FILE = "reproduction_claims.toml"
 VERDICT_WORDS = ("reproduces", "partly", "does not")
 GE = "\u2265 "  # a ratio to the floor: a lower bound
 _CLAIM_KEYS = {"id", "chapter", "reference", "claim", "thesis", "rows", "measure", "params", "verdict", "note"}
+#: The seed rule: MANY_SEEDS per range for a configuration whose median run takes at most CHEAP_S
+#: seconds on this machine, else FEW_SEEDS.
+CHEAP_S, MANY_SEEDS, FEW_SEEDS = 1.0, 100, 30
+#: The training-tie test's bootstrap resamples (each optimizer's median interval on a panel).
+TIE_RESAMPLES = 2000
+
+
+@dataclass(frozen=True)
+class SeedRanges:
+    """The claims file's `[seeds]`: the reported range is the seeds below `held_out`, the held-out
+    range `held_out` up to `tuning`; seeds from `tuning` up chose defaults and presets, so no
+    claim reads them."""
+
+    held_out: int
+    tuning: int
+
+    def names(self) -> tuple[str, str]:
+        return f"seeds 0-{self.held_out - 1}", f"seeds {self.held_out}-{self.tuning - 1}"
+
+
+class NoRows(HarnessError):
+    """A claim's selector matched no rows (in the results, or in one seed range of them)."""
 
 
 @dataclass(frozen=True)
@@ -86,13 +109,31 @@ class Evidence:
 
 
 @dataclass(frozen=True)
-class Row:
-    """One claim's line of the report."""
+class Judged:
+    """A claim's evidence and verdict on one seed range."""
 
-    claim: Claim
     evidence: Evidence
     verdict: str
     why: str
+
+
+@dataclass(frozen=True)
+class Row:
+    """One claim's line of the report: its judgement on the reported seeds and on the held-out
+    ones (None: its suite has not run them). The row's verdict is the weaker of the two."""
+
+    claim: Claim
+    reported: Judged
+    held_out: Judged | None
+
+    @property
+    def verdict(self) -> str:
+        verdicts = [self.reported.verdict] + ([self.held_out.verdict] if self.held_out else [])
+        return max(verdicts, key=VERDICT_WORDS.index)
+
+    @property
+    def differs(self) -> bool:
+        return self.held_out is not None and self.held_out.verdict != self.reported.verdict
 
 
 @dataclass
@@ -102,6 +143,9 @@ class Inputs:
     folder: Path
     rows: list[dict[str, str]] = field(default_factory=list)
     files: dict[str, list[dict[str, str]]] = field(default_factory=dict)
+    seeds: tuple[int, int] | None = None  # the view's seed range [low, high), None: every seed
+    suites: dict[str, list[dict[str, str]]] | None = None  # the rows by suite, made when first needed
+    panels: dict[str, Any] = field(default_factory=dict)  # training panels by selector (`_panels`)
 
     @classmethod
     def load(cls, folder: Path) -> Inputs:
@@ -111,8 +155,9 @@ class Inputs:
         seen: set[tuple[str, str, str]] = set()
         for path in sorted(folder.rglob("*.csv")):
             rows = read_summary(path)
-            if not rows or not {"suite", "run_id"} <= rows[0].keys():
-                continue
+            keys = rows[0].keys() if rows else set()
+            if not {"suite", "run_id", "seed"} <= keys or not {"learner", "optimizer"} & keys:
+                continue  # not a bench summary (e.g. chapter5-runs.csv's per-run notes)
             for row in rows:  # bench's summary.csv repeats its summaries/; one row per suite and run
                 key = (row["suite"], row["run_id"], row.get("learner", row.get("optimizer", "")))
                 if key not in seen:
@@ -120,12 +165,27 @@ class Inputs:
                     inputs.rows.append(row)
         return inputs
 
+    def _by_suite(self) -> dict[str, list[dict[str, str]]]:
+        if self.suites is None:
+            self.suites = defaultdict(list)
+            for r in self.rows:
+                self.suites[r["suite"]].append(r)
+        return self.suites
+
+    def view(self, low: int, high: int) -> Inputs:
+        """The rows of seeds `low` <= seed < `high` only (one seed range of the claims)."""
+        return Inputs(self.folder, [r for r in self.rows if self._inside(r, (low, high))], {}, (low, high), None)
+
+    @staticmethod
+    def _inside(row: Mapping[str, str], seeds: tuple[int, int] | None) -> bool:
+        return seeds is None or seeds[0] <= int(row.get("seed") or 0) < seeds[1]
+
     def file_rows(self, name: str) -> list[dict[str, str]]:
         if name not in self.files:
             path = self.folder / name
             if not path.is_file():
                 raise FileNotFoundError(name)
-            self.files[name] = read_summary(path)
+            self.files[name] = [r for r in read_summary(path) if self._inside(r, self.seeds)]
         return self.files[name]
 
     def select(self, claim: Claim, selector: Mapping[str, Any] | None = None) -> list[dict[str, str]]:
@@ -136,11 +196,16 @@ class Inputs:
             rows = self.rows if name is None else self.file_rows(str(name))
         except FileNotFoundError:
             raise HarnessError(f"claim {claim.id!r}: its evidence file {name} is not in {self.folder}") from None
-        picked = [r for r in rows if all(_matches(r.get(k), v) for k, v in selector.items())]
+        suites, checks = selector.get("suite"), selector
+        if name is None and isinstance(suites, (str, list)):  # the summaries by suite: most rows are another's
+            rows = [r for s in (suites if isinstance(suites, list) else [suites]) for r in self._by_suite().get(s, ())]
+            checks = {k: v for k, v in selector.items() if k != "suite"}
+        picked = [r for r in rows if all(_matches(r.get(k), v) for k, v in checks.items())]
         if not picked:
             where = ", ".join(f"{k}={v!r}" for k, v in selector.items())
-            raise HarnessError(f"claim {claim.id!r}: no rows with {where} in "
-                               f"{name or 'the summaries'} of {self.folder}")
+            span = "" if self.seeds is None else f" (seeds {self.seeds[0]}-{self.seeds[1] - 1})"
+            raise NoRows(f"claim {claim.id!r}: no rows with {where} in "
+                         f"{name or 'the summaries'} of {self.folder}{span}")
         return picked
 
 
@@ -161,15 +226,55 @@ def _matches(cell: str | None, wanted: Any) -> bool:
 # Claims file
 
 
-def load_claims(path: Path | None = None) -> list[Claim]:
-    """The claims of `path` (default: the shipped claims file), checked: a malformed claim is a
-    one-line error naming it."""
+def _read_claims_file(path: Path | None) -> dict[str, Any]:
     try:
         text = path.read_text(encoding="utf-8") if path else resources.files("poleharness").joinpath(
             CLAIMS_FILE).read_text(encoding="utf-8")
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise HarnessError(f"cannot read the claims file {path or CLAIMS_FILE}: {exc}") from None
+
+
+def load_ranges(path: Path | None = None) -> SeedRanges:
+    """The seed ranges of the claims file `path` (default: the shipped one): its `[seeds]` table's
+    `held_out` and `tuning`, 0 < held_out < tuning."""
+    seeds = _read_claims_file(path).get("seeds", {})
+    held_out, tuning = seeds.get("held_out"), seeds.get("tuning")
+    if not (isinstance(held_out, int) and isinstance(tuning, int) and 0 < held_out < tuning):
+        raise HarnessError(f"the claims file {path or CLAIMS_FILE}: [seeds] needs integers 0 < held_out < tuning, "
+                           f"got held_out = {held_out!r}, tuning = {tuning!r}")
+    return SeedRanges(held_out, tuning)
+
+
+def claim_suites(claim: Claim) -> tuple[str, ...]:
+    """The suites a claim's rows come from (its selector's `suite`, one name or a list)."""
+    suites = claim.rows.get("suite")
+    if suites is None:
+        raise HarnessError(f"claim {claim.id!r}: its rows name no suite")
+    return tuple(suites) if isinstance(suites, list) else (str(suites),)
+
+
+def load_profile(name: str, path: Path | None = None) -> frozenset[str]:
+    """The suites of a profile of the claims file's `[profiles]` (`quick`: the cheap claims')."""
+    profiles = _read_claims_file(path).get("profiles", {})
+    if name not in profiles:
+        raise HarnessError(f"the claims file {path or CLAIMS_FILE} has no profile {name!r}; "
+                           f"profiles: {', '.join(sorted(profiles)) or 'none'}")
+    return frozenset(profiles[name])
+
+
+def in_profile(claims: Sequence[Claim], suites: frozenset[str] | None, bench: bool = False) -> list[Claim]:
+    """The claims whose every suite is in `suites` (None: every claim); with `bench`, only those a
+    bench output holds the evidence of (not a claim reading a shipped `file`, such as
+    chapter5-runs.csv, which scripts/chapter5-runs makes from the run documents)."""
+    return [c for c in claims
+            if (suites is None or set(claim_suites(c)) <= suites) and not (bench and "file" in c.rows)]
+
+
+def load_claims(path: Path | None = None) -> list[Claim]:
+    """The claims of `path` (default: the shipped claims file), checked: a malformed claim is a
+    one-line error naming it."""
+    data = _read_claims_file(path)
     claims, ids = [], set()
     for i, item in enumerate(data.get("claim", [])):
         where = f"claim {item.get('id', i + 1)!r}"
@@ -248,6 +353,50 @@ def median_trials(claim: Claim, inputs: Inputs) -> Evidence:
                     f"{_successes(runs)}/{len(runs)} succeed; {seeds}")
 
 
+def ordering(claim: Claim, inputs: Inputs) -> Evidence:
+    """"`better` succeeds more often than `worse`" (two selectors over the claim's rows, each with
+    its `label`): the one-sided Fisher exact test of the two success counts
+    (`poleharness.stats.fisher_rates`); the value is its p-value, so `at_most` 0.05 tests the
+    ordering at the 5% level and a p-value above it is a tie, which counts for no one."""
+    sides = []
+    for side in ("better", "worse"):
+        selector = dict(claim.params[side])
+        label = selector.pop("label")
+        runs, _ = _runs(inputs.select(claim, {**claim.rows, **selector}))
+        sides.append((label, _successes(runs), len(runs)))
+    (b_label, b_k, b_n), (w_label, w_k, w_n) = sides
+    p = fisher_rates(w_k, w_n, b_k, b_n).better
+    return Evidence(p, p, p, b_n + w_n, f"{b_label} {b_k}/{b_n} against {w_label} {w_k}/{w_n} succeed; one-sided "
+                    f"Fisher p = {p:.2g}")
+
+
+def successes_per(claim: Claim, inputs: Inputs) -> Evidence:
+    """Successful trials per `per` trials, pooled over the runs (their summaries' `successes`
+    and `trials`: runs that go on after a success, figure 6.4), with the 95% Wilson interval."""
+    runs, seeds = _runs(inputs.select(claim))
+    if any(not r.get("successes") for r in runs):
+        raise HarnessError(f"claim {claim.id!r}: its rows have no successes column (rerun their suite)")
+    k, n, per = sum(int(r["successes"]) for r in runs), sum(int(r["trials"]) for r in runs), int(claim.params["per"])
+    low, high = wilson_interval(k, n)
+    return Evidence(k / n * per, low * per, high * per, len(runs),
+                    f"{k / n * per:.3g} per {per:,} (95% Wilson {low * per:.2g} to {high * per:.2g}): {k} of {n:,} "
+                    f"trials; {seeds}")
+
+
+def share_below(claim: Claim, inputs: Inputs) -> Evidence:
+    """The share of rows (runs) whose column `a` is below column `b`, over the rows that have
+    both (e.g. chapter5-runs.csv's median trial after learning stopped against before it), with
+    its 95% Wilson interval."""
+    a, b = claim.params["a"], claim.params["b"]
+    rows = [r for r in inputs.select(claim) if r.get(a) and r.get(b)]
+    if not rows:
+        raise NoRows(f"claim {claim.id!r}: no rows with both {a} and {b}")
+    k, n = sum(float(r[a]) < float(r[b]) for r in rows), len(rows)
+    low, high = wilson_interval(k, n)
+    return Evidence(k / n, low, high, n, f"{k}/{n} runs with {a} below {b} (95% Wilson {low:.2f} to {high:.2f}); "
+                                         f"{n} runs")
+
+
 def rank_trials(claim: Claim, inputs: Inputs) -> Evidence:
     """The rank of `target` among the groups of the rows by `by` (default: learner), by median
     trials to success (1 = fewest; equal medians share a rank)."""
@@ -275,36 +424,34 @@ def rank_trials(claim: Claim, inputs: Inputs) -> Evidence:
 
 
 def longest_trial(claim: Claim, inputs: Inputs) -> Evidence:
-    """The longest trial (s) over the rows, and how many trials they hold; with `each` true, the
-    shortest of the runs' longest trials (a claim about every run, e.g. "all led to satisfactory
-    control")."""
-    rows = inputs.select(claim)
-    if claim.params.get("each"):
-        longest = sorted(float(r["best_duration_s"]) for r in rows)
-        return Evidence(longest[0], longest[0], longest[0], len(rows),
-                        f"the runs' longest trials {', '.join(_g(x) for x in longest)} s (the shortest "
-                        f"{_g(longest[0])} s); {len(rows)} runs")
+    """The longest trial (s) over the runs, and how many trials they hold (a group of runs that
+    is one run repeated counts once)."""
+    rows: list[dict[str, str]] = []
+    for label in dict.fromkeys(r.get("learner", "") for r in inputs.select(claim)):
+        rows += _runs([r for r in inputs.select(claim) if r.get("learner", "") == label])[0]
     longest = max(float(r["best_duration_s"]) for r in rows)
     trials = sum(int(r["trials"]) for r in rows)
     limit = claim.params.get("limit_s")
     count = f"; 0 of {trials} trials over {_g(limit)} s (95% Wilson upper bound {wilson_interval(0, trials)[1]:.1e})" \
         if limit is not None and longest <= limit else ""
-    return Evidence(longest, longest, longest, len(rows), f"longest of {trials} trials {_g(longest)} s{count}")
+    return Evidence(longest, longest, longest, len(rows),
+                    f"longest of {trials} trials {_g(longest)} s{count}; {len(rows)} run{'s' * (len(rows) != 1)}")
 
 
-def text_count(claim: Claim, inputs: Inputs) -> Evidence:
-    """A count `k` of `n` read from a shipped note (`rows.file`, `params.pattern`, a regular
-    expression with groups k and n), with the 95% Wilson interval scaled to n."""
-    name = claim.rows.get("file")
-    path = inputs.folder / str(name)
-    if not name or not path.is_file():
-        raise HarnessError(f"claim {claim.id!r}: its evidence file {name} is not in {inputs.folder}")
-    found = re.search(claim.params["pattern"], path.read_text(encoding="utf-8"))
-    if found is None:
-        raise HarnessError(f"claim {claim.id!r}: {name} does not say {claim.params['pattern']!r}")
-    k, n = int(found.group("k").replace(",", "")), int(found.group("n").replace(",", ""))
+def runs_longer(claim: Claim, inputs: Inputs) -> Evidence:
+    """The share of runs whose longest trial exceeds `limit_s` (a claim about what runs do, e.g.
+    "all led to satisfactory control"), with its 95% Wilson interval; the cell names the
+    shortest and longest of the runs' longest trials."""
+    runs, seeds = _runs(inputs.select(claim))
+    limit = float(claim.params["limit_s"])
+    longest = sorted(float(r["best_duration_s"]) for r in runs)
+    k, n = sum(x > limit for x in longest), len(runs)
+    span = f"the runs' longest trials {_g(longest[0])} to {_g(longest[-1])} s"
+    if n == 1:
+        return Evidence(k, k, k, 1, f"{k}/1 run over {_g(limit)} s: {span}; {seeds}")
     low, high = wilson_interval(k, n)
-    return Evidence(k, low * n, high * n, 1, f"{k} of {n:,} (95% Wilson {low * n:.1f} to {high * n:.1f}); one run")
+    return Evidence(k / n, low, high, n, f"{k}/{n} runs over {_g(limit)} s (95% Wilson {low:.2f} to {high:.2f}); "
+                                         f"{span}; {seeds}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -312,7 +459,15 @@ def text_count(claim: Claim, inputs: Inputs) -> Evidence:
 
 
 def _panels(claim: Claim, inputs: Inputs) -> dict[tuple[str, str, str], dict[str, np.ndarray]]:
-    """Final errors per panel and optimizer label, one per run, each at the converged floor."""
+    """Final errors per panel and optimizer label, one per run, each at the converged floor (kept
+    per selector: several claims read the same panels)."""
+    key = repr(sorted(claim.rows.items()))
+    if key not in inputs.panels:
+        inputs.panels[key] = _read_panels(claim, inputs)
+    return inputs.panels[key]
+
+
+def _read_panels(claim: Claim, inputs: Inputs) -> dict[tuple[str, str, str], dict[str, np.ndarray]]:
     panels: dict[tuple[str, str, str], dict[str, dict[str, float]]] = defaultdict(lambda: defaultdict(dict))
     for r in inputs.select(claim):
         value = float(r["final_error"]) if r["final_error"] not in ("", "nan", "None") else math.nan
@@ -321,13 +476,43 @@ def _panels(claim: Claim, inputs: Inputs) -> dict[tuple[str, str, str], dict[str
             for key, groups in sorted(panels.items())}
 
 
-def _medians(groups: Mapping[str, np.ndarray], among: Sequence[str] | None = None) -> dict[str, float]:
-    return {k: float(np.median(v)) for k, v in groups.items() if among is None or k in among}
+def _medians(groups: Mapping[str, np.ndarray]) -> dict[str, float]:
+    return {k: float(np.median(v)) for k, v in groups.items()}
 
 
-def _rank(medians: Mapping[str, float], target: str) -> int:
-    """1 + how many medians are strictly lower (values at the floor tie)."""
-    return 1 + sum(v < medians[target] for v in medians.values())
+_INTERVALS: dict[bytes, tuple[float, float]] = {}
+
+
+def _interval(values: np.ndarray) -> tuple[float, float]:
+    """The 95% bootstrap interval of a group's median (kept: panels repeat across claims)."""
+    key = np.sort(values).tobytes()
+    if key not in _INTERVALS:
+        _INTERVALS[key] = bootstrap_median_ci(values, resamples=TIE_RESAMPLES, seed=0)
+    return _INTERVALS[key]
+
+
+def tied(a: np.ndarray, b: np.ndarray) -> bool:
+    """A training tie (the report's rule): both medians at the round-off floor, or each median
+    inside the other's 95% bootstrap interval."""
+    ma, mb = float(np.median(a)), float(np.median(b))
+    if ma <= CONVERGED_FLOOR and mb <= CONVERGED_FLOOR:
+        return True
+    (la, ha), (lb, hb) = _interval(a), _interval(b)
+    return lb <= ma <= hb and la <= mb <= ha
+
+
+def _beats(groups: Mapping[str, np.ndarray], a: str, b: str) -> bool:
+    """`a`'s median final error is below `b`'s and the two are not tied."""
+    return float(np.median(groups[a])) < float(np.median(groups[b])) and not tied(groups[a], groups[b])
+
+
+def _among(groups: Mapping[str, np.ndarray], among: Sequence[str] | None) -> dict[str, np.ndarray]:
+    return {k: v for k, v in groups.items() if among is None or k in among}
+
+
+def _rank(groups: Mapping[str, np.ndarray], target: str) -> int:
+    """1 + how many of the groups beat `target` (a tie counts for no one)."""
+    return 1 + sum(_beats(groups, k, target) for k in groups if k != target)
 
 
 def _panel_name(key: tuple[str, str, str]) -> str:
@@ -354,8 +539,9 @@ def error_rank(claim: Claim, inputs: Inputs) -> Evidence:
     panel, groups = _one_panel(claim, inputs)
     target, among = claim.params["target"], claim.params.get("among")
     _need(claim, panel, groups, target, *(among or []))
-    medians = _medians(groups, among)
-    rank = _rank(medians, target)
+    groups = _among(groups, among)
+    medians = _medians(groups)
+    rank = _rank(groups, target)
     order = ", ".join(f"{k} {_error(v)}" for k, v in sorted(medians.items(), key=lambda kv: (kv[1], kv[0])))
     seeds = len(groups[target])
     return Evidence(rank, rank, rank, sum(len(groups[k]) for k in medians),
@@ -379,18 +565,77 @@ def error_ratio(claim: Claim, inputs: Inputs) -> Evidence:
                     f"{len(groups[a])} and {len(groups[b])} seeds")
 
 
-def _panel_count(claim: Claim, inputs: Inputs, test: Callable[[tuple, dict[str, float]], bool | None],
-                 what: str) -> Evidence:
-    """The share of panels where `test` holds (a test returning None leaves the panel out)."""
+def panel_median(claim: Claim, inputs: Inputs) -> Evidence:
+    """On one panel: `target`'s median final error with its 95% bootstrap interval."""
+    panel, groups = _one_panel(claim, inputs)
+    target = claim.params["target"]
+    _need(claim, panel, groups, target)
+    mid = float(np.median(groups[target]))
+    low, high = bootstrap_median_ci(groups[target], seed=0)
+    return Evidence(mid, low, high, len(groups[target]),
+                    f"{target} median {_error(mid)} (95% bootstrap {_error(low)} to {_error(high)}) on "
+                    f"{_panel_name(panel)}; {len(groups[target])} seeds")
+
+
+def rank_agreement(claim: Claim, inputs: Inputs) -> Evidence:
+    """Per network variant: Spearman's rank correlation, over the optimizers, of their median final
+    errors on task `a` and on task `b` (1: the same order; ties share ranks); the value is the
+    median over the variants, the interval their range."""
+    from scipy.stats import spearmanr
+
+    a, b = claim.params["a"], claim.params["b"]
     panels = _panels(claim, inputs)
-    results = {key: test(key, _medians(groups, claim.params.get("among"))) for key, groups in panels.items()}
+    rhos = {}
+    for variant in sorted({k[1] for k in panels}):
+        pa = [k for k in panels if k[0] == a and k[1] == variant]
+        pb = [k for k in panels if k[0] == b and k[1] == variant]
+        if len(pa) != 1 or len(pb) != 1:
+            raise HarnessError(f"claim {claim.id!r}: network {variant!r} needs one panel of {a} and one of {b}")
+        ma, mb = _medians(panels[pa[0]]), _medians(panels[pb[0]])
+        common = sorted(set(ma) & set(mb))
+        rhos[variant] = float(spearmanr([ma[k] for k in common], [mb[k] for k in common]).statistic)
+    values = sorted(rhos.values())
+    mid = float(np.median(values))
+    return Evidence(mid, values[0], values[-1], len(rhos),
+                    f"Spearman's rho of the {a} and {b} rankings: " + ", ".join(f"{v} {r:.2f}" for v, r in rhos.items())
+                    + (f" (median {mid:.2f})" if len(rhos) > 1 else "") + f"; {_seeds(panels)} seeds each")
+
+
+def panel_wins(claim: Claim, inputs: Inputs) -> Evidence:
+    """On one panel: `target` against each of `versus`, as wins, ties and losses (a tie counts for
+    no one). The value is the share of `versus` that do not beat `target` (it competes), the
+    interval's low end the share it beats (it wins): `at_least` tests the low end."""
+    panel, groups = _one_panel(claim, inputs)
+    target, versus = claim.params["target"], list(claim.params["versus"])
+    _need(claim, panel, groups, target, *versus)
+    wins = [v for v in versus if _beats(groups, target, v)]
+    losses = [v for v in versus if _beats(groups, v, target)]
+    ties = [v for v in versus if v not in wins and v not in losses]
+    medians = _medians(groups)
+    said = "; ".join(f"{what} {', '.join(f'{v} {_error(medians[v])}' for v in labels)}"
+                     for what, labels in (("beats", wins), ("ties", ties), ("loses to", losses)) if labels)
+    return Evidence(1 - len(losses) / len(versus), len(wins) / len(versus), 1 - len(losses) / len(versus),
+                    sum(len(groups[k]) for k in (target, *versus)),
+                    f"{target} {_error(medians[target])} on {_panel_name(panel)}: {said}; {len(groups[target])} "
+                    f"seeds each")
+
+
+def _panel_count(claim: Claim, inputs: Inputs, test: Callable[[tuple, dict[str, np.ndarray]], bool | None],
+                 what: str) -> Evidence:
+    """The share of panels where `test` holds; a test returning None (a tie) leaves the panel
+    out, counting for no one."""
+    panels = _panels(claim, inputs)
+    results = {key: test(key, _among(groups, claim.params.get("among"))) for key, groups in panels.items()}
     counted = {k: v for k, v in results.items() if v is not None}
+    ties = len(results) - len(counted)
+    left = f" ({ties} tied panel{'s' * (ties != 1)} left out)" if ties else ""
     if not counted:
-        raise HarnessError(f"claim {claim.id!r}: no panel of its rows can be compared")
+        return Evidence(0.0, 0.0, 0.0, sum(len(v) for g in panels.values() for v in g.values()),
+                        f"{what}: every one of {len(results)} panels a tie; {_seeds(panels)} seeds each")
     hits = sum(counted.values())
     share = hits / len(counted)
     return Evidence(share, share, share, sum(len(v) for g in panels.values() for v in g.values()),
-                    f"{what} on {hits} of {len(counted)} panels; {_seeds(panels)} seeds each")
+                    f"{what} on {hits} of {len(counted)} panels{left}; {_seeds(panels)} seeds each")
 
 
 def _seeds(panels: Mapping[Any, Mapping[str, np.ndarray]]) -> str:
@@ -400,24 +645,30 @@ def _seeds(panels: Mapping[Any, Mapping[str, np.ndarray]]) -> str:
 
 
 def share_top(claim: Claim, inputs: Inputs) -> Evidence:
-    """The share of panels where `target` ranks within the `top` (ties at the floor share a rank)."""
+    """The share of panels where `target` is within the `top`: a win when fewer than `top` others
+    are not beaten by it, a loss when at least `top` beat it, otherwise a tie (left out)."""
     target, top = claim.params["target"], int(claim.params.get("top", 1))
 
-    def test(key, medians):
-        _need(claim, key, medians, target)
-        return _rank(medians, target) <= top
+    def test(key, groups):
+        _need(claim, key, groups, target)
+        if _rank(groups, target) > top:
+            return False
+        unbeaten = sum(not _beats(groups, target, k) for k in groups if k != target)
+        return True if unbeaten < top else None
 
     return _panel_count(claim, inputs, test, f"{target} {'best' if top == 1 else f'in the top {top}'}")
 
 
 def share_better(claim: Claim, inputs: Inputs) -> Evidence:
-    """The share of panels where `target`'s median final error is below every one of `versus`
-    (strictly: equal medians, e.g. both converged, do not count)."""
+    """The share of panels where `target` beats every one of `versus`: a loss when one of them
+    beats it, otherwise (a tie with one of them) left out."""
     target, versus = claim.params["target"], list(claim.params["versus"])
 
-    def test(key, medians):
-        _need(claim, key, medians, target, *versus)
-        return medians[target] < min(medians[v] for v in versus)
+    def test(key, groups):
+        _need(claim, key, groups, target, *versus)
+        if any(_beats(groups, v, target) for v in versus):
+            return False
+        return True if all(_beats(groups, target, v) for v in versus) else None
 
     return _panel_count(claim, inputs, test, f"{target} below {' and '.join(versus)}")
 
@@ -426,8 +677,9 @@ def share_within(claim: Claim, inputs: Inputs) -> Evidence:
     """The share of panels where the medians of `a` and `b` are within a `factor` of each other."""
     a, b, factor = claim.params["a"], claim.params["b"], float(claim.params.get("factor", 10))
 
-    def test(key, medians):
-        _need(claim, key, medians, a, b)
+    def test(key, groups):
+        _need(claim, key, groups, a, b)
+        medians = _medians(groups)
         return max(medians[a], medians[b]) <= factor * min(medians[a], medians[b])
 
     return _panel_count(claim, inputs, test, f"{a} and {b} within a factor {_g(factor)}")
@@ -457,19 +709,23 @@ def max_ratio_to_best(claim: Claim, inputs: Inputs) -> Evidence:
 
 
 def winners(claim: Claim, inputs: Inputs) -> Evidence:
-    """How many panels the most frequent winner (lowest median final error; medians tied at the
-    floor all win) does not win: 0 when one optimizer is best everywhere."""
+    """How many panels the most frequent winner does not win: 0 when one optimizer is best
+    everywhere. A panel's winner beats every other optimizer there; a panel with a tie for the
+    best has none (a tie counts for no one)."""
     wins: dict[str, int] = defaultdict(int)
     panels = _panels(claim, inputs)
     for groups in panels.values():
-        medians = _medians(groups)
-        for label, value in medians.items():
-            wins[label] += value == min(medians.values())
+        for label in groups:
+            wins[label] += all(_beats(groups, label, k) for k in groups if k != label)
     best = sorted(((n, k) for k, n in wins.items() if n), key=lambda t: (-t[0], t[1]))
+    ties = len(panels) - sum(wins.values())
+    if not best:
+        return Evidence(len(panels), len(panels), len(panels), len(panels),
+                        f"no optimizer wins any of the {len(panels)} panels outright (every one a tie for the best)")
     missed = len(panels) - best[0][0]
     return Evidence(missed, missed, missed, len(panels),
-                    f"the most frequent best, {best[0][1]}, is best (or tied at the floor) on {best[0][0]} of "
-                    f"{len(panels)} panels, not on {missed}; {len(best)} optimizers are best somewhere")
+                    f"the most frequent winner, {best[0][1]}, wins {best[0][0]} of {len(panels)} panels, not "
+                    f"{missed} ({ties} of them a tie for the best); {len(best)} optimizers win somewhere")
 
 
 def median_rank(claim: Claim, inputs: Inputs) -> Evidence:
@@ -478,9 +734,9 @@ def median_rank(claim: Claim, inputs: Inputs) -> Evidence:
     ranks, sizes = [], set()
     for key, groups in _panels(claim, inputs).items():
         _need(claim, key, groups, target)
-        medians = _medians(groups, claim.params.get("among"))
-        ranks.append(_rank(medians, target))
-        sizes.add(len(medians))
+        groups = _among(groups, claim.params.get("among"))
+        ranks.append(_rank(groups, target))
+        sizes.add(len(groups))
     value = float(np.median(ranks))
     return Evidence(value, float(min(ranks)), float(max(ranks)), len(ranks),
                     f"median rank {_g(value)} of {'/'.join(map(str, sorted(sizes)))} over {len(ranks)} panels "
@@ -489,7 +745,10 @@ def median_rank(claim: Claim, inputs: Inputs) -> Evidence:
 
 MEASURES: dict[str, Callable[[Claim, Inputs], Evidence]] = {
     "success_rate": success_rate, "median_trials": median_trials, "rank_trials": rank_trials,
-    "longest_trial": longest_trial, "text_count": text_count, "error_rank": error_rank, "error_ratio": error_ratio,
+    "longest_trial": longest_trial, "runs_longer": runs_longer, "share_below": share_below, "ordering": ordering,
+    "successes_per": successes_per,
+    "error_rank": error_rank, "error_ratio": error_ratio, "panel_wins": panel_wins, "panel_median": panel_median,
+    "rank_agreement": rank_agreement,
     "share_top": share_top, "share_better": share_better, "share_within": share_within,
     "max_ratio_to_best": max_ratio_to_best, "winners": winners, "median_rank": median_rank,
 }
@@ -556,19 +815,32 @@ VERDICTS: dict[str, Callable[[Evidence, Mapping[str, Any]], tuple[str, str]]] = 
 # The report
 
 
-def evaluate(claims: Sequence[Claim], inputs: Inputs) -> list[Row]:
-    """Every claim's evidence and verdict."""
+def judge(claim: Claim, inputs: Inputs) -> Judged:
+    """One claim's evidence and verdict on `inputs` (one seed range of the results)."""
+    try:
+        evidence = MEASURES[claim.measure](claim, inputs)
+    except KeyError as exc:
+        raise HarnessError(f"claim {claim.id!r}: measure {claim.measure!r} needs parameter {exc}") from None
+    try:
+        verdict, reason = VERDICTS[claim.verdict["rule"]](evidence, claim.verdict)
+    except KeyError as exc:
+        raise HarnessError(f"claim {claim.id!r}: verdict rule {claim.verdict['rule']!r} needs {exc}") from None
+    return Judged(evidence, verdict, reason)
+
+
+def evaluate(claims: Sequence[Claim], inputs: Inputs, ranges: SeedRanges | None = None) -> list[Row]:
+    """Every claim judged on the reported seeds and on the held-out ones (`ranges`, default the
+    shipped claims file's)."""
+    ranges = ranges or load_ranges()
+    reported, held_out = inputs.view(0, ranges.held_out), inputs.view(ranges.held_out, ranges.tuning)
     rows = []
     for claim in claims:
+        first = judge(claim, reported)
         try:
-            evidence = MEASURES[claim.measure](claim, inputs)
-        except KeyError as exc:
-            raise HarnessError(f"claim {claim.id!r}: measure {claim.measure!r} needs parameter {exc}") from None
-        try:
-            verdict, reason = VERDICTS[claim.verdict["rule"]](evidence, claim.verdict)
-        except KeyError as exc:
-            raise HarnessError(f"claim {claim.id!r}: verdict rule {claim.verdict['rule']!r} needs {exc}") from None
-        rows.append(Row(claim, evidence, verdict, reason + (f"; {claim.note}" if claim.note else "")))
+            second: Judged | None = judge(claim, held_out)
+        except NoRows:
+            second = None
+        rows.append(Row(claim, first, second))
     return rows
 
 
@@ -582,9 +854,79 @@ def _chapters(numbers: Sequence[int]) -> str:
     return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
 
 
-def render(rows: Sequence[Row], source: str) -> str:
+def _config(row: Mapping[str, str]) -> tuple[str, ...]:
+    """A configuration as the seed rule counts it: a control suite's learner label, or a
+    training suite's (task, network, optimizer)."""
+    if "optimizer" in row:
+        return (row["suite"], row["task"], row["variant"], row["optimizer"])
+    return (row["suite"], row.get("learner", row.get("label", "")))
+
+
+@dataclass(frozen=True)
+class SeedCount:
+    """One suite the claims read, under the seed rule: its configurations' fewest seeds in each
+    range, its slowest configuration's median run (s), how many configurations are exceptions
+    (a median run over CHEAP_S, so FEW_SEEDS are enough) and how many have fewer seeds than the
+    rule asks in a range."""
+
+    suite: str
+    configurations: int
+    reported: int
+    held_out: int
+    median_s: float
+    exceptions: int
+    short: int
+    claims: tuple[str, ...]
+
+    def rule(self) -> str:
+        if self.short:
+            return f"short: {self.short} of {self.configurations} below the rule"
+        return "meets the rule" + (f" ({self.exceptions} exception{'s' * (self.exceptions != 1)}: runs over "
+                                   f"{CHEAP_S:g} s, {FEW_SEEDS} each)" if self.exceptions else "")
+
+
+def seed_counts(claims: Sequence[Claim], inputs: Inputs, ranges: SeedRanges) -> list[SeedCount]:
+    """Per suite the claims read: the seed rule applied to each of its configurations, from the
+    rows' seeds and wall times (a configuration's median `wall_s`)."""
+    views = inputs.view(0, ranges.held_out), inputs.view(ranges.held_out, ranges.tuning)
+    seeds: dict[tuple[str, ...], list[set[int]]] = defaultdict(lambda: [set(), set()])
+    walls: dict[tuple[str, ...], dict[str, float]] = defaultdict(dict)
+    readers: dict[str, set[str]] = defaultdict(set)
+    wall_of = {r["run_id"]: r["wall_s"] for r in inputs.rows if r.get("wall_s")}  # for rows of a `file` without it
+    for claim in claims:
+        for i, view in enumerate(views):
+            try:
+                picked = view.select(claim)
+            except NoRows:
+                continue
+            for r in picked:
+                key = _config(r)
+                seeds[key][i].add(int(r["seed"]))
+                if r.get("wall_s") or r["run_id"] in wall_of:
+                    walls[key][r["run_id"]] = float(r.get("wall_s") or wall_of[r["run_id"]])
+                readers[key[0]].add(claim.id)
+    out = []
+    for suite in sorted(readers):
+        keys = [k for k in seeds if k[0] == suite]
+        medians = {k: median(np.array(sorted(walls[k].values()))) if walls[k] else math.nan for k in keys}
+        need = {k: FEW_SEEDS if medians[k] > CHEAP_S else MANY_SEEDS for k in keys}
+        out.append(SeedCount(suite, len(keys), min(len(seeds[k][0]) for k in keys),
+                             min(len(seeds[k][1]) for k in keys), max(medians.values()),
+                             sum(need[k] == FEW_SEEDS for k in keys),
+                             sum(min(len(seeds[k][0]), len(seeds[k][1])) < need[k] for k in keys),
+                             tuple(sorted(readers[suite]))))
+    return out
+
+
+def _judged_cell(j: Judged | None) -> str:
+    return "not run yet" if j is None else j.evidence.text
+
+
+def render(rows: Sequence[Row], source: str, ranges: SeedRanges, counts_by_suite: Sequence[SeedCount]) -> str:
     """REPRODUCTION.md's text (no dates or paths of this machine, so it regenerates identically)."""
     counts = {w: sum(r.verdict == w for r in rows) for w in VERDICT_WORDS}
+    first, second = ranges.names()
+    differ, missing = sum(r.differs for r in rows), sum(r.held_out is None for r in rows)
     lines = [
         f"# Reproduction report: chapters {_chapters(sorted({r.claim.chapter for r in rows}))}",
         "",
@@ -593,44 +935,79 @@ def render(rows: Sequence[Row], source: str) -> str:
         "`tests/analysis/test_reproduction.py` regenerates it from the shipped results. Do not edit it by hand.",
         "",
         f"{len(rows)} claims: {counts['reproduces']} reproduce, {counts['partly']} partly, "
-        f"{counts['does not']} do not.",
+        f"{counts['does not']} do not (each claim's verdict is the weaker of its two seed ranges'); "
+        f"{differ} differ between the ranges; {missing} not yet run on the held-out seeds.",
         "",
     ]
     for chapter in sorted({r.claim.chapter for r in rows}):
         lines += [f"## Chapter {chapter}", "",
-                  "| id | reference | claim | thesis | harness | verdict | why |", "|---|---|---|---|---|---|---|"]
+                  f"| id | reference | claim | thesis | harness, {first} | held out, {second} | verdict | why |",
+                  "|---|---|---|---|---|---|---|---|"]
         for r in rows:
             if r.claim.chapter == chapter:
-                c = r.claim
+                c, verdict, why = r.claim, f"**{r.verdict}**", r.reported.why
+                if r.differs:
+                    verdict += f" (the ranges differ: {r.reported.verdict} on {first}, {r.held_out.verdict} held out)"
+                    why += f"; held out: {r.held_out.why}"
                 lines.append("| " + " | ".join(_cell(x) for x in (
-                    c.id, c.reference, c.claim, c.thesis, r.evidence.text, f"**{r.verdict}**", r.why)) + " |")
+                    c.id, c.reference, c.claim, c.thesis, _judged_cell(r.reported), _judged_cell(r.held_out),
+                    verdict, why + (f"; {c.note}" if c.note else ""))) + " |")
         lines.append("")
     lines += [
+        "## Seeds",
+        "",
+        f"Each claim is judged on two disjoint seed ranges: the reported {first} and the held-out {second},",
+        f"which confirm them; seeds from {ranges.tuning} up chose the harness's defaults and presets",
+        "(`tasks/tuning/`, `results/tuning/`) and no claim reads them. A configuration whose median run",
+        f"takes at most {CHEAP_S:g} s runs {MANY_SEEDS} seeds in each range, a slower one {FEW_SEEDS} in each (an",
+        "exception, listed with its cost). Per suite the claims read, the fewest seeds of any of its",
+        "configurations, and its slowest configuration's median run as the rows recorded it:",
+        "",
+        "| suite | configurations | claims | seeds, reported / held out | slowest median run, s | rule |",
+        "|---|---|---|---|---|---|",
+    ]
+    for n in counts_by_suite:
+        lines.append("| " + " | ".join(_cell(x) for x in (
+            n.suite, n.configurations, ", ".join(n.claims), f"{n.reported} / {n.held_out}",
+            _g(n.median_s), n.rule())) + " |")
+    lines += [
+        "",
         "## How to read it",
         "",
-        "- **harness**: the measure over the shipped runs, with its 95% interval (Wilson for a share of",
-        "  runs, percentile bootstrap over seeds for a median) and how many seeds or runs it rests on. A",
-        "  group of runs identical apart from the seed (same trials, trials to success, steps, flops and",
-        "  best duration) is one run: \"1 run (deterministic: N seeds identical)\". A run without a success",
-        "  counts as infinitely many trials, so a median exists only when more than half succeed.",
+        "- **harness** and **held out**: the measure over each range's runs, with its 95% interval (Wilson",
+        "  for a share of runs, percentile bootstrap over seeds for a median) and how many seeds or runs it",
+        "  rests on. A group of runs identical apart from the seed (same trials, trials to success, steps,",
+        "  flops and best duration) is one run: \"1 run (deterministic: N seeds identical)\". A run without",
+        "  a success counts as infinitely many trials, so a median exists only when more than half succeed.",
         f"- Training errors are compared at the converged floor {CONVERGED_FLOOR:.0e} "
-        "(`poleharness.stats.CONVERGED_FLOOR`):",
-        "  medians below it tie (\"< 1e-12\"), so no rank or ratio rests on round-off levels. \"Panels\" are",
-        "  (task, network variant, flop budget) as in `results/training/medians.md`.",
+        "(`poleharness.stats.CONVERGED_FLOOR`).",
+        "  Two optimizers tie on a panel when both medians are at the floor or each median lies inside the",
+        "  other's 95% bootstrap interval; a tie counts for no one: it is neither's win, and a panel count",
+        "  leaves tied panels out. \"Panels\" are (task, network variant, flop budget) as in",
+        "  `results/training/medians.md`; a claim that quotes one figure's panel is judged on that panel.",
+        "- **Orderings** (\"A succeeds, B does not\") are judged as orderings: the one-sided Fisher exact",
+        "  test of the two success counts at the 5% level; a larger p-value is a tie.",
         "- **verdict**, by the claim's rule: `inside`: reproduces when the thesis's number lies in the",
         "  harness's interval, partly when outside it but on the same side (both find some successes, or",
         "  both none), does not otherwise; `at_least` / `at_most`: reproduces when the interval's",
         "  conservative end (or the value, where the claim says so) meets the claim's threshold, partly",
         "  when the value meets the weaker one, does not otherwise. The thresholds that turn the thesis's",
         "  words into numbers (\"orders of magnitude\" = a ratio of at least 100, \"often\" = a third of",
-        "  the panels, ...) are in the claims file, beside each claim.",
+        "  the panels, ...) are in the claims file, beside each claim, with the other reading where the",
+        "  thesis gives no number. A row's verdict is the weaker of its two ranges'; where they differ the",
+        "  row says so. Findings of other authors that the thesis cites are marked \"a cited finding\".",
         "",
     ]
     return "\n".join(lines)
 
 
-def reproduction(results: Path, out: Path, claims_file: Path | None = None, source: str | None = None) -> Path:
+def reproduction(results: Path, out: Path, claims_file: Path | None = None, source: str | None = None,
+                 suites: frozenset[str] | None = None, bench: bool = False) -> Path:
     """Write the reproduction report of `results` (a results folder such as the shipped
-    `results/`, or a bench output) to `out`; returns `out`."""
-    rows = evaluate(load_claims(claims_file), Inputs.load(results))
-    return atomic_write(out, render(rows, source or results.name))
+    `results/`, or a bench output) to `out`, over the claims whose suites are all in `suites`
+    (None: every claim), and with `bench` only the claims a bench output holds (`in_profile`);
+    returns `out`."""
+    claims = in_profile(load_claims(claims_file), suites, bench)
+    inputs, ranges = Inputs.load(results), load_ranges(claims_file)
+    rows = evaluate(claims, inputs, ranges)
+    return atomic_write(out, render(rows, source or results.name, ranges, seed_counts(claims, inputs, ranges)))

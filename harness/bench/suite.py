@@ -222,6 +222,11 @@ _WALL = Value(Param("max_wall_s", None, "wall-time budget per run, s", low=0.0, 
 _EDGES = ListOf(Value(Param("edge", None, "a box edge", kind=float)), "numbers")
 
 
+_HELD_OUT = Key(Value(Param("held_out_first_seed", None, "the first seed of the held-out range", kind=int, low=0)),
+                "a second, disjoint seed range: every configuration also runs as many seeds from here "
+                "(REPRODUCTION.md's held-out confirmation)", ("held_out_first_seed = 5000",), "none")
+
+
 def _common(kind: str, description: str, seeds: str, flops: str) -> dict[str, Key]:
     """The keys both kinds of suite file have: `seeds` says which seeds run, `flops` the flop
     budget without `max_flops`."""
@@ -235,6 +240,7 @@ def _common(kind: str, description: str, seeds: str, flops: str) -> dict[str, Ke
         "max_flops": Key(_FLOPS, "flop budget per run (work stops before it would be exceeded)", ("max_flops = 1e6",),
                          flops),
         "max_wall_s": Key(_WALL, "wall-time budget per run, s", ("max_wall_s = 600",), "none"),
+        "held_out_first_seed": _HELD_OUT,
     }
 
 
@@ -380,6 +386,19 @@ def _count(path: Path, jobs: int, what: str) -> None:
         raise _fail(path, f"{jobs:,} runs ({what}) exceed the limit of {MAX_JOBS:,} runs per suite file")
 
 
+def _seeds(path: Path, data: dict[str, Any], first: int, count: int) -> list[int]:
+    """The seeds a configuration runs: `count` from `first`, and as many from the held-out range's
+    first seed when the file gives one (the two ranges may not overlap)."""
+    seeds = list(range(first, first + count))
+    held_out = data.get("held_out_first_seed")
+    if held_out is None:
+        return seeds
+    if held_out < first + count and first < held_out + count:
+        raise _fail(path, f"the held-out seeds {held_out}..{held_out + count - 1} overlap the seeds "
+                          f"{first}..{first + count - 1}")
+    return seeds + list(range(held_out, held_out + count))
+
+
 def load(path: Path, seeds_override: int | None = None) -> list[Job]:
     """The jobs of one suite file (with `seeds_override` seeds if given); a malformed file is a
     one-line error naming it (and the key)."""
@@ -413,7 +432,8 @@ def _training(path: Path, data: dict[str, Any], seeds_override: int | None) -> l
     if len(set(labels)) != len(labels):
         raise _fail(path, f"optimizer labels repeat: {labels}")
     seeds = seeds_override if seeds_override is not None else data.get("seeds", DEFAULT_SEEDS)
-    _count(path, len(networks) * len(tasks) * len(optimizers) * seeds, "networks x tasks x optimizers x seeds")
+    seed_list = _seeds(path, data, 0, seeds)
+    _count(path, len(networks) * len(tasks) * len(optimizers) * len(seed_list), "networks x tasks x optimizers x seeds")
     extra = {}
     for key in ("max_wall_s", "max_iterations"):
         if key in data:
@@ -427,7 +447,7 @@ def _training(path: Path, data: dict[str, Any], seeds_override: int | None) -> l
         for task in tasks:
             budget = by_task.get(task, data.get("max_flops"))
             for name, label, params, preset in optimizers:
-                for seed in range(seeds):
+                for seed in seed_list:
                     spec = TrainSpec(
                         task=task, optimizer=name, seed=seed, hidden=net.get("hidden", default_of(_HIDDEN)),
                         activation=net.get("activation", default_of(_ACTIVATION)), connectivity=net.get("connectivity"),
@@ -445,10 +465,11 @@ def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> li
     variants = data.get("variant", [{}])
     counts = [seeds_override if seeds_override is not None else v.get("seeds", data.get("seeds", DEFAULT_SEEDS))
               for v in variants]
-    _count(path, sum(counts), "variants x seeds")
     first = data.get("first_seed", default_of(_FIRST_SEED))
+    seed_lists = [_seeds(path, data, first, count) for count in counts]
+    _count(path, sum(map(len, seed_lists)), "variants x seeds")
     jobs = []
-    for variant, seeds in zip(variants, counts, strict=True):
+    for variant, seeds in zip(variants, seed_lists, strict=True):
         learner = variant.get("learner", data.get("learner"))
         if learner is None:
             raise _fail(path, "missing key 'learner' (at the top, or in every [[variant]])")
@@ -463,7 +484,7 @@ def _control(path: Path, data: dict[str, Any], seeds_override: int | None) -> li
                 decoders={k: dict(v) for k, v in data.get("decoders", {}).items()},
                 stop_on_success=data.get("stop_on_success", default_of(_STOP)), preset=preset,
             ))
-            for seed in range(first, first + seeds)
+            for seed in seeds
         ]
     return jobs
 

@@ -18,10 +18,14 @@ from poleharness.bench.claims import locked
 from poleharness.bench.plan import Failure, Planned
 from poleharness.engine.train import TrainSpec
 from poleharness.errors import HarnessError
+from poleharness.integrity import SUCCESS_ENDS
 from poleharness.results import atomic_write, csv_text, make_dir, read_bounded
 
 CONTROL_HEADER = ("suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success",
-                  "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file")
+                  "best_duration_s", "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file", "successes")
+#: The control header before `successes` (a run's successful trials, for runs that go on after one,
+#: figure 6.4) joined it: such a suite's rows are combined with that cell empty.
+_CONTROL_HEADER_1 = CONTROL_HEADER[:-1]
 
 
 SUMMARY_HEADER = ("suite", "task", "variant", "optimizer", "optimizer_name", "seed", "final_error", "objective",
@@ -49,7 +53,8 @@ def _row(out: Path, p: Planned, d: dict[str, Any]) -> tuple[Any, ...]:
                 d["stop_reason"], p.run_id, file)
     return (job.suite, spec.plant, job.entry_label, spec.learner, spec.seed, m["trials"],
             "" if m["trials_to_success"] is None else m["trials_to_success"], repr(m["best_duration_s"]),
-            m["total_steps"], m["flops"], f"{m['wall_s']:.6f}", d["stop_reason"], p.run_id, file)
+            m["total_steps"], m["flops"], f"{m['wall_s']:.6f}", d["stop_reason"], p.run_id, file,
+            sum(t["ended"] in SUCCESS_ENDS for t in d["trials"]))
 
 
 def _failure_row(out: Path, f: Failure) -> tuple[Any, ...]:
@@ -95,7 +100,9 @@ def write_summaries(out: Path, planned: list[Planned], results: dict[str, dict[s
             with path.open(newline="", encoding="utf-8") as handle:
                 reader = csv.reader(handle)
                 header = tuple(next(reader, ()))
-                if header in combined:
+                if header == _CONTROL_HEADER_1:
+                    combined[CONTROL_HEADER].extend(row + [""] for row in reader)
+                elif header in combined:
                     combined[header].extend(reader)
         written = []
         for name, header in COMBINED:

@@ -32,7 +32,8 @@ BUILTIN = {
     "list": ("catalogue", "list_command"), "show": ("catalogue", "show_command"),
     "plugins": ("catalogue", "plugins_command"), "run": ("control", "run_command"),
     "trajectory": ("control", "trajectory_command"), "train": ("training", "train_command"),
-    "bench": ("bench", "bench_command"), "report": ("analysis", "report_command"),
+    "bench": ("bench", "bench_command"), "reproduce": ("reproduce", "reproduce_command"),
+    "report": ("analysis", "report_command"),
     "compare": ("analysis", "compare_command"), "leaderboard": ("analysis", "leaderboard_command"),
     "numerics": ("numerics", "numerics_command"), "check": ("check", "check_app"),
 }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import typer
@@ -36,18 +37,29 @@ def bench_command(
     ones are retried) and shareable (bench processes on one --out compute each run once).
     Writes summary.csv, control-summary.csv and, if a job failed, failures.csv (exit code 1).
     Suite files and every key they take: docs/suites.md."""
-    from poleharness.bench.executors import check_executor, executors
-    from poleharness.bench.plan import plan
-    from poleharness.bench.runner import run_planned
     from poleharness.bench.suite import discover, load
-    from poleharness.results import ensure_out_dir
 
     if seeds is not None and seeds < 1:
         raise HarnessError(f"--seeds must be positive, got {seeds}")
+    run_suites([*discover(target)], out, jobs, executor, address, reuse_stale, as_json, check,
+               lambda path: load(path, seeds))
+
+
+def run_suites(paths: list[Path], out: Path, jobs: int | None, executor: str = "processes",
+               address: str | None = None, reuse_stale: bool = False, as_json: bool = False, check: bool = False,
+               load: Callable[[Path], list] | None = None) -> None:
+    """Bench the suite files `paths` into `out` (`bench`'s work, for `reproduce` too): every job
+    planned first, then run with a progress bar; exit code 1 when a job failed."""
+    from poleharness.bench.executors import check_executor, executors
+    from poleharness.bench.plan import plan
+    from poleharness.bench.runner import run_planned
+    from poleharness.bench.suite import load as load_suite
+    from poleharness.results import ensure_out_dir
+
     if jobs is not None and jobs < 1:
         raise HarnessError(f"--jobs must be positive, got {jobs}")
     check_executor(executor, address)
-    files = {path: load(path, seeds) for path in discover(target)}
+    files = {path: (load or load_suite)(path) for path in paths}
     all_jobs = [job for file_jobs in files.values() for job in file_jobs]
     registry = load_registry()
     planned = plan(all_jobs, registry, out)  # every job checked before --out is created

@@ -128,7 +128,8 @@ def test_iqm_and_its_interval_equal_rliables(strata):
             if r["learner"] in ("predictor-eb", "bayesopt")]
     scores = {name: np.array([float(r["trials_to_success"] or 5001) for r in rows if r["learner"] == name])
               for name in ("predictor-eb", "bayesopt")}
-    matrix = np.column_stack(list(scores.values())[:strata])  # runs x tasks, as rliable takes them
+    runs = min(len(v) for v in scores.values())  # bayesopt runs 60 seeds, predictor-eb 200
+    matrix = np.column_stack([v[:runs] for v in list(scores.values())[:strata]])  # runs x tasks, as rliable takes them
     columns = [matrix[:, j] for j in range(strata)]
     theirs_point, theirs = _rliable_interval(matrix, reps=2000)
     assert math.isclose(iqm(matrix), theirs_point, rel_tol=1e-12)
@@ -221,3 +222,17 @@ def test_untrusted_names_never_become_paths_and_oversized_files_are_refused(cli,
     [board] = json.loads((out / "leaderboard.json").read_text())["boards"]
     assert board["title"].startswith("../../escape from random") and "/" not in board["figure"]
     assert (out / "figures" / board["figure"]).is_file()
+
+
+def test_a_rewrite_removes_the_figures_of_boards_it_no_longer_has(shipped_boards, shipped_sources, tmp_path):
+    """Boards renumber when results change: the figures an earlier write left under other names go,
+    and files the leaderboard did not name (not profile-*.png) stay."""
+    from poleharness.analysis.leaderboard_figures import write
+
+    stale, other = tmp_path / "figures" / "profile-99-gone.png", tmp_path / "figures" / "notes.txt"
+    stale.parent.mkdir()
+    stale.write_bytes(b"old")
+    other.write_text("mine")
+    write(shipped_boards[:2], list(shipped_sources), tmp_path)
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == sorted(
+        [b.name for b in shipped_boards[:2]] + ["notes.txt"])

@@ -9,6 +9,7 @@ import math
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -16,7 +17,20 @@ from hypothesis import strategies as st
 from poleharness.analysis import summary_documents
 from poleharness.analysis.report.groups import control_groups, training_panels
 from poleharness.analysis.report.tables import control_table, write_medians
-from poleharness.analysis.reproduction import VERDICTS, Claim, Evidence, Inputs, evaluate, load_claims, reproduction
+from poleharness.analysis.reproduction import (
+    VERDICTS,
+    Claim,
+    Evidence,
+    Inputs,
+    SeedRanges,
+    evaluate,
+    load_claims,
+    load_ranges,
+    render,
+    reproduction,
+    seed_counts,
+    tied,
+)
 from poleharness.errors import HarnessError
 from poleharness.stats import CONVERGED_FLOOR, deterministic, outcome_key, wilson_interval
 
@@ -34,23 +48,29 @@ def test_reproduction_report_regenerates_from_the_shipped_results(tmp_path):
     assert out.read_bytes() == (RESULTS / "REPRODUCTION.md").read_bytes()
 
 
-def test_every_claim_row_is_filled_for_chapters_2_to_6():
+def test_every_claim_row_is_filled_for_chapters_2_to_6_and_8():
     claims = load_claims()
     rows = evaluate(claims, Inputs.load(RESULTS))
-    assert {c.chapter for c in claims} == {2, 3, 4, 5, 6}
+    assert {c.chapter for c in claims} == {2, 3, 4, 5, 6, 8}
     # chapter 4 reports other authors' results: each claim says whose, and that it is a cited finding
     assert all("citing" in c.reference and "(a cited finding" in c.claim for c in claims if c.chapter == 4)
     assert len({c.id for c in claims}) == len(claims)
     for row in rows:
         assert row.verdict in ("reproduces", "partly", "does not")
-        assert row.evidence.text and row.why and row.claim.thesis and row.claim.reference
+        assert row.reported.evidence.text and row.reported.why and row.claim.thesis and row.claim.reference
+        if row.held_out is not None:  # the weaker of the two ranges' verdicts
+            assert row.verdict == max(row.reported.verdict, row.held_out.verdict,
+                                      key=("reproduces", "partly", "does not").index)
     verdicts = {r.claim.id: r.verdict for r in rows}
-    # a claim about every run is judged on the run that did worst
+    # a claim about what runs do is judged on the share of runs that do it
     each = next(r for r in rows if r.claim.id == "rig1296-learns")
-    assert each.evidence.value == min(float(x["best_duration_s"]) for x in Inputs.load(RESULTS).select(each.claim))
-    assert verdicts["simplex-fails"] == "reproduces" and verdicts["q-learning-eq-2.19"] == "does not"
+    reported = Inputs.load(RESULTS).view(0, 5000).select(each.claim)
+    assert each.reported.evidence.value == sum(float(x["best_duration_s"]) > 100 for x in reported) / len(reported)
+    assert verdicts["simplex-fails"] == "reproduces" and verdicts["sin-abs-rankings-differ"] == "does not"
+    assert verdicts["powell-unsuccessful"] == "does not"  # an ordering the thesis states, reversed here
     simplex = next(r for r in rows if r.claim.id == "simplex-fails")
-    assert "deterministic: 30 seeds identical" in simplex.evidence.text and simplex.evidence.runs == 1
+    evidence = simplex.reported.evidence
+    assert "deterministic: 100 seeds identical" in evidence.text and evidence.runs == 1
     # where the thesis preset differs from the default, both are claims of their own
     assert {"ase-ace-converges-thesis", "simplex-sa-block-10-thesis", "simplex-sa-block-20-thesis",
             "predictor-successful-thesis", "predictor-most-efficient-thesis"} <= set(verdicts)
@@ -161,7 +181,7 @@ def _claim(rows, measure, verdict, params=None, cid="synthetic"):
     return Claim(cid, 6, "Figure X", "a claim", "words", rows, measure, params or {}, verdict)
 
 
-def _control_csv(folder: Path, rows: list[dict]) -> None:
+def _control_csv(folder: Path, rows: list[dict], first_seed: int = 0) -> None:
     header = ["suite", "plant", "learner", "learner_name", "seed", "trials", "trials_to_success", "best_duration_s",
               "total_steps", "flops", "wall_s", "stop_reason", "run_id", "file"]
     with (folder / "control-summary.csv").open("w", newline="") as handle:
@@ -171,7 +191,8 @@ def _control_csv(folder: Path, rows: list[dict]) -> None:
             writer.writerow({"suite": "s", "plant": "barto", "learner_name": r["learner"], "wall_s": "0.1",
                              "stop_reason": "x", "run_id": f"id{i}", "file": "", "total_steps": 1000 + i,
                              "flops": 10 + i, "best_duration_s": 1800.0 if r["tts"] else 5.0, "trials": r["tts"] or 500,
-                             "trials_to_success": r["tts"] or "", "seed": i, "learner": r["learner"]})
+                             "trials_to_success": r["tts"] or "", "seed": r.get("seed", first_seed + i),
+                             "learner": r["learner"]})
 
 
 def test_verdict_rules_on_synthetic_rows(tmp_path):
@@ -191,12 +212,96 @@ def test_verdict_rules_on_synthetic_rows(tmp_path):
         ["reproduces", "partly", "does not"]
     fast = {"rule": "at_most", "reproduces": 200, "partly": 1000}
     row = verdict("good", "median_trials", fast)
-    assert row.verdict == "reproduces" and "median 104.5 trials" in row.evidence.text
+    assert row.verdict == "reproduces" and "median 104.5 trials" in row.reported.evidence.text
     assert verdict("good", "median_trials", {"rule": "at_most", "reproduces": 105, "partly": 1000}).verdict == "partly"
     assert verdict("bad", "median_trials", fast).verdict == "does not"  # never succeeds: an infinite median
     ranked = verdict(["good", "some", "bad"], "rank_trials", {"rule": "at_most", "reproduces": 1, "on": "value"},
                      {"target": "good"})
-    assert ranked.verdict == "reproduces" and ranked.evidence.text.startswith("rank 1 of 3")
+    assert ranked.verdict == "reproduces" and ranked.reported.evidence.text.startswith("rank 1 of 3")
+
+
+def test_both_seed_ranges_are_judged_and_the_weaker_verdict_stands(tmp_path):
+    """Reported seeds, held-out seeds and tuning seeds: the first two are judged apart, the row
+    takes the weaker verdict and says when they differ; tuning seeds are never read."""
+    rows = ([{"learner": "a", "tts": 100, "seed": i} for i in range(10)]
+            + [{"learner": "a", "tts": None, "seed": 5000 + i} for i in range(10)]
+            + [{"learner": "b", "tts": 100, "seed": i} for i in range(10)]
+            + [{"learner": "b", "tts": None, "seed": 10_000 + i} for i in range(10)])
+    _control_csv(tmp_path, rows)
+    inputs, ranges = Inputs.load(tmp_path), SeedRanges(5000, 10_000)
+    rule = {"rule": "at_least", "reproduces": 0.5, "partly": 0.01}
+    a, b = evaluate([_claim({"suite": "s", "learner": x}, "success_rate", rule) for x in "ab"], inputs, ranges)
+    assert (a.reported.verdict, a.held_out.verdict, a.verdict, a.differs) == \
+        ("reproduces", "does not", "does not", True)
+    assert "0/10 succeed" in a.held_out.evidence.text and "10/10 succeed" in a.reported.evidence.text
+    assert b.held_out is None and b.verdict == "reproduces" and not b.differs  # seeds 10000 up: tuning, unread
+    claims = [a.claim, b.claim]
+    counts = seed_counts(claims, inputs, ranges)
+    assert [(n.suite, n.reported, n.held_out, n.median_s, n.short) for n in counts] == [("s", 10, 0, 0.1, 2)]
+    text = render([a, b], "results", ranges, counts)
+    line = next(x for x in text.splitlines() if x.startswith("| synthetic |"))
+    assert "**does not** (the ranges differ: reproduces on seeds 0-4999, does not held out)" in line
+    assert "not run yet" in text.splitlines()[text.splitlines().index(line) + 1]
+    assert "2 claims: 1 reproduce, 0 partly, 1 do not" in text and "1 differ between the ranges" in text
+    assert "| s | 2 | synthetic | 10 / 0 | 0.1 | short: 2 of 2 below the rule |" in text
+    assert load_ranges() == SeedRanges(5000, 10_000)
+
+
+def test_an_ordering_is_judged_by_fishers_test(tmp_path):
+    """'A succeeds, B does not': 8/10 against 2/10 is an ordering at the 5% level (one-sided
+    p = 2126/184756, the hypergeometric tail); 6/10 against 4/10 is a tie
+    (p = 60626/184756 = 0.33), which counts for no one."""
+    rows = ([{"learner": "a", "tts": 10}] * 8 + [{"learner": "a", "tts": None}] * 2
+            + [{"learner": "b", "tts": 10}] * 2 + [{"learner": "b", "tts": None}] * 8
+            + [{"learner": "c", "tts": 10}] * 6 + [{"learner": "c", "tts": None}] * 4
+            + [{"learner": "d", "tts": 10}] * 4 + [{"learner": "d", "tts": None}] * 6)
+    _control_csv(tmp_path, rows)
+    rule = {"rule": "at_most", "reproduces": 0.05, "on": "value"}
+
+    def judged(better, worse):
+        params = {"better": {"label": better, "learner": better}, "worse": {"label": worse, "learner": worse}}
+        return evaluate([_claim({"suite": "s"}, "ordering", rule, params)], Inputs.load(tmp_path),
+                        SeedRanges(5000, 10_000))[0]
+    strong, tie, reversed_ = judged("a", "b"), judged("c", "d"), judged("b", "a")
+    assert strong.verdict == "reproduces" and "a 8/10 against b 2/10 succeed; one-sided Fisher p = 0.012" in \
+        strong.reported.evidence.text
+    assert math.isclose(strong.reported.evidence.value, 2126 / 184756, rel_tol=1e-9)
+    assert tie.verdict == "does not" and math.isclose(tie.reported.evidence.value, 60626 / 184756, rel_tol=1e-9)
+    assert reversed_.verdict == "does not" and reversed_.reported.evidence.value > 0.99
+
+
+@given(st.lists(st.floats(1e-14, 1e3), min_size=1, max_size=8), st.lists(st.floats(1e-14, 1e3), min_size=1,
+                                                                         max_size=8))
+def test_a_training_tie_is_symmetric_and_holds_at_the_floor(a, b):
+    x, y = np.maximum(np.array(a), CONVERGED_FLOOR), np.maximum(np.array(b), CONVERGED_FLOOR)
+    assert tied(x, y) == tied(y, x)
+    assert tied(x, x)
+    assert tied(np.full(3, CONVERGED_FLOOR), np.full(5, CONVERGED_FLOOR))
+
+
+def test_ties_count_for_no_one_on_panels(tmp_path):
+    """On a panel where two optimizers tie for the best, neither is its winner, and a share of
+    panels leaves the tied panel out."""
+    header = ["suite", "task", "variant", "optimizer", "optimizer_name", "seed", "final_error", "objective", "flops",
+              "max_flops", "iterations", "f", "grad", "f_and_grad", "hvp", "wall_s", "cpu_s", "stop_reason", "run_id",
+              "file"]
+    errors = {("p1", "a"): [1e-3, 2e-3, 3e-3], ("p1", "b"): [1.5e-3, 2.5e-3, 3.5e-3], ("p1", "c"): [1.0, 2.0, 3.0],
+              ("p2", "a"): [1e-6, 2e-6, 3e-6], ("p2", "b"): [1.0, 2.0, 3.0], ("p2", "c"): [5.0, 6.0, 7.0]}
+    with (tmp_path / "summary.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, header, restval="0")
+        writer.writeheader()
+        for (task, opt), values in errors.items():
+            for seed, e in enumerate(values):
+                writer.writerow({"suite": "t", "task": task, "variant": "default", "optimizer": opt,
+                                 "optimizer_name": opt, "seed": seed, "final_error": repr(e), "max_flops": "1e6",
+                                 "run_id": f"{task}{opt}{seed}", "wall_s": "0.01"})
+    inputs, ranges = Inputs.load(tmp_path), SeedRanges(5000, 10_000)
+    best = _claim({"suite": "t"}, "share_top", {"rule": "at_least", "reproduces": 0.5, "on": "value"},
+                  {"target": "a", "top": 1})
+    wins = _claim({"suite": "t"}, "winners", {"rule": "at_least", "reproduces": 1, "on": "value"})
+    (top, no_best) = evaluate([best, wins], inputs, ranges)
+    assert top.reported.evidence.text.startswith("a best on 1 of 1 panels (1 tied panel left out)")
+    assert "wins 1 of 2 panels, not 1 (1 of them a tie for the best)" in no_best.reported.evidence.text
 
 
 def test_verdict_rules_directly():
@@ -227,7 +332,7 @@ def test_verdicts_follow_the_results(tmp_path):
         writer.writerows(rows)
     text = reproduction(folder, tmp_path / "R.md").read_text()
     line = next(x for x in text.splitlines() if x.startswith("| simplex-sa-block-10 |"))
-    assert "30/30 succeed" in line and "**reproduces**" in line  # was 6/30: partly
+    assert "100/100 succeed" in line and "**reproduces**" in line  # was 13/100: partly
 
 
 # ------------------------------------------------------------------ missing evidence
@@ -248,9 +353,9 @@ def test_missing_rows_are_an_error_naming_the_claim(tmp_path):
 def test_a_missing_evidence_file_is_an_error_naming_the_claim(tmp_path):
     folder = tmp_path / "results"
     shutil.copytree(RESULTS, folder)
-    (folder / "control" / "fig6.4-random-search.md").unlink()
+    (folder / "control" / "chapter5-runs.csv").unlink()
     with pytest.raises(HarnessError,
-                       match=r"claim 'random-regulators': its evidence file control/fig6.4-random-search.md"):
+                       match=r"claim 'fig5.3-learning-off-poorer': its evidence file control/chapter5-runs.csv"):
         reproduction(folder, tmp_path / "R.md")
 
 
@@ -282,3 +387,31 @@ def test_cli_reproduction(cli, tmp_path):
     assert missing.code == 2 and missing.err.strip().count("\n") == 0 and "no such results folder" in missing.err
     no_out = cli("report", str(RESULTS))
     assert no_out.code == 2 and "needs --out" in no_out.err and no_out.err.strip().count("\n") == 0
+
+
+def test_reproduce_benches_the_claims_suites_and_judges_both_ranges(cli, tmp_path, monkeypatch):
+    """`reproduce`: the suites the claims read, found by stem below --tasks, benched into --out,
+    and REPRODUCTION.md written there from that bench; --quick keeps the profile's claims."""
+    from poleharness.analysis import reproduction as module
+
+    tasks = tmp_path / "tasks"
+    (tasks / "control").mkdir(parents=True)
+    (tasks / "control" / "tiny.toml").write_text(
+        'kind = "control"\nplant = "barto"\nlearner = "linear"\nstart = "perturbed-barto"\nseeds = 2\n'
+        'held_out_first_seed = 5000\nmax_trials = 1\nmax_steps = 50\n')
+    tiny = _claim({"suite": "tiny", "learner": "linear"}, "success_rate",
+                  {"rule": "at_least", "reproduces": 0.5, "partly": 0.01, "on": "value"}, cid="tiny-claim")
+    other = _claim({"suite": "absent"}, "success_rate", {"rule": "at_least", "reproduces": 0.5}, cid="other")
+    monkeypatch.setattr(module, "load_claims", lambda path=None: [tiny, other])
+    monkeypatch.setattr(module, "load_profile", lambda name, path=None: frozenset({"tiny"}))
+    missing = cli("reproduce", "--tasks", str(tasks), "--out", str(tmp_path / "full"))
+    assert missing.code == 2 and missing.err == f"error: no task file below {tasks} for the suite(s) absent\n"
+    out = tmp_path / "out"
+    r = cli("reproduce", "--quick", "--tasks", str(tasks), "--out", str(out), "--jobs", "1")
+    assert r.code == 0, r.err
+    assert r.out.splitlines()[-1] == f"wrote {out / 'REPRODUCTION.md'} (1 claims)"
+    text = (out / "REPRODUCTION.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("| tiny-claim |"))
+    # both ranges judged, 2 seeds each (the fixed regulator from a fixed start: one run repeated)
+    assert line.count("1/1 succeed; 1 run (deterministic: 2 seeds identical)") == 2 and "| other |" not in text
+    assert "1 claims: 1 reproduce, 0 partly, 0 do not" in text

@@ -151,15 +151,17 @@ def test_a_plant_with_only_velocities_has_nothing_for_it_to_see():
         Regulator.for_plant("partial", 5, ("a_dot", "b_dot"))
 
 
-def test_the_task_file_runs_three_learners_on_held_out_seeds():
+def test_the_task_file_runs_its_learners_on_seeds_apart_from_the_comparisons():
     jobs = load(ROOT / "tasks/control/partial-state.toml")
     assert {j.entry_label for j in jobs} == {"predictor", "simplex-sa block 10", "simplex-sa block 20", "cma-es"}
     assert all(j.spec.learner_params["regulator"] == "partial" and j.spec.start == "perturbed-barto" for j in jobs)
     assert all((j.spec.budget.max_trials, j.spec.budget.max_steps) == (5000, 90_000) for j in jobs)
-    for label in {j.entry_label for j in jobs}:
-        assert sorted(j.spec.seed for j in jobs if j.entry_label == label) == list(range(1000, 1030))
+    for label in {j.entry_label for j in jobs}:  # 100 seeds and 100 held out; the slower predictor 30 and 30
+        n = 30 if label == "predictor" else 100
+        assert sorted(j.spec.seed for j in jobs if j.entry_label == label) == [*range(1000, 1000 + n),
+                                                                                *range(6000, 6000 + n)]
     reported = {j.spec.seed for j in load(ROOT / "tasks/control/policy-search-comparison.toml")}
-    assert reported == set(range(2000, 2030)) and not reported & {j.spec.seed for j in jobs}
+    assert reported == {*range(2000, 2100), *range(5000, 5100)} and not reported & {j.spec.seed for j in jobs}
 
 
 def test_first_seed_in_a_task_file(tmp_path, cli):

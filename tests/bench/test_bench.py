@@ -325,6 +325,27 @@ def test_summaries_are_kept_per_suite(cli, tmp_path):
     assert [(r["suite"], r["seed"]) for r in rows(out / "summary.csv")] == [("a", "0"), ("b.x", "0")]
 
 
+def test_a_control_row_counts_its_successful_trials_and_older_rows_combine(cli, tmp_path):
+    """`successes` counts the trials that ended in success (figure 6.4's runs go on after one); a
+    suite's summary written before the column existed still joins control-summary.csv, its cell
+    empty."""
+    out = tmp_path / "out"
+    for name, seed in (("a", 0), ("b", 1)):
+        (tmp_path / f"{name}.toml").write_text(
+            'kind = "control"\nplant = "barto"\nlearner = "random-search"\nstart = "perturbed-barto"\n'
+            f'seeds = 1\nfirst_seed = {seed}\nmax_trials = 300\nmax_steps = 20\nstop_on_success = false\n')
+    assert cli("bench", str(tmp_path / "a.toml"), "--out", str(out), "--jobs", "1").code == 0
+    (row,) = rows(out / "control-summary.csv")
+    document = read(out / row["file"])
+    assert int(row["successes"]) == sum(t["ended"] == "max_steps" for t in document["trials"]) > 0
+    old = out / "summaries" / "a.control.csv"
+    lines = old.read_text().splitlines()
+    old.write_text("\n".join(line.rsplit(",", 1)[0] for line in lines) + "\n")  # the header before `successes`
+    assert cli("bench", str(tmp_path / "b.toml"), "--out", str(out), "--jobs", "1").code == 0
+    combined = rows(out / "control-summary.csv")
+    assert [(r["suite"], r["successes"] == "") for r in combined] == [("a", True), ("b", False)]
+
+
 def test_an_invalid_suite_creates_no_out_folder(cli, tmp_path):
     suite = write_suite(tmp_path, ["gd", "nope"], 1)
     r = cli("bench", str(suite), "--out", str(tmp_path / "out"))

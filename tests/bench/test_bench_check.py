@@ -58,6 +58,7 @@ MALFORMED = [
     (GOOD.replace("seeds = 3", "seeds = 0"), "{path}: bad value 0 for key 'seeds': must be >= 1"),
     (GOOD.replace("seeds = 3", "seeds = 10001"), "{path}: bad value 10001 for key 'seeds': must be <= 10000"),
     (GOOD + "first_seed = -1\n", "{path}: bad value -1 for key 'first_seed': must be >= 0"),
+    (GOOD + "held_out_first_seed = 2\n", "{path}: the held-out seeds 2..4 overlap the seeds 0..2"),
     (GOOD + "[[variant]]\nseeds = 0\n", "{path}: bad value 0 for key 'variant[0].seeds': must be >= 1"),
     (GOOD.replace('"linear"', '"ase-aec"'), "suite 'bad', 'ase-aec': unknown learner 'ase-aec' (did you mean "
                                             "'ase-ace'"),
@@ -97,3 +98,18 @@ def test_bench_help_points_to_the_key_reference(cli):
     r = cli("bench", "--help")
     assert r.code == 0 and "docs/suites.md" in r.out and "--check" in r.out
     assert (ROOT / "docs" / "suites.md").is_file()
+
+
+def test_a_held_out_range_runs_as_many_seeds_again_for_every_configuration(tmp_path):
+    """`held_out_first_seed`: each variant runs its seeds from `first_seed` and as many from the
+    held-out range's first seed; a training suite's configurations too."""
+    path = tmp_path / "s.toml"
+    path.write_text(GOOD + "first_seed = 10\nheld_out_first_seed = 5000\n[[variant]]\n[[variant]]\nseeds = 1\n")
+    assert [j.spec.seed for j in load(path)] == [10, 11, 12, 5000, 5001, 5002, 10, 5000]
+    assert [j.spec.seed for j in load(path, 2)] == [10, 11, 5000, 5001, 10, 11, 5000, 5001]
+    path.write_text('kind = "training"\ntasks = ["xor"]\noptimizers = ["gd", "rprop"]\nseeds = 2\n'
+                    'held_out_first_seed = 7\n')
+    jobs = load(path)
+    assert [(j.spec.optimizer, j.spec.seed) for j in jobs] == [("gd", 0), ("gd", 1), ("gd", 7), ("gd", 8),
+                                                               ("rprop", 0), ("rprop", 1), ("rprop", 7), ("rprop", 8)]
+    assert all(isinstance(j.spec, TrainSpec) for j in jobs)

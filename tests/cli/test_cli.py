@@ -185,8 +185,8 @@ def test_every_commands_help_is_plain_text_in_one_order(cli, args):
     assert not set("╭╰│━") & set(r.out)
     if not args:
         listed = [line.split()[0] for line in r.out.split("Commands:")[1].splitlines() if line.strip()]
-        assert listed == ["list", "show", "plugins", "run", "trajectory", "train", "bench", "report", "compare",
-                          "leaderboard", "numerics", "check", "rig"]
+        assert listed == ["list", "show", "plugins", "run", "trajectory", "train", "bench", "reproduce", "report",
+                          "compare", "leaderboard", "numerics", "check", "rig"]
 
 
 def test_show_describes_parameters(cli):

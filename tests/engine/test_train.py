@@ -214,12 +214,13 @@ def test_shipped_control_task_files_expand(registry):
         "simplex-sa block 10", "simplex-sa block 20", "simplex-sa block 10 (thesis preset)",
         "simplex-sa block 20 (thesis preset)"}
     comparison = [j for j in jobs if j.suite == "policy-search-comparison"]
-    assert len(comparison) == 12 * 30
-    assert {j.spec.seed for j in comparison} == set(range(2000, 2030))  # held out: no default was tuned on them
+    assert len(comparison) == 11 * 200 + 60  # 100 seeds and 100 held out; bayesopt, which no claim reads, 30 and 30
+    # no default was tuned on them (tuning seeds: 10000 and up)
+    assert {j.spec.seed for j in comparison} == {*range(2000, 2100), *range(5000, 5100)}
     assert {j.entry_label for j in comparison if j.spec.preset == "thesis"} == {
         "simplex-sa block 10 (thesis preset)", "simplex-sa block 20 (thesis preset)", "predictor (thesis preset)"}
-    (fig64,) = [j for j in jobs if j.suite == "fig6.4-random-search"]
-    assert fig64.spec.budget.max_trials == 50_000 and not fig64.spec.stop_on_success
+    fig64 = [j for j in jobs if j.suite == "fig6.4-random-search"]
+    assert len(fig64) == 60 and all(j.spec.budget.max_trials == 50_000 and not j.spec.stop_on_success for j in fig64)
     fig68 = {p.run_id for p in planned if p.job.suite == "fig6.8-predictor"}
     assert len(fig68) == 10  # the default and the thesis preset are different runs
 

@@ -244,11 +244,12 @@ FIGURES = {"fig5.5-rig162": "rig162", "fig5.6-rig750": "750", "fig5.7-rig1296": 
 
 
 def test_the_chapter5_task_files_are_the_thesis_settings():
-    """Three runs of 400,000 learner samples (figure 5.3's 1,000,000) or 500 trials (section 5.3) through the
-    rig's default start (its trial cycle), preset rig, no trial cut short."""
+    """30 runs and 30 held out (REPRODUCTION.md's seed rule) of 400,000 learner samples (figure 5.3's
+    1,000,000) or 500 trials (section 5.3) through the rig's default start (its trial cycle), preset rig, no
+    trial cut short."""
     for stem, decoder in FIGURES.items():
         jobs = load(TASKS / f"{stem}.toml")
-        assert [j.spec.seed for j in jobs] == [0, 1, 2]
+        assert [j.spec.seed for j in jobs] == [*range(30), *range(5000, 5030)]
         for job in jobs:
             spec = job.spec
             assert (spec.plant, spec.learner, spec.preset, spec.start) == ("rig", "ase-ace", RIG, None)
