@@ -96,16 +96,21 @@ def training_documents_from_summary(path: Path, suites: Path, registry) -> list[
     (`<suite>.toml` below `suites`) and the task and optimizer entries, as the run resolved them."""
     cache: dict = {}
     tasks: dict[tuple[str, str], Any] = {}
+    specs: dict[str, dict[tuple[str, str, str], Any]] = {}  # per suite: (variant, label, task) -> its first spec
+    resolved: dict[tuple[str, str], dict] = {}  # an optimizer's resolved parameters, by its overrides
     documents, seen = [], set()
     for row in read_summary(path, kind="training"):
         if row["run_id"] in seen:
             continue
         seen.add(row["run_id"])
-        jobs = _suite_jobs(suites, row["suite"], cache)
-        if jobs is None:
-            raise HarnessError(f"{path}: no task file {row['suite']}.toml below {suites} for its rows")
-        spec = next((j.spec for j in jobs if (j.variant, j.entry_label, j.spec.task)
-                     == (row["variant"], row["optimizer"], row["task"])), None)
+        if row["suite"] not in specs:
+            jobs = _suite_jobs(suites, row["suite"], cache)
+            if jobs is None:
+                raise HarnessError(f"{path}: no task file {row['suite']}.toml below {suites} for its rows")
+            specs[row["suite"]] = {}
+            for j in jobs:
+                specs[row["suite"]].setdefault((j.variant, j.entry_label, j.spec.task), j.spec)
+        spec = specs[row["suite"]].get((row["variant"], row["optimizer"], row["task"]))
         if spec is None:
             raise HarnessError(f"{path}: suite {row['suite']!r} has no {row['task']} / {row['variant']} / "
                                f"{row['optimizer']} job")
@@ -118,8 +123,9 @@ def training_documents_from_summary(path: Path, suites: Path, registry) -> list[
         documents.append({
             "run_id": row["run_id"], "seed": int(row["seed"]), "task": {"name": spec.task}, "network": network,
             "budget": {"max_flops": float(row["max_flops"])},
-            "optimizer": {"name": spec.optimizer,
-                          "params": _resolved(registry, "optimizers", spec.optimizer, dict(spec.optimizer_params))},
+            "optimizer": {"name": spec.optimizer, "params": dict(resolved.setdefault(
+                (spec.optimizer, repr(sorted(spec.optimizer_params.items()))),
+                _resolved(registry, "optimizers", spec.optimizer, dict(spec.optimizer_params))))},
             "metrics": {"final_error": float_or_nan(row["final_error"]), "flops": int(row["flops"])},
         })
     return documents
