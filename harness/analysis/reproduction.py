@@ -426,9 +426,10 @@ def rank_trials(claim: Claim, inputs: Inputs) -> Evidence:
 def longest_trial(claim: Claim, inputs: Inputs) -> Evidence:
     """The longest trial (s) over the runs, and how many trials they hold (a group of runs that
     is one run repeated counts once)."""
-    rows: list[dict[str, str]] = []
-    for label in dict.fromkeys(r.get("learner", "") for r in inputs.select(claim)):
-        rows += _runs([r for r in inputs.select(claim) if r.get("learner", "") == label])[0]
+    by_label: dict[str, list[dict[str, str]]] = defaultdict(list)
+    for r in inputs.select(claim):
+        by_label[r.get("learner", "")].append(r)
+    rows = [run for group in by_label.values() for run in _runs(group)[0]]
     longest = max(float(r["best_duration_s"]) for r in rows)
     trials = sum(int(r["trials"]) for r in rows)
     limit = claim.params.get("limit_s")
