@@ -263,12 +263,9 @@ def load_profile(name: str, path: Path | None = None) -> frozenset[str]:
     return frozenset(profiles[name])
 
 
-def in_profile(claims: Sequence[Claim], suites: frozenset[str] | None, bench: bool = False) -> list[Claim]:
-    """The claims whose every suite is in `suites` (None: every claim); with `bench`, only those a
-    bench output holds the evidence of (not a claim reading a shipped `file`, such as
-    chapter5-runs.csv, which scripts/chapter5-runs makes from the run documents)."""
-    return [c for c in claims
-            if (suites is None or set(claim_suites(c)) <= suites) and not (bench and "file" in c.rows)]
+def in_profile(claims: Sequence[Claim], suites: frozenset[str] | None) -> list[Claim]:
+    """The claims whose every suite is in `suites` (None: every claim)."""
+    return [c for c in claims if suites is None or set(claim_suites(c)) <= suites]
 
 
 def load_claims(path: Path | None = None) -> list[Claim]:
@@ -318,11 +315,13 @@ def _error(value: float) -> str:
 # Control measures
 
 
-def _runs(rows: list[dict[str, str]]) -> tuple[list[dict[str, str]], str]:
+def _runs(rows: list[dict[str, str]], claim: Claim) -> tuple[list[dict[str, str]], str]:
     """One row per run (a run id listed twice is one run); a group that is one run repeated is
-    one run. Returns the runs and the seeds' description."""
+    one run, unless the claim's `distinct_seeds` says its seeds differ in what no summary column
+    shows (e.g. each seed its own random start, every run succeeding alike). Returns the runs and
+    the seeds' description."""
     unique = list({r.get("run_id") or id(r): r for r in rows}.values())
-    if deterministic([(int(r["seed"]), outcome_key(r)) for r in unique]):
+    if not claim.params.get("distinct_seeds") and deterministic([(int(r["seed"]), outcome_key(r)) for r in unique]):
         return unique[:1], f"1 run (deterministic: {len(unique)} seeds identical)"
     return unique, f"{len(unique)} seeds"
 
@@ -333,7 +332,7 @@ def _successes(rows: list[dict[str, str]]) -> int:
 
 def success_rate(claim: Claim, inputs: Inputs) -> Evidence:
     """The share of runs with a success, with its 95% Wilson interval."""
-    runs, seeds = _runs(inputs.select(claim))
+    runs, seeds = _runs(inputs.select(claim), claim)
     k, n = _successes(runs), len(runs)
     if n == 1:  # one run (or one repeated): no interval over copies
         return Evidence(k, k, k, 1, f"{k}/1 succeed; {seeds}")
@@ -344,7 +343,7 @@ def success_rate(claim: Claim, inputs: Inputs) -> Evidence:
 def median_trials(claim: Claim, inputs: Inputs) -> Evidence:
     """The median trials to success (a run without one counts as infinitely many) with its 95%
     bootstrap interval over seeds."""
-    runs, seeds = _runs(inputs.select(claim))
+    runs, seeds = _runs(inputs.select(claim), claim)
     values = trials_or_inf([int(r["trials_to_success"]) if r["trials_to_success"] else None for r in runs])
     mid = median(values)
     low, high = (mid, mid) if len(runs) == 1 else bootstrap_median_ci(values, seed=0)
@@ -359,10 +358,8 @@ def ordering(claim: Claim, inputs: Inputs) -> Evidence:
     (`poleharness.stats.fisher_rates`); the value is its p-value, so `at_most` 0.05 tests the
     ordering at the 5% level and a p-value above it is a tie, which counts for no one."""
     sides = []
-    for side in ("better", "worse"):
-        selector = dict(claim.params[side])
-        label = selector.pop("label")
-        runs, _ = _runs(inputs.select(claim, {**claim.rows, **selector}))
+    for label, rows in _sides(claim, inputs):
+        runs, _ = _runs(rows, claim)
         sides.append((label, _successes(runs), len(runs)))
     (b_label, b_k, b_n), (w_label, w_k, w_n) = sides
     p = fisher_rates(w_k, w_n, b_k, b_n).better
@@ -373,7 +370,7 @@ def ordering(claim: Claim, inputs: Inputs) -> Evidence:
 def successes_per(claim: Claim, inputs: Inputs) -> Evidence:
     """Successful trials per `per` trials, pooled over the runs (their summaries' `successes`
     and `trials`: runs that go on after a success, figure 6.4), with the 95% Wilson interval."""
-    runs, seeds = _runs(inputs.select(claim))
+    runs, seeds = _runs(inputs.select(claim), claim)
     if any(not r.get("successes") for r in runs):
         raise HarnessError(f"claim {claim.id!r}: its rows have no successes column (rerun their suite)")
     k, n, per = sum(int(r["successes"]) for r in runs), sum(int(r["trials"]) for r in runs), int(claim.params["per"])
@@ -383,18 +380,119 @@ def successes_per(claim: Claim, inputs: Inputs) -> Evidence:
                     f"trials; {seeds}")
 
 
+def _operand(row: Mapping[str, str], name: Any) -> float:
+    """A column of `row` as a number, or `name` itself when it is a number."""
+    return float(name) if isinstance(name, (int, float)) else float(row[name])
+
+
 def share_below(claim: Claim, inputs: Inputs) -> Evidence:
-    """The share of rows (runs) whose column `a` is below column `b`, over the rows that have
-    both (e.g. chapter5-runs.csv's median trial after learning stopped against before it), with
-    its 95% Wilson interval."""
+    """The share of rows (runs) whose `a` is below `b`, each a column or a number, over the rows
+    that have the columns (e.g. chapter5-runs.csv's median trial after learning stopped against
+    before it), with its 95% Wilson interval."""
     a, b = claim.params["a"], claim.params["b"]
-    rows = [r for r in inputs.select(claim) if r.get(a) and r.get(b)]
+    columns = [c for c in (a, b) if isinstance(c, str)]
+    rows = [r for r in inputs.select(claim) if all(r.get(c) for c in columns)]
     if not rows:
-        raise NoRows(f"claim {claim.id!r}: no rows with both {a} and {b}")
-    k, n = sum(float(r[a]) < float(r[b]) for r in rows), len(rows)
+        raise NoRows(f"claim {claim.id!r}: no rows with {' and '.join(columns)}")
+    k, n = sum(_operand(r, a) < _operand(r, b) for r in rows), len(rows)
     low, high = wilson_interval(k, n)
     return Evidence(k / n, low, high, n, f"{k}/{n} runs with {a} below {b} (95% Wilson {low:.2f} to {high:.2f}); "
                                          f"{n} runs")
+
+
+def correlation(claim: Claim, inputs: Inputs) -> Evidence:
+    """Spearman's rank correlation of columns `a` and `b` over the rows that have both ("inf"
+    ranks last), and its one-sided p-value for a positive one (`sign` -1: a negative one); the
+    value is the p-value, so `at_most` 0.05 tests the association at the 5% level."""
+    from scipy.stats import spearmanr
+
+    a, b, sign = claim.params["a"], claim.params["b"], int(claim.params.get("sign", 1))
+    rows = [r for r in inputs.select(claim) if r.get(a) and r.get(b)]
+    if len(rows) < 3:
+        raise NoRows(f"claim {claim.id!r}: {len(rows)} rows with both {a} and {b}, fewer than 3")
+    result = spearmanr([float(r[a]) for r in rows], [float(r[b]) for r in rows],
+                       alternative="greater" if sign > 0 else "less")
+    rho, p = float(result.statistic), float(result.pvalue)
+    return Evidence(p, p, p, len(rows), f"Spearman's rho of {a} and {b} {rho:.2f}, one-sided p = {p:.2g}; "
+                                        f"{len(rows)} runs")
+
+
+def _sides(claim: Claim, inputs: Inputs) -> list[tuple[str, list[dict[str, str]]]]:
+    """The `better` and `worse` selectors' labels and rows (each merged over the claim's rows).
+    Over a `file`'s rows, which name their configuration in a `label` column, the label selects
+    too."""
+    sides = []
+    for side in ("better", "worse"):
+        selector = dict(claim.params[side])
+        label = selector.pop("label")
+        if "file" in claim.rows:
+            selector["label"] = label
+        sides.append((label, inputs.select(claim, {**claim.rows, **selector})))
+    return sides
+
+
+def longer(claim: Claim, inputs: Inputs) -> Evidence:
+    """"`better`'s runs are longer than `worse`'s" in `column` (default best_duration_s, the
+    longest trial): the one-sided Mann-Whitney U test; the value is its p-value (`at_most` 0.05)."""
+    from scipy.stats import mannwhitneyu
+
+    column = claim.params.get("column", "best_duration_s")
+    (b_label, b_rows), (w_label, w_rows) = _sides(claim, inputs)
+    b, w = ([float(r[column]) for r in rows if r.get(column)] for rows in (b_rows, w_rows))
+    if not b or not w:
+        raise NoRows(f"claim {claim.id!r}: no {column} in the rows of {b_label if not b else w_label}")
+    p = float(mannwhitneyu(b, w, alternative="greater").pvalue)
+    return Evidence(p, p, p, len(b) + len(w),
+                    f"{column}: {b_label} median {_g(median(np.array(b)))} over {len(b)} runs against {w_label} "
+                    f"{_g(median(np.array(w)))} over {len(w)}; one-sided Mann-Whitney p = {p:.2g}")
+
+
+def _log_iqr(values: np.ndarray) -> np.ndarray:
+    """The interquartile range of log10 of each row of `values` (decades)."""
+    q75, q25 = np.percentile(np.log10(values), [75, 25], axis=-1)
+    return q75 - q25
+
+
+def spread_ratio(claim: Claim, inputs: Inputs) -> Evidence:
+    """How widely `a`'s runs differ against `b`'s (two selectors): the ratio of the interquartile
+    ranges of log10 `column` (default best_duration_s), with a 95% percentile bootstrap interval
+    (each side resampled over its runs)."""
+    column = claim.params.get("column", "best_duration_s")
+    groups = []
+    for side in ("a", "b"):
+        selector = dict(claim.params[side])
+        label = selector.pop("label")
+        runs, _ = _runs(inputs.select(claim, selector), claim)
+        groups.append((label, np.array([float(r[column]) for r in runs])))
+    (a_label, a), (b_label, b) = groups
+    if len(a) < 2 or len(b) < 2:
+        raise NoRows(f"claim {claim.id!r}: a spread needs two runs a side ({a_label} {len(a)}, {b_label} {len(b)})")
+    rng = np.random.default_rng(0)
+    with np.errstate(divide="ignore", invalid="ignore"):  # no spread in b: an infinite ratio
+        value = float(_log_iqr(a) / _log_iqr(b))
+        ratios = _log_iqr(rng.choice(a, (TIE_RESAMPLES, len(a)))) / _log_iqr(rng.choice(b, (TIE_RESAMPLES, len(b))))
+        low, high = (float(np.nanpercentile(ratios, q)) for q in (2.5, 97.5))
+    return Evidence(value, low, high, len(a) + len(b),
+                    f"{column}'s interquartile range {_g(float(_log_iqr(a)))} decades over {len(a)} runs ({a_label}) "
+                    f"against {_g(float(_log_iqr(b)))} over {len(b)} ({b_label}): ratio {_g(value)} (95% bootstrap "
+                    f"{_g(low)} to {_g(high)})")
+
+
+def configurations_succeeding(claim: Claim, inputs: Inputs) -> Evidence:
+    """How many configurations (the rows' labels) succeed in most runs: their 95% Wilson interval's
+    low end at least `share` (default a half); the cell names them."""
+    share = float(claim.params.get("share", 0.5))
+    groups: dict[str, list[dict[str, str]]] = defaultdict(list)
+    for r in inputs.select(claim):
+        groups[r["learner"]].append(r)
+    rates = {}
+    for label, rows in groups.items():
+        runs, _ = _runs(rows, claim)
+        rates[label] = (_successes(runs), len(runs))
+    good = [label for label, (k, n) in rates.items() if wilson_interval(k, n)[0] >= share]
+    return Evidence(len(good), len(good), len(good), sum(n for _, n in rates.values()),
+                    f"{len(good)} of {len(groups)} succeed in most runs: "
+                    + ", ".join(f"{label} {k}/{n}" for label, (k, n) in rates.items()))
 
 
 def rank_trials(claim: Claim, inputs: Inputs) -> Evidence:
@@ -408,13 +506,13 @@ def rank_trials(claim: Claim, inputs: Inputs) -> Evidence:
         raise HarnessError(f"claim {claim.id!r}: no rows of {by} {target!r} among {sorted(groups)}")
     medians, seeds = {}, {}
     for label, rows in groups.items():
-        runs, seeds[label] = _runs(rows)
+        runs, seeds[label] = _runs(rows, claim)
         medians[label] = median(trials_or_inf([int(r["trials_to_success"]) if r["trials_to_success"] else None
                                                for r in runs]))
     mine = medians[target]
     rank = 1 + sum(v < mine for v in medians.values())
     others = sorted((v, k) for k, v in medians.items() if k != target)
-    runs, _ = _runs(groups[target])
+    runs, _ = _runs(groups[target], claim)
     values = trials_or_inf([int(r["trials_to_success"]) if r["trials_to_success"] else None for r in runs])
     low, high = bootstrap_median_ci(values, seed=0) if len(runs) > 1 else (mine, mine)
     nxt = f"; next {others[0][1]} {_g(others[0][0], 4)}" if others else ""
@@ -429,7 +527,7 @@ def longest_trial(claim: Claim, inputs: Inputs) -> Evidence:
     by_label: dict[str, list[dict[str, str]]] = defaultdict(list)
     for r in inputs.select(claim):
         by_label[r.get("learner", "")].append(r)
-    rows = [run for group in by_label.values() for run in _runs(group)[0]]
+    rows = [run for group in by_label.values() for run in _runs(group, claim)[0]]
     longest = max(float(r["best_duration_s"]) for r in rows)
     trials = sum(int(r["trials"]) for r in rows)
     limit = claim.params.get("limit_s")
@@ -443,7 +541,7 @@ def runs_longer(claim: Claim, inputs: Inputs) -> Evidence:
     """The share of runs whose longest trial exceeds `limit_s` (a claim about what runs do, e.g.
     "all led to satisfactory control"), with its 95% Wilson interval; the cell names the
     shortest and longest of the runs' longest trials."""
-    runs, seeds = _runs(inputs.select(claim))
+    runs, seeds = _runs(inputs.select(claim), claim)
     limit = float(claim.params["limit_s"])
     longest = sorted(float(r["best_duration_s"]) for r in runs)
     k, n = sum(x > limit for x in longest), len(runs)
@@ -747,7 +845,8 @@ def median_rank(claim: Claim, inputs: Inputs) -> Evidence:
 MEASURES: dict[str, Callable[[Claim, Inputs], Evidence]] = {
     "success_rate": success_rate, "median_trials": median_trials, "rank_trials": rank_trials,
     "longest_trial": longest_trial, "runs_longer": runs_longer, "share_below": share_below, "ordering": ordering,
-    "successes_per": successes_per,
+    "successes_per": successes_per, "correlation": correlation, "longer": longer, "spread_ratio": spread_ratio,
+    "configurations_succeeding": configurations_succeeding,
     "error_rank": error_rank, "error_ratio": error_ratio, "panel_wins": panel_wins, "panel_median": panel_median,
     "rank_agreement": rank_agreement,
     "share_top": share_top, "share_better": share_better, "share_within": share_within,
@@ -865,10 +964,10 @@ def _config(row: Mapping[str, str]) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class SeedCount:
-    """One suite the claims read, under the seed rule: its configurations' fewest seeds in each
-    range, its slowest configuration's median run (s), how many configurations are exceptions
-    (a median run over CHEAP_S, so FEW_SEEDS are enough) and how many have fewer seeds than the
-    rule asks in a range."""
+    """One suite the claims read, under the seed rule: its configurations' fewest runs in each
+    range (a seed each, or a rig each where the suite varies the rig), its slowest
+    configuration's median run (s), how many configurations are exceptions (a median run over
+    CHEAP_S, so FEW_SEEDS are enough) and how many have fewer runs than the rule asks in a range."""
 
     suite: str
     configurations: int
@@ -902,7 +1001,7 @@ def seed_counts(claims: Sequence[Claim], inputs: Inputs, ranges: SeedRanges) -> 
                 continue
             for r in picked:
                 key = _config(r)
-                seeds[key][i].add(int(r["seed"]))
+                seeds[key][i].add(r["run_id"])  # a run: a seed, or a rig where a suite varies it
                 if r.get("wall_s") or r["run_id"] in wall_of:
                     walls[key][r["run_id"]] = float(r.get("wall_s") or wall_of[r["run_id"]])
                 readers[key[0]].add(claim.id)
@@ -961,10 +1060,11 @@ def render(rows: Sequence[Row], source: str, ranges: SeedRanges, counts_by_suite
         f"which confirm them; seeds from {ranges.tuning} up chose the harness's defaults and presets",
         "(`tasks/tuning/`, `results/tuning/`) and no claim reads them. A configuration whose median run",
         f"takes at most {CHEAP_S:g} s runs {MANY_SEEDS} seeds in each range, a slower one {FEW_SEEDS} in each (an",
-        "exception, listed with its cost). Per suite the claims read, the fewest seeds of any of its",
-        "configurations, and its slowest configuration's median run as the rows recorded it:",
+        "exception, listed with its cost). Per suite the claims read, the fewest runs of any of its",
+        "configurations (a seed each, or a rig each where a suite varies the rig), and its slowest",
+        "configuration's median run as the rows recorded it:",
         "",
-        "| suite | configurations | claims | seeds, reported / held out | slowest median run, s | rule |",
+        "| suite | configurations | claims | runs, reported / held out | slowest median run, s | rule |",
         "|---|---|---|---|---|---|",
     ]
     for n in counts_by_suite:
@@ -1003,12 +1103,11 @@ def render(rows: Sequence[Row], source: str, ranges: SeedRanges, counts_by_suite
 
 
 def reproduction(results: Path, out: Path, claims_file: Path | None = None, source: str | None = None,
-                 suites: frozenset[str] | None = None, bench: bool = False) -> Path:
+                 suites: frozenset[str] | None = None) -> Path:
     """Write the reproduction report of `results` (a results folder such as the shipped
-    `results/`, or a bench output) to `out`, over the claims whose suites are all in `suites`
-    (None: every claim), and with `bench` only the claims a bench output holds (`in_profile`);
-    returns `out`."""
-    claims = in_profile(load_claims(claims_file), suites, bench)
+    `results/`, or a bench output with its derived files, `reproduce`'s) to `out`, over the claims
+    whose suites are all in `suites` (None: every claim); returns `out`."""
+    claims = in_profile(load_claims(claims_file), suites)
     inputs, ranges = Inputs.load(results), load_ranges(claims_file)
     rows = evaluate(claims, inputs, ranges)
     return atomic_write(out, render(rows, source or results.name, ranges, seed_counts(claims, inputs, ranges)))

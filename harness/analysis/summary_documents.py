@@ -48,9 +48,7 @@ def control_documents_from_summary(path: Path, suites: Path | None = None, regis
         jobs = _suite_jobs(suites, row.get("suite", ""), cache)
         setting: dict[str, Any] = {}
         if jobs is not None:
-            spec = next((j.spec for j in jobs if j.entry_label == row["learner"]), None)
-            if spec is None:
-                raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
+            spec = _labelled_spec(jobs, row, registry, path, cache)
             preset = preset or spec.preset
             params = _resolved(registry, "learners", spec.learner, dict(spec.learner_params), preset)
             setting = _setting(registry, spec)
@@ -66,6 +64,28 @@ def control_documents_from_summary(path: Path, suites: Path | None = None, regis
                         "flops": int(row["flops"])},
         })
     return documents
+
+
+def _labelled_spec(jobs: list, row: dict[str, str], registry, path: Path, cache: dict):
+    """The spec of the suite job a control summary row is of: the one its label names, or, where
+    several configurations share the label (sec5.4.2-identical-weights: one learner on 30 rigs),
+    the one of the row's seed whose run id is the row's (the run ids made once, in `cache`)."""
+    specs = [j.spec for j in jobs if j.entry_label == row["learner"]]
+    if not specs:
+        raise HarnessError(f"{path}: suite {row.get('suite')!r} has no learner labelled {row['learner']!r}")
+    if len(specs) == 1 or all(s == specs[0] or s.seed != specs[0].seed for s in specs):
+        return specs[0]  # one configuration under this label (its seeds resolve alike)
+    from poleharness.bench.plan import checked
+    from poleharness.engine.envelope import CONTROL_KEYS, run_id
+    from poleharness.engine.setup import identity
+
+    key = ("run ids", row.get("suite"), row["learner"], int(row["seed"]))
+    if key not in cache:
+        cache[key] = {run_id(identity(checked(s, registry)), CONTROL_KEYS): s for s in specs if s.seed == key[3]}
+    if row["run_id"] in cache[key]:
+        return cache[key][row["run_id"]]
+    raise HarnessError(f"{path}: no job of suite {row.get('suite')!r} labelled {row['learner']!r} has run id "
+                       f"{row['run_id']}")
 
 
 def _setting(registry, spec) -> dict[str, Any]:

@@ -47,7 +47,7 @@ from poleharness import numerics
 from poleharness.bench.claims import HOST, Claims, Owner
 from poleharness.bench.plan import Failure, Planned, error_record, plan, recorded_providers, resume_key, stored
 from poleharness.bench.suite import Job
-from poleharness.bench.summaries import write_summaries
+from poleharness.bench.summaries import summary_record, write_summaries
 from poleharness.bench.workers import Executor, ExecutorLost, Executors
 from poleharness.errors import HarnessError, WriteFailed
 from poleharness.registry.manager import Registry
@@ -177,7 +177,7 @@ class _Runner:
         status, document = stored(p, self.registry)
         if status == "fresh":  # another process computed it since we looked
             assert document is not None
-            self.results[p.run_id] = document
+            self.results[p.run_id] = summary_record(document)
             self.result.by_other += 1
             self._settle(p, "other")
             return False
@@ -241,7 +241,7 @@ class _Runner:
         if (document.get("numerics") or {}).get("pinned") is False:
             numerics.note_unpinned("a result was computed unpinned; Dask workers: docs/dask.md")
         p.failure_path.unlink(missing_ok=True)
-        self.results[p.run_id] = document
+        self.results[p.run_id] = summary_record(document)
         self.result.ran += 1
         self._settle(p, "ran")
 
@@ -299,7 +299,7 @@ def run_planned(
         status, document = stored(p, registry)
         if status == "fresh" or (status == "stale" and reuse_stale):
             assert document is not None
-            results[p.run_id] = document
+            results[p.run_id] = summary_record(document)
             result.reused += 1
             result.stale_reused += status == "stale"
             on_done(p, "reused")

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import io
 import re
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -42,6 +43,17 @@ def _slug(suite: str) -> str:
     return re.sub(r"[^A-Za-z0-9_-]+", "-", suite).strip("-") or "suite"
 
 
+def summary_record(document: Mapping[str, Any]) -> dict[str, Any]:
+    """What a summary row needs of a run's document (its metrics, budget, stop reason and counts,
+    not its trials), kept in place of the document until the summaries are written: a bench of
+    tens of thousands of runs holds these, not every run's trials."""
+    record = {k: document[k] for k in ("metrics", "budget", "stop_reason", "iterations", "evaluations")
+              if k in document}
+    if "trials" in document:
+        record["successes"] = sum(t["ended"] in SUCCESS_ENDS for t in document["trials"])
+    return record
+
+
 def _row(out: Path, p: Planned, d: dict[str, Any]) -> tuple[Any, ...]:
     m, spec, job = d["metrics"], p.job.spec, p.job
     file = str(p.path.relative_to(out))
@@ -54,7 +66,7 @@ def _row(out: Path, p: Planned, d: dict[str, Any]) -> tuple[Any, ...]:
     return (job.suite, spec.plant, job.entry_label, spec.learner, spec.seed, m["trials"],
             "" if m["trials_to_success"] is None else m["trials_to_success"], repr(m["best_duration_s"]),
             m["total_steps"], m["flops"], f"{m['wall_s']:.6f}", d["stop_reason"], p.run_id, file,
-            sum(t["ended"] in SUCCESS_ENDS for t in d["trials"]))
+            d["successes"])
 
 
 def _failure_row(out: Path, f: Failure) -> tuple[Any, ...]:
@@ -71,8 +83,9 @@ COMBINED = (("summary.csv", SUMMARY_HEADER), ("control-summary.csv", CONTROL_HEA
 
 def write_summaries(out: Path, planned: list[Planned], results: dict[str, dict[str, Any]],
                     failures: dict[str, Failure]) -> list[Path]:
-    """Each suite's summaries in `out/summaries/` (replacing that suite's earlier ones), then the
-    combined summary.csv, control-summary.csv and failures.csv over every suite there; returns
+    """Each suite's summaries in `out/summaries/` (replacing that suite's earlier ones; `results`
+    holds each run's `summary_record`), then the combined summary.csv, control-summary.csv and
+    failures.csv over every suite there; returns
     the combined files written (failures.csv is removed when no suite has a failure)."""
     folder = out / "summaries"
     suites: dict[str, dict[str, tuple[tuple[str, ...], list]]] = {}

@@ -1,6 +1,6 @@
-"""`reproduce`: bench every suite the reproduction report's claims read, from the task files, and
-write its REPRODUCTION.md from that bench: the whole thesis from an empty folder, or `--quick`,
-the cheap claims alone."""
+"""`reproduce`: bench every suite the reproduction report's claims read, from the task files, derive
+the per-run files some claims read (chapter5-runs.csv), and write its REPRODUCTION.md from that
+bench: the whole thesis from an empty folder, or `--quick`, the cheap claims alone."""
 
 from __future__ import annotations
 
@@ -30,6 +30,18 @@ def suite_files(names: set[str], tasks: Path) -> list[Path]:
     return [found[n][0] for n in sorted(names)]
 
 
+def derive_files(claims: list, out: Path) -> None:
+    """Write into the bench folder `out` the files the claims read beside the summaries (their
+    selector's `file`); one no bench can make is an error."""
+    from poleharness.analysis import chapter5_runs
+
+    for name in sorted({str(c.rows["file"]) for c in claims if "file" in c.rows}):
+        if name != chapter5_runs.FILE:
+            raise HarnessError(f"no bench output makes {name}, which claim(s) "
+                               f"{', '.join(c.id for c in claims if c.rows.get('file') == name)} read")
+        chapter5_runs.write(chapter5_runs.runs(out), out / name)
+
+
 def reproduce_command(
     quick: bool = typer.Option(False, "--quick", help="Only the cheap claims (the claims file's profile 'quick': "
                                "the suites that take minutes, not the chapter-3 comparison's 64,000 runs)."),
@@ -46,9 +58,8 @@ def reproduce_command(
     from poleharness.cli.bench import run_suites
 
     profile = load_profile("quick") if quick else None
-    claims = in_profile(load_claims(), profile, bench=True)
+    claims = in_profile(load_claims(), profile)
     run_suites(suite_files({s for c in claims for s in claim_suites(c)}, tasks), out, jobs)
-    written = reproduction(out, out / "REPRODUCTION.md", source=str(out), suites=profile, bench=True)
-    left = [c.id for c in in_profile(load_claims(), profile) if c not in claims]
-    say(out_console, f"wrote {written} ({len(claims)} claims"
-                     + (f"; left out, as they read files a bench does not write: {', '.join(left)})" if left else ")"))
+    derive_files(claims, out)
+    written = reproduction(out, out / "REPRODUCTION.md", source=str(out), suites=profile)
+    say(out_console, f"wrote {written} ({len(claims)} claims)")

@@ -270,6 +270,114 @@ def test_an_ordering_is_judged_by_fishers_test(tmp_path):
     assert reversed_.verdict == "does not" and reversed_.reported.evidence.value > 0.99
 
 
+def _runs_csv(folder: Path, rows: list[dict]) -> None:
+    """A chapter5-runs.csv of `rows` (suite s) below `folder`/control."""
+    (folder / "control").mkdir(parents=True, exist_ok=True)
+    with (folder / "control" / "runs.csv").open("w", newline="") as handle:
+        writer = csv.DictWriter(handle, ["suite", "label", "seed", "x", "y"])
+        writer.writeheader()
+        writer.writerows({"suite": "s", **r} for r in rows)
+
+
+def test_row_measures_of_a_per_run_file(tmp_path):
+    """Over a per-run file: a correlation's one-sided Spearman p-value ("inf" ranks last), a
+    share against a number, and a Mann-Whitney ordering whose labels select the file's `label`."""
+    ys = [1, 2, 3, 4, 5, 6, 7, 9]
+    xs = [1, 2, 3, 4, 5, 6, 7, "inf"]
+    rows = ([{"label": "a", "seed": i, "x": x, "y": y} for i, (x, y) in enumerate(zip(xs, ys, strict=True))]
+            + [{"label": "b", "seed": 100 + i, "x": 0.5, "y": y / 10} for i, y in enumerate(ys)])
+    _runs_csv(tmp_path, rows)
+    inputs, ranges = Inputs.load(tmp_path), SeedRanges(5000, 10_000)
+    rule = {"rule": "at_most", "reproduces": 0.05, "on": "value"}
+    up = {"file": "control/runs.csv", "suite": "s", "label": "a"}
+    rising, falling = evaluate([_claim(up, "correlation", rule, {"a": "x", "b": "y"}, cid="up"),
+                                _claim(up, "correlation", rule, {"a": "x", "b": "y", "sign": -1}, cid="down")],
+                               inputs, ranges)
+    assert rising.verdict == "reproduces" and rising.reported.evidence.text.startswith(
+        "Spearman's rho of x and y 1.00, one-sided p = ")
+    assert falling.verdict == "does not" and falling.reported.evidence.value > 0.99
+    share = evaluate([_claim({"file": "control/runs.csv", "suite": "s"}, "share_below",
+                             {"rule": "at_least", "reproduces": 0.5, "on": "value"}, {"a": 0.75, "b": "x"})],
+                     inputs, ranges)[0]
+    assert share.reported.evidence.text.startswith("8/16 runs with 0.75 below x")
+    params = {"column": "y", "better": {"label": "a"}, "worse": {"label": "b"}}
+    longer = evaluate([_claim({"file": "control/runs.csv", "suite": "s"}, "longer", rule, params)], inputs, ranges)[0]
+    assert longer.verdict == "reproduces" and longer.reported.evidence.text.startswith(
+        "y: a median 4.5 over 8 runs against b 0.45 over 8; one-sided Mann-Whitney p = ")
+    params = {"column": "y", "better": {"label": "b"}, "worse": {"label": "a"}}
+    assert evaluate([_claim({"file": "control/runs.csv", "suite": "s"}, "longer", rule, params)], inputs,
+                    ranges)[0].verdict == "does not"
+
+
+def test_spread_and_succeeding_configurations(tmp_path):
+    """A spread ratio of log trial lengths (1 when one side is the other times a constant), and
+    the configurations that succeed in most runs (Wilson low end at least a half)."""
+    rows = ([{"learner": "good", "tts": 100 + i} for i in range(20)]
+            + [{"learner": "bad", "tts": None} for _ in range(20)]
+            + [{"learner": "some", "tts": 50} for _ in range(11)]
+            + [{"learner": "some", "tts": None} for _ in range(9)])
+    _control_csv(tmp_path, rows)
+    inputs, ranges = Inputs.load(tmp_path), SeedRanges(5000, 10_000)
+    counted = evaluate([_claim({"suite": "s"}, "configurations_succeeding",
+                               {"rule": "at_least", "reproduces": 1, "on": "value"})], inputs, ranges)[0]
+    assert counted.reported.evidence.value == 1 and counted.reported.evidence.text == \
+        "1 of 3 succeed in most runs: good 20/20, bad 0/20, some 11/20"
+    spread = evaluate([_claim({"suite": "s"}, "spread_ratio", {"rule": "inside", "value": 1},
+                              {"a": {"label": "some", "suite": "s", "learner": "some"},
+                               "b": {"label": "all", "suite": "s"}})], inputs, ranges)[0]
+    # some: 11 of 1800 s and 9 of 5 s (IQR in log10 the whole span); all: 20 + 11 of 1800, 29 of 5
+    assert spread.reported.evidence.text.startswith("best_duration_s's interquartile range 2.56 decades over 20 runs "
+                                                    "(some) against 2.56 over 60 (all): ratio 1")
+
+
+def test_distinct_seeds_keep_alike_runs_apart(tmp_path):
+    """Runs whose summaries look alike are one run repeated, unless the claim says its seeds
+    differ (`distinct_seeds`: each seed its own random start)."""
+    _control_csv(tmp_path, [{"learner": "same", "tts": 1} for _ in range(10)])
+    inputs, ranges = Inputs.load(tmp_path), SeedRanges(5000, 10_000)
+    rule = {"rule": "at_least", "reproduces": 0.5, "on": "low"}
+    alike, apart = evaluate([_claim({"suite": "s"}, "success_rate", rule, cid="alike"),
+                             _claim({"suite": "s"}, "success_rate", rule, {"distinct_seeds": True}, cid="apart")],
+                            inputs, ranges)
+    # the synthetic rows differ in total_steps and flops: make them alike first
+    assert alike.reported.evidence.runs == 10
+    text = (tmp_path / "control-summary.csv").read_text().splitlines()
+    rows = [line.split(",") for line in text[1:]]
+    header = text[0].split(",")
+    for row in rows:
+        row[header.index("total_steps")], row[header.index("flops")] = "1000", "10"
+    (tmp_path / "control-summary.csv").write_text("\n".join([text[0]] + [",".join(r) for r in rows]) + "\n")
+    inputs = Inputs.load(tmp_path)
+    alike, apart = evaluate([alike.claim, apart.claim], inputs, ranges)
+    assert alike.reported.evidence.text == "1/1 succeed; 1 run (deterministic: 10 seeds identical)"
+    assert apart.reported.evidence.text.startswith("10/10 succeed (95% Wilson 0.72 to 1.00); 10 seeds")
+
+
+def test_reproduce_derives_the_chapter5_runs_file(tmp_path):
+    """`derive_files` writes chapter5-runs.csv from a bench's run documents (chapter 5's suites
+    only), and refuses a file no bench makes, naming the claims."""
+    from poleharness.analysis.chapter5_runs import FILE
+    from poleharness.cli.bench import run_suites
+    from poleharness.cli.reproduce import derive_files
+
+    suite = tmp_path / "sec5.tiny.toml"
+    suite.write_text('kind = "control"\nplant = "rig"\nlearner = "linear"\nstart = "random"\nseeds = 2\n'
+                     'max_trials = 3\nmax_steps = 50\nstop_on_success = false\n'
+                     'params = {k_theta = -2.4, k_theta_dot = -0.21, k_x = 1.15, k_x_dot = 0.93, bang = 0.08}\n')
+    out = tmp_path / "out"
+    run_suites([suite], out, 1)
+    claim = _claim({"file": FILE, "suite": "sec5.tiny"}, "share_below", {"rule": "at_least", "reproduces": 0.5},
+                   {"a": "median_s", "b": 2})
+    derive_files([claim], out)
+    rows = list(csv.DictReader((out / FILE).open()))
+    assert [(r["suite"], r["seed"], r["trials"], r["median_s"], r["cv_100k_200k"]) for r in rows] == \
+        [("sec5.tiny", "0", "3", "1.0", ""), ("sec5.tiny", "1", "3", "1.0", "")]
+    assert all(r["collapses_to_reasonable"] == "inf" for r in rows)  # 1 s trials: the trace never reaches 10 s
+    with pytest.raises(HarnessError, match=r"no bench output makes other.csv, which claim\(s\) odd read"):
+        derive_files([_claim({"file": "other.csv", "suite": "x"}, "share_below", {"rule": "at_least"}, cid="odd")],
+                     out)
+
+
 @given(st.lists(st.floats(1e-14, 1e3), min_size=1, max_size=8), st.lists(st.floats(1e-14, 1e3), min_size=1,
                                                                          max_size=8))
 def test_a_training_tie_is_symmetric_and_holds_at_the_floor(a, b):

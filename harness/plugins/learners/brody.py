@@ -22,7 +22,8 @@ theta_dot / 115 deg/s; the action input is u / `force`):
 - *Evaluator* E: scaled state -> p in (0, 1), `hidden` tanh hidden nodes, a logistic output: the
   estimate of 1 / (steps to the next collapse), as Jordan and Jacobs's forward model (eq 4.7).
 - *Controller* C: linear, no hidden units, the force u = clip(k.s + b + sigma z, +-force) (as
-  `forward-model`'s, `linear_action`), from zero weights or table B.4's (`initial_controller`).
+  `forward-model`'s, `linear_action`), from zero weights or table B.4's, whole or without one
+  gain (`initial_controller`).
 
 Every step at state s(i): u(i) = C(s(i)) with its noise; s_hat(i + 1) = s(i) + W(s(i), u(i));
 p(i) = E(s_hat(i + 1)). The controller descends e_c = p(i): dp/du through E's input derivatives
@@ -273,9 +274,10 @@ class Brody(OnlineLearner):
               source="harness: squared (the thesis does not say how the evaluator learns, section 4.1.6); "
                      "cross-entropy after Bishop 1995 section 6.7 (results/tuning/chapter4-loss.md)"),
         Param("initial_controller", "zero", "the controller's initial weights: zero, or table-b4 (the thesis's "
-              "linear regulator, a warm start), as forward-model's", kind=str, choices=tuple(INITIAL_CONTROLLERS),
-              source="harness: zero (Brody's initial weights are not in the thesis); table-b4 is a diagnostic warm "
-                     "start (results/tuning/chapter4-warm-start.md)"),
+              "linear regulator, a warm start), or it without one gain (table-b4-undamped, table-b4-no-theta), "
+              "as forward-model's", kind=str, choices=tuple(INITIAL_CONTROLLERS),
+              source="harness: zero (Brody's initial weights are not in the thesis); the others are diagnostic warm "
+                     "starts (results/tuning/chapter4-warm-start.md, chapter4-damping.md)"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:

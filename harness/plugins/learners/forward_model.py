@@ -12,7 +12,9 @@ Two networks:
 - The *controller* C: linear state feedback, no hidden units (section 4.1.5), a = k.s + b on the
   scaled state s; initial weights zero (`initial_controller=zero`), or table B.4's regulator
   (`table-b4`: u = -19 theta - 7 theta_dot + x + 2 x_dot, a warm start that asks whether learning
-  keeps a controller that balances; not from Jordan and Jacobs). The force is
+  keeps a controller that balances; not from Jordan and Jacobs), or table B.4's without its
+  damping (`table-b4-undamped`: the theta_dot gain 0) or without its theta gain
+  (`table-b4-no-theta`), which ask which gain learning can supply. The force is
   u = clip(a + sigma z, +-`force`) with z ~ N(0, 1) the exploration noise on the control signal
   (`noise` = sigma); M's action input is u / `force`, in [-1, 1].
 
@@ -96,7 +98,8 @@ SIGNALS = ("probability", "logit")
 #: The error the eq 4.7 network descends towards its targets (module docstring).
 LOSSES = ("squared", "cross-entropy")
 #: The controller's initial weights: zero, or table B.4's gains (theta, theta_dot, x, x_dot) and no bias.
-INITIAL_CONTROLLERS = {"zero": (0.0, 0.0, 0.0, 0.0), "table-b4": (-19.0, -7.0, 1.0, 2.0)}
+INITIAL_CONTROLLERS = {"zero": (0.0, 0.0, 0.0, 0.0), "table-b4": (-19.0, -7.0, 1.0, 2.0),
+                       "table-b4-undamped": (-19.0, 0.0, 1.0, 2.0), "table-b4-no-theta": (0.0, -7.0, 1.0, 2.0)}
 
 # Indices of the per-trial memory `mem`: whether v_prev holds a pattern to learn, the last target
 # given to the model, the last p(i).
@@ -358,9 +361,10 @@ class ForwardModel(OnlineLearner):
               source="harness: squared, a supervised step as section 4.1.5 describes (its error is not given); "
                      "cross-entropy after Bishop 1995 section 6.7 (results/tuning/chapter4-loss.md)"),
         Param("initial_controller", "zero", "the controller's initial weights: zero, or table-b4 (the thesis's "
-              "linear regulator, a warm start)", kind=str, choices=tuple(INITIAL_CONTROLLERS),
-              source="harness: zero (Jordan and Jacobs's initial weights are not in the thesis); table-b4 is a "
-                     "diagnostic warm start (results/tuning/chapter4-warm-start.md)"),
+              "linear regulator, a warm start), or table B.4's without one gain (table-b4-undamped: theta_dot's; "
+              "table-b4-no-theta: theta's)", kind=str, choices=tuple(INITIAL_CONTROLLERS),
+              source="harness: zero (Jordan and Jacobs's initial weights are not in the thesis); the others are "
+                     "diagnostic warm starts (results/tuning/chapter4-warm-start.md, chapter4-damping.md)"),
     )
 
     def __init__(self, plant, rng, flops, registry=None, **overrides) -> None:
