@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from poleharness.bench.summaries import read_summary
-from poleharness.results import atomic_write
+from poleharness.results import atomic_write, make_dir
 from poleharness.stats import trace
 
 FIELDS = ("suite", "label", "seed", "trials", "collapses", "aborted", "longest_s", "longest_ended", "longest_trial",
@@ -105,10 +105,10 @@ def runs(out: Path) -> list[dict[str, Any]]:
 
 
 def write(rows: list[dict[str, Any]], target: Path) -> Path:
-    """`rows` as CSV at `target` (atomically)."""
+    """`rows` as CSV at `target` (atomically; a folder the machine refuses is `WriteFailed`)."""
     text = io.StringIO()
     writer = csv.DictWriter(text, FIELDS, lineterminator="\r\n")
     writer.writeheader()
     writer.writerows(rows)
-    target.parent.mkdir(parents=True, exist_ok=True)
+    make_dir(target.parent)
     return atomic_write(target, text.getvalue())

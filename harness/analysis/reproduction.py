@@ -989,7 +989,7 @@ def seed_counts(claims: Sequence[Claim], inputs: Inputs, ranges: SeedRanges) -> 
     """Per suite the claims read: the seed rule applied to each of its configurations, from the
     rows' seeds and wall times (a configuration's median `wall_s`)."""
     views = inputs.view(0, ranges.held_out), inputs.view(ranges.held_out, ranges.tuning)
-    seeds: dict[tuple[str, ...], list[set[int]]] = defaultdict(lambda: [set(), set()])
+    runs_of: dict[tuple[str, ...], list[set[str]]] = defaultdict(lambda: [set(), set()])
     walls: dict[tuple[str, ...], dict[str, float]] = defaultdict(dict)
     readers: dict[str, set[str]] = defaultdict(set)
     wall_of = {r["run_id"]: r["wall_s"] for r in inputs.rows if r.get("wall_s")}  # for rows of a `file` without it
@@ -1001,19 +1001,19 @@ def seed_counts(claims: Sequence[Claim], inputs: Inputs, ranges: SeedRanges) -> 
                 continue
             for r in picked:
                 key = _config(r)
-                seeds[key][i].add(r["run_id"])  # a run: a seed, or a rig where a suite varies it
+                runs_of[key][i].add(r["run_id"])  # a run: a seed, or a rig where a suite varies it
                 if r.get("wall_s") or r["run_id"] in wall_of:
                     walls[key][r["run_id"]] = float(r.get("wall_s") or wall_of[r["run_id"]])
                 readers[key[0]].add(claim.id)
     out = []
     for suite in sorted(readers):
-        keys = [k for k in seeds if k[0] == suite]
+        keys = [k for k in runs_of if k[0] == suite]
         medians = {k: median(np.array(sorted(walls[k].values()))) if walls[k] else math.nan for k in keys}
         need = {k: FEW_SEEDS if medians[k] > CHEAP_S else MANY_SEEDS for k in keys}
-        out.append(SeedCount(suite, len(keys), min(len(seeds[k][0]) for k in keys),
-                             min(len(seeds[k][1]) for k in keys), max(medians.values()),
+        out.append(SeedCount(suite, len(keys), min(len(runs_of[k][0]) for k in keys),
+                             min(len(runs_of[k][1]) for k in keys), max(medians.values()),
                              sum(need[k] == FEW_SEEDS for k in keys),
-                             sum(min(len(seeds[k][0]), len(seeds[k][1])) < need[k] for k in keys),
+                             sum(min(len(runs_of[k][0]), len(runs_of[k][1])) < need[k] for k in keys),
                              tuple(sorted(readers[suite]))))
     return out
 
